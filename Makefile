@@ -1,0 +1,41 @@
+# The two set-up commands: `make run` (the service on 127.0.0.1:8000) and `make test`.
+# Each builds .venv from pyproject.toml pinned by constraints.txt.
+PYTHON ?= python3.11
+VENV ?= .venv
+HOST ?= 127.0.0.1
+PORT ?= 8000
+BIN := $(VENV)/bin
+
+.PHONY: run test bench lock clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+# One stamp per set of extras: the service needs only the runtime dependencies.
+$(BIN)/.runtime: pyproject.toml constraints.txt | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e .
+	touch $@
+
+$(BIN)/.dev: pyproject.toml constraints.txt | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test,bench]'
+	touch $@ $(BIN)/.runtime
+
+run: $(BIN)/.runtime
+	$(BIN)/uvicorn service.app:app --host $(HOST) --port $(PORT)
+
+test: $(BIN)/.dev
+	$(BIN)/python -m pytest
+
+bench: $(BIN)/.dev
+	$(BIN)/python bench/bench_jacobian.py
+
+# Re-resolve the lock from pyproject.toml's ranges (then commit constraints.txt).
+lock:
+	rm -rf /tmp/tandem-lock && $(PYTHON) -m venv /tmp/tandem-lock
+	/tmp/tandem-lock/bin/python -m pip install --quiet --upgrade pip
+	/tmp/tandem-lock/bin/python -m pip install --quiet -e '.[test,bench]'
+	/tmp/tandem-lock/bin/python -m pip freeze --exclude-editable | grep -v '^-e' > constraints.txt
+
+clean:
+	rm -rf $(VENV)

@@ -1,0 +1,20 @@
+"""Pydantic v2 wire models of the HTTP contract (API.md)."""
+
+from .geometry import Point, Pose, Quaternion, UnitVector3, Vector3
+from .kinematics import Jacobians, KinematicsRequest, KinematicsResponse
+from .problem import FieldError, Problem
+from .robot import (
+    Box,
+    Capsule,
+    CatalogEntry,
+    DHChain,
+    DHLink,
+    JointLimits,
+    Robot,
+    RobotDescription,
+    Sphere,
+    URDFChain,
+    Workcell,
+)
+
+__all__ = [name for name in dir() if not name.startswith("_")]

@@ -1,0 +1,27 @@
+"""POST /v1/kinematics request and response."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, Field
+
+from .geometry import Pose, Strict
+from .robot import Workcell
+
+
+class KinematicsRequest(Strict):
+    workcell: Workcell
+    positions: list[float] = Field(max_length=128, description="N joint positions, robot 1's joints first.")
+
+
+class Jacobians(BaseModel):
+    relative: list[list[float]] = Field(description="J_R (6xN), rows [v; w] in tool 1's frame.")
+    relative_distance: list[list[float]] = Field(description="J_RD (4xN), eq. 7.")
+    relative_position: list[list[float]] = Field(description="J_RP (3xN), eq. 8.")
+
+
+class KinematicsResponse(BaseModel):
+    joint_names: list[str]
+    tool_poses: list[Pose] = Field(description="World poses of tool 1 and tool 2.")
+    relative_pose: Pose = Field(description="T_R = T_tool1^-1 T_tool2.")
+    jacobians: Jacobians
+    singular_values: list[float] = Field(description="Singular values of J_R, descending.")

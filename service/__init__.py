@@ -1,0 +1,1 @@
+"""Tandem's HTTP service: a thin FastAPI layer over solver/."""

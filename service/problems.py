@@ -1,0 +1,75 @@
+"""RFC 9457 problem+json for every error path."""
+
+from __future__ import annotations
+
+import logging
+from http import HTTPStatus
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from schemas import FieldError, Problem
+from solver.errors import InvalidInput
+
+PROBLEM_MEDIA_TYPE = "application/problem+json"
+log = logging.getLogger("tandem")
+
+
+def problem_response(status: int, detail: str, errors: list[FieldError] | None = None, headers: dict | None = None) -> JSONResponse:
+    title = HTTPStatus(status).phrase
+    body = Problem(title=title, status=status, detail=detail, errors=errors)
+    return JSONResponse(body.model_dump(exclude_none=True), status_code=status, media_type=PROBLEM_MEDIA_TYPE, headers=headers)
+
+
+def _field_errors(errors) -> list[FieldError]:
+    return [FieldError(loc=[str(part) if not isinstance(part, int) else part for part in e["loc"]], msg=e["msg"]) for e in errors]
+
+
+async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+    errors = _field_errors(exc.errors())
+    first = errors[0] if errors else None
+    detail = f"invalid input at {'.'.join(map(str, first.loc))}: {first.msg}" if first else "invalid input"
+    return problem_response(422, detail, errors)
+
+
+async def _invalid_input(request: Request, exc: InvalidInput) -> JSONResponse:
+    loc = ["body", *exc.loc]
+    return problem_response(422, f"invalid input at {'.'.join(map(str, loc))}: {exc.msg}", [FieldError(loc=loc, msg=exc.msg)])
+
+
+async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    detail = exc.detail if isinstance(exc.detail, str) else HTTPStatus(exc.status_code).description
+    return problem_response(exc.status_code, detail, headers=getattr(exc, "headers", None))
+
+
+async def _unexpected_error(request: Request, exc: Exception) -> JSONResponse:
+    log.exception("unhandled error on %s %s", request.method, request.url.path)
+    return problem_response(500, "internal error; it has been logged")
+
+
+def install_problem_handlers(app: FastAPI) -> None:
+    app.add_exception_handler(RequestValidationError, _validation_error)
+    app.add_exception_handler(InvalidInput, _invalid_input)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
+    app.add_exception_handler(Exception, _unexpected_error)
+
+
+def problem_responses(*statuses: int) -> dict:
+    """OpenAPI entries for a route's error responses (rewritten to problem+json)."""
+    return {status: {"model": Problem, "description": HTTPStatus(status).phrase} for status in statuses}
+
+
+def use_problem_media_type(schema: dict) -> dict:
+    """Error responses in the OpenAPI document are problem+json, as served."""
+    for path in schema.get("paths", {}).values():
+        for operation in path.values():
+            for status, response in operation.get("responses", {}).items():
+                content = response.get("content", {})
+                if str(status)[0] in "45" and "application/json" in content:
+                    content[PROBLEM_MEDIA_TYPE] = {"schema": {"$ref": "#/components/schemas/Problem"}}
+                    del content["application/json"]
+    schema.get("components", {}).get("schemas", {}).pop("HTTPValidationError", None)
+    schema.get("components", {}).get("schemas", {}).pop("ValidationError", None)
+    return schema

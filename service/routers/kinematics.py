@@ -1,0 +1,18 @@
+"""POST /v1/kinematics."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from schemas import KinematicsRequest, KinematicsResponse
+from solver.kinematics import evaluate_kinematics
+
+from ..problems import problem_responses
+
+router = APIRouter(prefix="/v1", tags=["kinematics"])
+
+
+@router.post("/kinematics", responses=problem_responses(422))
+def kinematics(request: KinematicsRequest) -> KinematicsResponse:
+    """Tool poses, T_R, J_R / J_RD / J_RP and J_R's singular values at one configuration."""
+    return evaluate_kinematics(request)

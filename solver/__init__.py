@@ -1,0 +1,1 @@
+"""Tandem's mathematics: the two-arm workcell, the paper's Jacobians and their resolvers."""

@@ -1,0 +1,187 @@
+"""One arm as a serial chain of 1-DOF joints, built from DH parameters or from a URDF.
+
+Every arm, whatever its source, becomes the same thing: a list of joints, each with a fixed
+placement relative to the previous joint's frame, a unit axis in its own frame, and limits,
+then a fixed tip placement. The workcell assembles two of them into one pinocchio model.
+Continuous URDF joints become plain angles (one coordinate, unbounded), not pinocchio's
+(cos, sin) pairs, so a joint vector is always N plain numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from typing import Literal, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidInput
+
+DEFAULT_URDF_ACCELERATION = 10.0  # rad/s^2 or m/s^2: URDF has no acceleration limits
+
+
+@dataclass(frozen=True)
+class ChainJoint:
+    name: str
+    kind: Literal["revolute", "prismatic"]
+    axis: np.ndarray  # unit vector in the joint's own frame
+    placement: pin.SE3  # joint frame in the previous joint's frame (the arm base for the first)
+    lower: float  # -inf / +inf for a continuous joint
+    upper: float
+    velocity: float
+    acceleration: float
+
+
+@dataclass(frozen=True)
+class Chain:
+    joints: tuple[ChainJoint, ...]
+    tip: pin.SE3  # the arm's last frame (flange) in the last joint's frame
+
+    @property
+    def dof(self) -> int:
+        return len(self.joints)
+
+
+@dataclass(frozen=True)
+class DHRow:
+    a: float
+    alpha: float
+    d: float
+    theta_offset: float
+    joint_type: Literal["revolute", "prismatic"]
+    lower: float
+    upper: float
+    velocity: float
+    acceleration: float
+
+
+def _rot_x(angle: float) -> pin.SE3:
+    return pin.SE3(pin.utils.rotate("x", angle), np.zeros(3))
+
+
+def _rot_z(angle: float) -> pin.SE3:
+    return pin.SE3(pin.utils.rotate("z", angle), np.zeros(3))
+
+
+def _trans(x: float = 0.0, z: float = 0.0) -> pin.SE3:
+    return pin.SE3(np.eye(3), np.array([x, 0.0, z]))
+
+
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+def chain_from_dh(rows: Sequence[DHRow], convention: Literal["standard", "modified"]) -> Chain:
+    """Standard: A_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i); the joint moves about/along z
+    before the link's Tx Rx, which is carried into the next joint's placement.
+    Modified (Craig): A_i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i)."""
+    joints = []
+    carried = pin.SE3.Identity()  # Tx(a) Rx(alpha) of the previous standard-DH link
+    for i, row in enumerate(rows):
+        # Rz(theta) and Tz(d) commute, so the fixed part can sit before the joint motion.
+        fixed = _rot_z(row.theta_offset) * _trans(z=row.d)
+        if convention == "standard":
+            placement = carried * fixed
+            carried = _trans(x=row.a) * _rot_x(row.alpha)
+        else:
+            placement = _rot_x(row.alpha) * _trans(x=row.a) * fixed
+        joints.append(
+            ChainJoint(
+                name=f"joint{i + 1}",
+                kind=row.joint_type,
+                axis=_Z.copy(),
+                placement=placement,
+                lower=row.lower,
+                upper=row.upper,
+                velocity=row.velocity,
+                acceleration=row.acceleration,
+            )
+        )
+    tip = carried if convention == "standard" else pin.SE3.Identity()
+    return Chain(tuple(joints), tip)
+
+
+def _check_urdf_xml(xml: str) -> set[str]:
+    """Parse the XML for errors urdfdom only reports on stderr; return the link names."""
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError as error:
+        raise InvalidInput(("xml",), f"malformed XML: {error}") from None
+    if root.tag != "robot":
+        raise InvalidInput(("xml",), f"root element is <{root.tag}>, a URDF's is <robot>")
+    for joint in root.iter("joint"):
+        kind = joint.get("type")
+        if kind in ("revolute", "prismatic") and joint.find("limit") is None:
+            raise InvalidInput(("xml",), f"joint '{joint.get('name')}' is {kind} but has no <limit>")
+    return {link.get("name") for link in root.iter("link")}
+
+
+def _unknown_link(field: str, name: str, links: set[str]) -> InvalidInput:
+    known = ", ".join(sorted(n for n in links if n)[:40])
+    return InvalidInput((field,), f"unknown link '{name}'; the URDF's links are: {known}")
+
+
+def chain_from_urdf(
+    xml: str, base_link: str, tip_link: str, acceleration: float | Sequence[float] | None = None
+) -> Chain:
+    """The chain from base_link to tip_link; joints off it are ignored. Errors name the field
+    (xml, base_link, tip_link, acceleration) relative to the URDF description."""
+    links = _check_urdf_xml(xml)
+    for field, name in (("base_link", base_link), ("tip_link", tip_link)):
+        if name not in links:
+            raise _unknown_link(field, name, links)
+    try:
+        model = pin.buildModelFromXML(xml)
+    except (ValueError, RuntimeError) as error:
+        raise InvalidInput(("xml",), f"not a valid URDF model: {error}") from None
+    base_frame = model.frames[model.getFrameId(base_link, pin.BODY)]
+    tip_frame = model.frames[model.getFrameId(tip_link, pin.BODY)]
+
+    path = []
+    joint_id = tip_frame.parentJoint
+    while joint_id != base_frame.parentJoint:
+        if joint_id == 0:
+            raise InvalidInput(("tip_link",), f"'{tip_link}' is not downstream of base_link '{base_link}'")
+        path.append(joint_id)
+        joint_id = model.parents[joint_id]
+    path.reverse()
+    if not path:
+        raise InvalidInput(("tip_link",), f"no moving joint between '{base_link}' and '{tip_link}'")
+
+    if acceleration is None:
+        accelerations = [DEFAULT_URDF_ACCELERATION] * len(path)
+    elif isinstance(acceleration, (int, float)):
+        accelerations = [float(acceleration)] * len(path)
+    elif len(acceleration) == len(path):
+        accelerations = [float(a) for a in acceleration]
+    else:
+        raise InvalidInput(("acceleration",), f"expected 1 or {len(path)} values (one per chain joint), got {len(acceleration)}")
+
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    joints = []
+    for k, joint_id in enumerate(path):
+        joint_model = model.joints[joint_id]
+        name = model.names[joint_id]
+        if joint_model.nv != 1:
+            raise InvalidInput(("xml",), f"joint '{name}' ({joint_model.shortname()}) is not revolute, continuous or prismatic")
+        motion = np.asarray(data.joints[joint_id].S).ravel()  # [v; w] motion subspace
+        linear, angular = motion[:3], motion[3:]
+        if np.linalg.norm(angular) > 1e-9:
+            kind, axis = "revolute", angular / np.linalg.norm(angular)
+        else:
+            kind, axis = "prismatic", linear / np.linalg.norm(linear)
+        continuous = joint_model.nq == 2
+        lower = -math.inf if continuous else float(model.lowerPositionLimit[joint_model.idx_q])
+        upper = math.inf if continuous else float(model.upperPositionLimit[joint_model.idx_q])
+        velocity = float(model.velocityLimit[joint_model.idx_v])
+        if not lower < upper:
+            raise InvalidInput(("xml",), f"joint '{name}' has an empty position range [{lower}, {upper}]")
+        if not velocity > 0.0:
+            raise InvalidInput(("xml",), f"joint '{name}' has velocity limit {velocity}; it must be positive")
+        placement = model.jointPlacements[joint_id]
+        if k == 0:
+            placement = base_frame.placement.actInv(placement)
+        joints.append(ChainJoint(name, kind, axis, placement.copy(), lower, upper, velocity, accelerations[k]))
+    return Chain(tuple(joints), tip_frame.placement.copy())

@@ -1,0 +1,70 @@
+"""The solver's entry boundary: wire models (schemas) in, solver objects out, and back.
+Nothing below this module sees pydantic."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+import schemas
+
+from .catalog import CATALOG, catalog_chain
+from .chain import Chain, DHRow, chain_from_dh, chain_from_urdf
+from .errors import InvalidInput
+from .workcell import Arm, Workcell, link_radii
+
+
+def se3_from_pose(pose: schemas.Pose) -> pin.SE3:
+    q = pose.orientation
+    rotation = pin.Quaternion(q.w, q.x, q.y, q.z).normalized().toRotationMatrix()
+    return pin.SE3(rotation, np.array(pose.position.as_list()))
+
+
+def pose_from_se3(placement: pin.SE3) -> schemas.Pose:
+    x, y, z, w = pin.Quaternion(placement.rotation).coeffs()
+    px, py, pz = placement.translation
+    return schemas.Pose(
+        position=schemas.Point(x=px, y=py, z=pz),
+        orientation=schemas.Quaternion(x=x, y=y, z=z, w=w),
+    )
+
+
+def chain_from_description(description: schemas.RobotDescription) -> Chain:
+    """Errors are located relative to the description."""
+    if description.dh is not None:
+        rows = [DHRow(**link.model_dump()) for link in description.dh.links]
+        return chain_from_dh(rows, description.dh.convention)
+    if description.urdf is not None:
+        urdf = description.urdf
+        try:
+            return chain_from_urdf(urdf.xml, urdf.base_link, urdf.tip_link, urdf.acceleration)
+        except InvalidInput as error:
+            raise error.under("urdf") from None
+    if description.catalog not in CATALOG:
+        raise InvalidInput(("catalog",), f"unknown catalog robot '{description.catalog}'; known: {', '.join(CATALOG)}")
+    return catalog_chain(description.catalog)
+
+
+def arm_from_robot(robot: schemas.Robot, index: int) -> Arm:
+    try:
+        chain = chain_from_description(robot.description)
+    except InvalidInput as error:
+        raise error.under("description") from None
+    return Arm(
+        name=robot.name or f"robot{index + 1}",
+        chain=chain,
+        base=se3_from_pose(robot.base),
+        tool=se3_from_pose(robot.tool),
+        link_radius=link_radii(robot.link_radius, chain.dof),
+    )
+
+
+def workcell_from_schema(workcell: schemas.Workcell) -> Workcell:
+    """Errors are located relative to the workcell."""
+    arms = []
+    for index, robot in enumerate(workcell.robots):
+        try:
+            arms.append(arm_from_robot(robot, index))
+        except InvalidInput as error:
+            raise error.under("robots", index) from None
+    return Workcell(tuple(arms))

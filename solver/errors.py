@@ -1,0 +1,20 @@
+"""Errors the solver raises for input it cannot use (mapped to 422 by the service)."""
+
+from __future__ import annotations
+
+
+class InvalidInput(ValueError):
+    """Input that passed schema validation but cannot be built into a model.
+
+    `loc` is the path of the offending field from the request body's root, as in
+    pydantic's errors, so the service can name it.
+    """
+
+    def __init__(self, loc: tuple[str | int, ...], msg: str):
+        super().__init__(f"{'.'.join(map(str, loc))}: {msg}")
+        self.loc = tuple(loc)
+        self.msg = msg
+
+    def under(self, *prefix: str | int) -> "InvalidInput":
+        """The same error, its location prefixed (a caller knows where its input sits)."""
+        return InvalidInput(tuple(prefix) + self.loc, self.msg)

@@ -1,0 +1,56 @@
+"""Pseudo-inverse and null-space projector from one SVD (paper section 2, ref. [13])."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+DEFAULT_RANK_TOLERANCE = 1e-8  # relative to the largest singular value
+
+
+@dataclass(frozen=True)
+class PseudoInverse:
+    pinv: np.ndarray  # J^+ (n x m)
+    projector: np.ndarray  # P_J = I - V_r V_r^T (n x n), onto the null space of J
+    singular_values: np.ndarray  # descending
+    rank: int
+
+
+def _rank(singular_values: np.ndarray, rank_tolerance: float) -> int:
+    if singular_values.size == 0 or singular_values[0] <= 0.0:
+        return 0
+    return int(np.count_nonzero(singular_values > rank_tolerance * singular_values[0]))
+
+
+def pseudo_inverse(J: np.ndarray, rank_tolerance: float = DEFAULT_RANK_TOLERANCE) -> PseudoInverse:
+    """J^+ and P_J from one economy SVD. Singular values at or below rank_tolerance * s_max
+    are treated as zero, so a rank drop (a singular configuration) gives a projector onto
+    the larger null space instead of a blow-up."""
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    r = _rank(s, rank_tolerance)
+    Vr, Ur = Vt[:r], U[:, :r]
+    pinv = (Vr.T / s[:r]) @ Ur.T
+    projector = np.eye(J.shape[1]) - Vr.T @ Vr
+    return PseudoInverse(pinv, projector, s, r)
+
+
+def damped_pseudo_inverse(
+    J: np.ndarray,
+    max_damping: float = 0.05,
+    singular_region: float = 0.05,
+    rank_tolerance: float = DEFAULT_RANK_TOLERANCE,
+) -> PseudoInverse:
+    """Damped least squares with damping that switches on only near a singularity
+    (Nakamura & Hanafusa; Maciejewski & Klein): lambda^2 = (1 - (s_min/eps)^2) lambda_max^2
+    when s_min < eps, else 0; J^+ = sum s_i / (s_i^2 + lambda^2) v_i u_i^T. The projector
+    stays the exact one of the rank-truncated J (damped J^+ J is not idempotent)."""
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    r = _rank(s, rank_tolerance)
+    s_min = s[-1] if s.size else 0.0
+    damping2 = 0.0 if s_min >= singular_region else (1.0 - (s_min / singular_region) ** 2) * max_damping**2
+    gains = s / (s**2 + damping2) if damping2 > 0.0 else np.where(np.arange(s.size) < r, 1.0 / np.maximum(s, 1e-300), 0.0)
+    pinv = (Vt.T * gains) @ U.T
+    Vr = Vt[:r]
+    projector = np.eye(J.shape[1]) - Vr.T @ Vr
+    return PseudoInverse(pinv, projector, s, r)

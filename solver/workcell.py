@@ -1,0 +1,121 @@
+"""Two arms as one kinematic system of N = n1 + n2 joints, on one pinocchio model.
+
+The model has two branches off the world: robot 1's joints first (placed at B1), then robot
+2's (placed at B2). Each branch ends in an operational frame `<robot>/tool` at the held
+part's frame (flange * Tl). Every joint has one coordinate, so q is the plain joint vector.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .chain import Chain
+from .errors import InvalidInput
+
+
+@dataclass(frozen=True)
+class Arm:
+    name: str
+    chain: Chain
+    base: pin.SE3  # B: arm base in the world
+    tool: pin.SE3  # Tl: held part's frame in the arm's last frame
+    link_radius: tuple[float, ...]  # one capsule radius per link
+
+
+@dataclass(frozen=True)
+class LinkCapsule:
+    """Link i of an arm: the segment from joint i's origin to the next joint's (or the
+    flange's) origin, both in joint i's frame."""
+
+    arm: int
+    link: int
+    joint_id: int  # pinocchio joint the link moves with
+    a: np.ndarray
+    b: np.ndarray
+    radius: float
+
+
+def _joint_model(kind: str, axis: np.ndarray) -> pin.JointModel:
+    for k, unit in enumerate(np.eye(3)):
+        if np.allclose(axis, unit, atol=1e-12):
+            letter = "XYZ"[k]
+            return getattr(pin, f"JointModel{'R' if kind == 'revolute' else 'P'}{letter}")()
+    if kind == "revolute":
+        return pin.JointModelRevoluteUnaligned(axis)
+    return pin.JointModelPrismaticUnaligned(axis)
+
+
+def link_radii(radius: float | Sequence[float], dof: int) -> tuple[float, ...]:
+    if isinstance(radius, (int, float)):
+        return (float(radius),) * dof
+    if len(radius) != dof:
+        raise InvalidInput(("link_radius",), f"expected one value or {dof} (one per link), got {len(radius)}")
+    return tuple(float(r) for r in radius)
+
+
+@dataclass
+class Workcell:
+    """The combined model. Holds one pinocchio Data: a Workcell serves one thread."""
+
+    arms: tuple[Arm, Arm]
+    model: pin.Model = field(init=False)
+    data: pin.Data = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.arms[0].name == self.arms[1].name:
+            raise InvalidInput(("robots", 1, "name"), f"both robots are named '{self.arms[0].name}'; names must differ")
+        model = pin.Model()
+        self.tool_frame_ids: list[int] = []
+        self.flange_frame_ids: list[int] = []
+        self.arm_joint_ids: list[list[int]] = []
+        self.capsules: list[LinkCapsule] = []
+        self.joint_kinds: list[str] = []
+        for arm_index, arm in enumerate(self.arms):
+            parent = 0
+            joint_ids = []
+            for joint in arm.chain.joints:
+                placement = arm.base * joint.placement if parent == 0 else joint.placement
+                parent = model.addJoint(parent, _joint_model(joint.kind, joint.axis), placement, f"{arm.name}/{joint.name}")
+                joint_ids.append(parent)
+                self.joint_kinds.append(joint.kind)
+            flange = model.addFrame(pin.Frame(f"{arm.name}/flange", parent, arm.chain.tip, pin.FrameType.OP_FRAME))
+            tool = model.addFrame(pin.Frame(f"{arm.name}/tool", parent, arm.chain.tip * arm.tool, pin.FrameType.OP_FRAME))
+            self.flange_frame_ids.append(flange)
+            self.tool_frame_ids.append(tool)
+            self.arm_joint_ids.append(joint_ids)
+            ends = [j.placement.translation for j in arm.chain.joints[1:]] + [arm.chain.tip.translation]
+            for link, (joint_id, end) in enumerate(zip(joint_ids, ends)):
+                self.capsules.append(LinkCapsule(arm_index, link, joint_id, np.zeros(3), end.copy(), arm.link_radius[link]))
+        self.model = model
+        self.data = model.createData()
+        joints = [j for arm in self.arms for j in arm.chain.joints]
+        self.joint_names = [model.names[j] for ids in self.arm_joint_ids for j in ids]
+        self.lower = np.array([j.lower for j in joints])
+        self.upper = np.array([j.upper for j in joints])
+        self.velocity_limit = np.array([j.velocity for j in joints])
+        self.acceleration_limit = np.array([j.acceleration for j in joints])
+        n1 = self.arms[0].chain.dof
+        self.arm_slices = (slice(0, n1), slice(n1, model.nv))
+        # Scratch 6x6 blocks for the relative Jacobian (see jacobians.KinematicState).
+        self._relative_buffers = (np.zeros((6, 6)), np.eye(6))
+
+    @property
+    def dof(self) -> int:
+        return self.model.nv
+
+    def check_positions(self, positions: Sequence[float], field: tuple = ("positions",)) -> np.ndarray:
+        q = np.asarray(positions, dtype=float)
+        if q.shape != (self.dof,):
+            raise InvalidInput(field, f"expected {self.dof} joint positions ({self.joint_names[0]} .. {self.joint_names[-1]}), got {q.size}")
+        if not np.all(np.isfinite(q)):
+            raise InvalidInput(field, "joint positions must be finite numbers")
+        return q
+
+    def tool_poses(self, q: np.ndarray) -> tuple[pin.SE3, pin.SE3]:
+        """World poses of tool 1 and tool 2."""
+        pin.forwardKinematics(self.model, self.data, q)
+        return tuple(pin.updateFramePlacement(self.model, self.data, f).copy() for f in self.tool_frame_ids)

@@ -1,0 +1,116 @@
+"""Shared fixtures: real robot models from example-robot-data and workcell builders."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import schemas
+from solver.convert import workcell_from_schema
+
+
+def example_robot_data_dir() -> Path:
+    for entry in sys.path:
+        candidate = Path(entry) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+        if candidate.is_dir():
+            return candidate
+    raise RuntimeError("example-robot-data is not installed (it is a test dependency)")
+
+
+def erd_urdf(relative: str) -> str:
+    return (example_robot_data_dir() / relative).read_text()
+
+
+UR5_URDF = "ur_description/urdf/ur5_robot.urdf"
+PANDA_URDF = "panda_description/urdf/panda.urdf"
+KINOVA_URDF = "kinova_description/robots/kinova.urdf"
+
+# UR5 in standard DH (Universal Robots' published parameters).
+UR5_DH = [
+    (0.0, math.pi / 2, 0.089159),
+    (-0.425, 0.0, 0.0),
+    (-0.39225, 0.0, 0.0),
+    (0.0, math.pi / 2, 0.10915),
+    (0.0, -math.pi / 2, 0.09465),
+    (0.0, 0.0, 0.0823),
+]
+# Panda in modified DH (Franka's documentation); the flange is 0.107 m along the last z.
+PANDA_MDH = [
+    (0.0, 0.0, 0.333),
+    (0.0, -math.pi / 2, 0.0),
+    (0.0, math.pi / 2, 0.316),
+    (0.0825, math.pi / 2, 0.0),
+    (-0.0825, -math.pi / 2, 0.384),
+    (0.0, math.pi / 2, 0.0),
+    (0.088, math.pi / 2, 0.0),
+]
+PANDA_FLANGE = 0.107
+# Stanford arm (Corke's Robotics Toolbox), standard DH; joint 3 is prismatic.
+STANFORD_DH = [
+    (0.0, -math.pi / 2, 0.412, "revolute"),
+    (0.0, math.pi / 2, 0.154, "revolute"),
+    (0.0, 0.0, 0.0, "prismatic"),
+    (0.0, -math.pi / 2, 0.0, "revolute"),
+    (0.0, math.pi / 2, 0.0, "revolute"),
+    (0.0, 0.0, 0.263, "revolute"),
+]
+
+
+def dh_description(rows, convention: str) -> dict:
+    links = []
+    for row in rows:
+        a, alpha, d = row[:3]
+        kind = row[3] if len(row) > 3 else "revolute"
+        lower, upper = (-0.3, 0.6) if kind == "prismatic" else (-3.0, 3.0)
+        links.append({"a": a, "alpha": alpha, "d": d, "joint_type": kind, "lower": lower,
+                      "upper": upper, "velocity": 2.0, "acceleration": 5.0})
+    return {"dh": {"convention": convention, "links": links}}
+
+
+def urdf_description(relative: str, base_link: str, tip_link: str) -> dict:
+    return {"urdf": {"xml": erd_urdf(relative), "base_link": base_link, "tip_link": tip_link}}
+
+
+def pose(x=0.0, y=0.0, z=0.0, rx=0.0, ry=0.0, rz=0.0) -> dict:
+    """A Pose from a position and roll-pitch-yaw (radians)."""
+    import pinocchio as pin
+
+    qx, qy, qz, qw = pin.Quaternion(pin.rpy.rpyToMatrix(rx, ry, rz)).coeffs()
+    return {"position": {"x": x, "y": y, "z": z}, "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}
+
+
+def robot(name: str, description: dict, base: dict | None = None, tool: dict | None = None) -> dict:
+    out = {"name": name, "description": description}
+    if base:
+        out["base"] = base
+    if tool:
+        out["tool"] = tool
+    return out
+
+
+def two_ur5_workcell_dict() -> dict:
+    """Two UR5s facing each other 1.2 m apart, each holding a part 10 cm past its flange."""
+    tool = pose(z=0.1, rx=0.2)
+    return {"robots": [
+        robot("left", {"catalog": "ur5"}, pose(), tool),
+        robot("right", urdf_description(UR5_URDF, "base_link", "tool0"), pose(x=1.2, y=0.1, rz=math.pi), tool),
+    ]}
+
+
+def build(workcell: dict):
+    return workcell_from_schema(schemas.Workcell.model_validate(workcell))
+
+
+def random_positions(workcell, rng: np.random.Generator) -> np.ndarray:
+    lower = np.where(np.isfinite(workcell.lower), workcell.lower, -math.pi)
+    upper = np.where(np.isfinite(workcell.upper), workcell.upper, math.pi)
+    return rng.uniform(lower, upper)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20261214)

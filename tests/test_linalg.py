@@ -1,0 +1,76 @@
+"""Pseudo-inverse and null-space projector from one SVD, at regular and singular
+configurations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from conftest import build, pose, random_positions, robot, two_ur5_workcell_dict
+from solver.jacobians import KinematicState
+from solver.linalg import damped_pseudo_inverse, pseudo_inverse
+
+
+def outstretched_pair():
+    """Two UR5s facing each other, 2 m apart, both stretched out at q = 0: the relative
+    Jacobian loses a rank there."""
+    wc = build({"robots": [robot("a", {"catalog": "ur5"}), robot("b", {"catalog": "ur5"}, pose(x=2.0, rz=math.pi))]})
+    return wc, KinematicState(wc, np.zeros(12)).relative_jacobian()
+
+
+def check_projector(J: np.ndarray, P: np.ndarray, rank: int) -> None:
+    assert np.abs(J @ P).max() <= 1e-10
+    assert np.abs(P @ P - P).max() <= 1e-10
+    assert np.abs(P - P.T).max() <= 1e-12
+    assert math.isclose(np.trace(P), J.shape[1] - rank, abs_tol=1e-9)
+
+
+def test_projector_on_random_configurations(rng):
+    wc = build(two_ur5_workcell_dict())
+    for _ in range(20):
+        J = KinematicState(wc, random_positions(wc, rng)).relative_jacobian()
+        result = pseudo_inverse(J)
+        assert result.rank == 6
+        check_projector(J, result.projector, 6)
+        assert np.abs(J @ result.pinv - np.eye(6)).max() <= 1e-9  # full row rank: J J^+ = I
+        assert np.allclose(result.pinv, np.linalg.pinv(J), atol=1e-10)
+
+
+def test_rank_drop_at_outstretched_configuration():
+    _, J = outstretched_pair()
+    s = np.linalg.svd(J, compute_uv=False)
+    assert s[-1] < 1e-10 * s[0]  # the configuration really is singular
+    result = pseudo_inverse(J)
+    assert result.rank == 5
+    assert np.all(np.isfinite(result.pinv)) and np.all(np.isfinite(result.projector))
+    check_projector(J, result.projector, 5)
+    # Moore-Penrose conditions hold on the truncated inverse.
+    assert np.abs(J @ result.pinv @ J - J).max() <= 1e-9
+    assert np.abs(result.pinv @ J @ result.pinv - result.pinv).max() <= 1e-9
+    assert np.abs(result.pinv).max() < 10.0  # no blow-up through the lost direction
+
+
+def test_damped_inverse_stays_bounded_near_a_singularity():
+    wc, _ = outstretched_pair()
+    near = np.zeros(12)
+    near[2] = 1e-4  # a hair away from straight: tiny singular value, huge plain inverse
+    J = KinematicState(wc, near).relative_jacobian()
+    plain = pseudo_inverse(J, rank_tolerance=1e-14)
+    damped = damped_pseudo_inverse(J, max_damping=0.05)
+    assert np.linalg.norm(plain.pinv, 2) > 1e3
+    assert np.linalg.norm(damped.pinv, 2) <= 1.0 / (2 * 0.05) + 1e-9  # s / (s^2 + l^2) <= 1 / 2l
+    assert np.all(np.isfinite(damped.pinv))
+    check_projector(J, damped.projector, damped.rank)
+
+
+def test_damped_inverse_is_exact_away_from_singularities(rng):
+    wc = build(two_ur5_workcell_dict())
+    regular = []
+    for _ in range(50):
+        J = KinematicState(wc, random_positions(wc, rng)).relative_jacobian()
+        if np.linalg.svd(J, compute_uv=False)[-1] > 0.05:
+            regular.append(J)
+    assert len(regular) >= 10
+    for J in regular:
+        assert np.allclose(damped_pseudo_inverse(J).pinv, pseudo_inverse(J).pinv, atol=1e-12)
