@@ -17,4 +17,20 @@ from .robot import (
     Workcell,
 )
 
+from .plan import (
+    AbsoluteConstraint,
+    ApproachTask,
+    Metrics,
+    MoveTask,
+    PlanRequest,
+    ScrewTask,
+    Secondary,
+    Segment,
+    SegmentError,
+    Timing,
+    Tolerances,
+    Trajectory,
+    TrajectoryPoint,
+)
+
 __all__ = [name for name in dir() if not name.startswith("_")]

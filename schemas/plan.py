@@ -1,0 +1,153 @@
+"""POST /v1/plan request and the Trajectory response (API.md)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, Field, NonNegativeFloat, PositiveFloat, model_validator
+
+from .geometry import Point, Pose, Quaternion, Strict, UnitVector3
+from .robot import Workcell
+
+DEFAULT_LINEAR_SPEED = 0.1  # m/s of the relative motion
+DEFAULT_ANGULAR_SPEED = 0.5  # rad/s of the relative motion
+
+
+class SpeedFields(Strict):
+    linear_speed: PositiveFloat = Field(default=DEFAULT_LINEAR_SPEED, le=5.0, description="Relative linear speed, m/s.")
+    angular_speed: PositiveFloat = Field(default=DEFAULT_ANGULAR_SPEED, le=10.0, description="Relative angular speed, rad/s.")
+
+
+class ApproachTask(SpeedFields):
+    """Bring T_R to `target` through the relative distance Jacobian (eq. 10)."""
+
+    type: Literal["approach"]
+    target: Pose
+
+
+class MoveTask(SpeedFields):
+    """Follow relative waypoints: straight lines in position, slerp in orientation (eq. 9)."""
+
+    type: Literal["move"]
+    waypoints: list[Pose] = Field(min_length=1, max_length=1000)
+
+
+class ScrewTask(Strict):
+    """Helical relative motion about `axis` through `point` (tool 1's frame): right-handed,
+    advancing `pitch` metres per turn along `axis` (eq. 9)."""
+
+    type: Literal["screw"]
+    axis: UnitVector3
+    point: Point = Field(default_factory=Point)
+    pitch: float = Field(ge=-1.0, le=1.0, description="Metres per turn; negative for a left-hand thread.")
+    turns: float = Field(ge=-100.0, le=100.0)
+    angular_speed: PositiveFloat = Field(default=1.0, le=10.0, description="Rotation rate about the axis, rad/s.")
+    linear_speed: PositiveFloat = Field(default=DEFAULT_LINEAR_SPEED, le=5.0, description="Cap on the relative linear speed, m/s.")
+
+    @model_validator(mode="after")
+    def _moves(self) -> "ScrewTask":
+        if self.turns == 0.0:
+            raise ValueError("turns must be non-zero")
+        return self
+
+
+Task = Annotated[Union[ApproachTask, MoveTask, ScrewTask], Field(discriminator="type")]
+
+
+class AbsoluteConstraint(Strict):
+    """Eq. 16 on one arm's tool: a world pose, a world orientation, or keeping `axis` (in
+    the tool frame) parallel to `world_axis` (two rows)."""
+
+    robot: Union[Literal[1, 2], str] = Field(description="1, 2 or the robot's name.")
+    type: Literal["pose", "orientation", "pointing"]
+    target: Union[Pose, Quaternion, None] = None
+    axis: UnitVector3 | None = None
+    world_axis: UnitVector3 | None = None
+
+    @model_validator(mode="after")
+    def _fields_for_type(self) -> "AbsoluteConstraint":
+        if self.type == "pointing":
+            if self.axis is None or self.world_axis is None:
+                raise ValueError("a pointing constraint needs axis and world_axis")
+        elif self.type == "pose":
+            if not isinstance(self.target, Pose):
+                raise ValueError("a pose constraint needs target: Pose")
+        elif not isinstance(self.target, Quaternion):
+            raise ValueError("an orientation constraint needs target: Quaternion")
+        return self
+
+
+class Secondary(Strict):
+    """Self-motion criteria (section 4), in the null space of the relative task."""
+
+    joint_limit_avoidance: bool = False
+    obstacle_avoidance: bool = False
+    arm_clearance: Union[bool, NonNegativeFloat] = Field(
+        default=False, description="Keep the arms apart: true, or the clearance to keep in metres."
+    )
+    absolute: list[AbsoluteConstraint] = Field(default_factory=list, max_length=8)
+    posture: bool = Field(default=False, description="Return towards the start configuration (closed paths).")
+
+
+class Timing(Strict):
+    sample_period: PositiveFloat = Field(default=0.01, ge=0.001, le=1.0)
+    velocity_scale: PositiveFloat = Field(default=1.0, le=1.0)
+    acceleration_scale: PositiveFloat = Field(default=1.0, le=1.0)
+
+
+class Tolerances(Strict):
+    position: PositiveFloat = Field(default=1e-4, description="Convergence threshold on the relative position, m.")
+    orientation: PositiveFloat = Field(default=1e-3, description="Convergence threshold on the relative orientation, rad.")
+
+
+class PlanRequest(Strict):
+    workcell: Workcell
+    start: list[float] = Field(max_length=128, description="N joint positions, robot 1's joints first.")
+    tasks: list[Task] = Field(min_length=1, max_length=100)
+    secondary: Secondary = Field(default_factory=Secondary)
+    mode: Literal["pinv", "hqp"] = "pinv"
+    solver: Literal["proxqp", "osqp", "daqp"] = "proxqp"
+    timing: Timing = Field(default_factory=Timing)
+    tolerances: Tolerances = Field(default_factory=Tolerances)
+
+
+class TrajectoryPoint(BaseModel):
+    positions: list[float]
+    velocities: list[float]
+    accelerations: list[float]
+    time_from_start: float
+
+
+class SegmentError(BaseModel):
+    position: float
+    orientation: float
+
+
+class Segment(BaseModel):
+    task: int
+    type: str
+    start_index: int
+    end_index: int
+    converged: bool
+    final_error: SegmentError
+
+
+class Metrics(BaseModel):
+    duration: float
+    max_position_error: float | None = Field(description="Max tracking error of move/screw segments against their reference, m.")
+    max_orientation_error: float | None = Field(description="Same for orientation, rad.")
+    min_obstacle_distance: float | None = Field(description="Min link-to-obstacle distance, m; null without obstacles.")
+    min_arm_distance: float | None = Field(description="Min distance between the arms' bodies (links and grippers), except hand against hand (the bodies moving with the held parts, which meet by design), m.")
+    max_joint_limit_violation: float
+    compute_time: float
+
+
+class Trajectory(BaseModel):
+    status: Literal["succeeded", "failed"]
+    reason: str | None = None
+    mode: Literal["pinv", "hqp"]
+    joint_names: list[str]
+    points: list[TrajectoryPoint]
+    segments: list[Segment]
+    metrics: Metrics
+    warnings: list[str] = Field(default_factory=list)

@@ -1,0 +1,183 @@
+"""Distances between link capsules, obstacles and the other arm, with coal.
+
+Every link is a capsule (segment + radius) moving with its joint; each arm adds a gripper
+capsule from its flange to the held part's frame. The bodies on an arm's last joint form
+its hand, which moves rigidly with the held part. Obstacles are coal spheres, capsules and
+boxes fixed in the world. A cheap bounding-sphere test skips pairs that are certainly
+farther apart than the distance of interest before coal is asked.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .workcell import Workcell
+
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+def _rotation_z_to(direction: np.ndarray) -> np.ndarray:
+    """A rotation taking z onto the unit vector `direction`."""
+    return pin.Quaternion.FromTwoVectors(_Z, direction).toRotationMatrix()
+
+
+@dataclass
+class Body:
+    """A coal shape rigidly attached to a pinocchio joint (0 for the world)."""
+
+    arm: int  # 0, 1, or -1 for an obstacle
+    joint_id: int
+    shape: coal.ShapeBase
+    local: pin.SE3  # shape frame in the joint frame (or world)
+    half_length: float
+    radius: float
+    hand: bool = False  # moves with the arm's last joint, rigidly with the held part
+
+
+@dataclass(frozen=True)
+class Proximity:
+    """Closest points of two bodies: distance d (negative when they overlap), the points in
+    the world, and the unit normal from body a towards body b."""
+
+    a: int
+    b: int
+    distance: float
+    point_a: np.ndarray
+    point_b: np.ndarray
+    normal: np.ndarray
+
+
+def _capsule_body(arm: int, joint_id: int, a: np.ndarray, b: np.ndarray, radius: float, hand: bool = False) -> Body:
+    axis = b - a
+    length = float(np.linalg.norm(axis))
+    center = (a + b) / 2
+    if length < 1e-9:
+        return Body(arm, joint_id, coal.Sphere(radius), pin.SE3(np.eye(3), center), 0.0, radius, hand)
+    local = pin.SE3(_rotation_z_to(axis / length), center)
+    return Body(arm, joint_id, coal.Capsule(radius, length), local, length / 2, radius, hand)
+
+
+def obstacle_body(kind: str, params: dict) -> Body:
+    """An obstacle from plain parameters: sphere (center, radius), capsule (a, b, radius),
+    box (pose: SE3, size)."""
+    if kind == "sphere":
+        return Body(-1, 0, coal.Sphere(params["radius"]), pin.SE3(np.eye(3), params["center"]), 0.0, params["radius"])
+    if kind == "capsule":
+        return _capsule_body(-1, 0, params["a"], params["b"], params["radius"])
+    size = params["size"]
+    return Body(-1, 0, coal.Box(*size), params["pose"], 0.0, float(np.linalg.norm(size)) / 2)
+
+
+class Clearance:
+    """The bodies of a workcell and its obstacles, and their distances at a configuration
+    (after pinocchio's forward kinematics has filled data.oMi)."""
+
+    def __init__(self, workcell: Workcell, obstacles: list[Body]):
+        self.workcell = workcell
+        last_joints = [ids[-1] for ids in workcell.arm_joint_ids]
+        self.links: list[Body] = [
+            _capsule_body(c.arm, c.joint_id, c.a, c.b, c.radius, hand=c.joint_id in last_joints) for c in workcell.capsules
+        ]
+        for arm_index, arm in enumerate(workcell.arms):
+            flange, tool = arm.chain.tip, arm.chain.tip * arm.tool
+            self.links.append(_capsule_body(arm_index, last_joints[arm_index], flange.translation, tool.translation, arm.link_radius[-1], hand=True))
+        self.obstacles = obstacles
+        self._request = coal.DistanceRequest()
+        self._result = coal.DistanceResult()
+        arms = np.array([b.arm for b in self.links])
+        hands = np.array([b.hand for b in self.links])
+        # Arm pairs: every body of arm 1 against every body of arm 2, except hand against hand:
+        # their distance is fixed by T_R alone (the parts meet by design).
+        self.arm_pairs = [
+            (i, j) for i in np.flatnonzero(arms == 0) for j in np.flatnonzero(arms == 1)
+            if not (hands[i] and hands[j])
+        ]
+        self._obstacle_transforms = [coal.Transform3s(o.local.rotation, o.local.translation) for o in obstacles]
+        self._obstacle_centers = np.array([o.local.translation for o in obstacles]).reshape(-1, 3)
+        self._obstacle_extent = np.array([o.half_length + o.radius for o in obstacles])
+        self._link_extent = np.array([b.half_length + b.radius for b in self.links])
+        self._arm_pair_index = tuple(np.array(side) for side in zip(*self.arm_pairs))
+
+    def _placements(self) -> list[pin.SE3]:
+        oMi = self.workcell.data.oMi
+        return [oMi[b.joint_id] * b.local for b in self.links]
+
+    def _distance(self, body_a: Body, tf_a: coal.Transform3s, body_b: Body, tf_b: coal.Transform3s) -> tuple[float, np.ndarray, np.ndarray]:
+        result = self._result
+        result.clear()
+        coal.distance(body_a.shape, tf_a, body_b.shape, tf_b, self._request, result)
+        return result.min_distance, result.getNearestPoint1(), result.getNearestPoint2()
+
+    @staticmethod
+    def _normal(point_a: np.ndarray, point_b: np.ndarray, center_a: np.ndarray, center_b: np.ndarray) -> np.ndarray:
+        gap = point_b - point_a
+        norm = math.sqrt(gap @ gap)
+        if norm < 1e-9:  # touching or overlapping: fall back to the centre line
+            gap = center_b - center_a
+            norm = math.sqrt(gap @ gap)
+        return gap / norm if norm > 1e-12 else np.array([1.0, 0.0, 0.0])
+
+    def _bounds(self, centers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower bounds of every link-obstacle and arm pair distance (bounding spheres)."""
+        obstacle = (np.linalg.norm(centers[:, None, :] - self._obstacle_centers[None], axis=2)
+                    - self._link_extent[:, None] - self._obstacle_extent[None])
+        i, j = self._arm_pair_index
+        arm = np.linalg.norm(centers[i] - centers[j], axis=1) - self._link_extent[i] - self._link_extent[j]
+        return obstacle, arm
+
+    def evaluate(self, within: float = np.inf) -> tuple[list[Proximity], list[Proximity]]:
+        """(link-to-obstacle, arm-to-arm) proximities of pairs closer than `within`;
+        pairs certainly farther are skipped. Indices: links for a, obstacles or links for b."""
+        placements = self._placements()
+        centers = np.array([M.translation for M in placements])
+        obstacle_bound, arm_bound = self._bounds(centers)
+        transforms: dict[int, coal.Transform3s] = {}
+
+        def transform(i: int) -> coal.Transform3s:
+            if i not in transforms:
+                transforms[i] = coal.Transform3s(placements[i].rotation, placements[i].translation)
+            return transforms[i]
+
+        obstacle_hits: list[Proximity] = []
+        for i, k in zip(*np.nonzero(obstacle_bound < within)):
+            d, pa, pb = self._distance(self.links[i], transform(i), self.obstacles[k], self._obstacle_transforms[k])
+            if d < within:
+                normal = self._normal(pa, pb, centers[i], self._obstacle_centers[k])
+                obstacle_hits.append(Proximity(int(i), int(k), d, pa, pb, normal))
+        arm_hits: list[Proximity] = []
+        for pair in np.flatnonzero(arm_bound < within):
+            i, j = self.arm_pairs[pair]
+            d, pa, pb = self._distance(self.links[i], transform(i), self.links[j], transform(j))
+            if d < within:
+                arm_hits.append(Proximity(i, j, d, pa, pb, self._normal(pa, pb, centers[i], centers[j])))
+        return obstacle_hits, arm_hits
+
+    def minimum_distances(self) -> tuple[float | None, float]:
+        """(min link-to-obstacle distance or None without obstacles, min arm-to-arm distance),
+        asking coal only for pairs whose bound is below the best distance found so far."""
+        placements = self._placements()
+        centers = np.array([M.translation for M in placements])
+        obstacle_bound, arm_bound = self._bounds(centers)
+        tf = [coal.Transform3s(M.rotation, M.translation) for M in placements]
+        min_obstacle = None
+        if self.obstacles:
+            best = np.inf
+            flat = obstacle_bound.ravel()
+            for index in np.argsort(flat):
+                if flat[index] >= best:
+                    break
+                i, k = divmod(int(index), len(self.obstacles))
+                best = min(best, self._distance(self.links[i], tf[i], self.obstacles[k], self._obstacle_transforms[k])[0])
+            min_obstacle = float(best)
+        best = np.inf
+        for pair in np.argsort(arm_bound):
+            if arm_bound[pair] >= best:
+                break
+            i, j = self.arm_pairs[pair]
+            best = min(best, self._distance(self.links[i], tf[i], self.links[j], tf[j])[0])
+        return min_obstacle, float(best)

@@ -1,0 +1,119 @@
+"""The one entry point of planning: PlanRequest -> Trajectory."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+
+import schemas
+
+from .clearance import Clearance, obstacle_body
+from .convert import se3_from_pose, workcell_from_schema
+from .errors import InvalidInput
+from .metrics import trajectory_metrics
+from .planner import ApproachSpec, MoveSpec, Planner, PlannerSettings, ScrewSpec, SecondaryCriteria, TaskSpec
+from .resolve import pinv
+from .tasks import AbsoluteOrientation, AbsolutePose, ArmClearance, JointLimitAvoidance, ObstacleAvoidance, Pointing, Posture
+from .timing import integration_timing
+from .workcell import Workcell
+
+
+def _vector(v: schemas.Vector3) -> np.ndarray:
+    return np.array(v.as_list())
+
+
+def _obstacles(workcell: schemas.Workcell):
+    bodies = []
+    for o in workcell.obstacles:
+        if o.type == "sphere":
+            bodies.append(obstacle_body("sphere", {"center": _vector(o.center), "radius": o.radius}))
+        elif o.type == "capsule":
+            bodies.append(obstacle_body("capsule", {"a": _vector(o.a), "b": _vector(o.b), "radius": o.radius}))
+        else:
+            bodies.append(obstacle_body("box", {"pose": se3_from_pose(o.pose), "size": _vector(o.size)}))
+    return bodies
+
+
+def _task_spec(task) -> TaskSpec:
+    if task.type == "approach":
+        return ApproachSpec(se3_from_pose(task.target), task.linear_speed, task.angular_speed)
+    if task.type == "move":
+        return MoveSpec(tuple(se3_from_pose(w) for w in task.waypoints), task.linear_speed, task.angular_speed)
+    return ScrewSpec(_vector(task.axis), _vector(task.point), task.pitch, task.turns, task.angular_speed, task.linear_speed)
+
+
+def _arm_index(workcell: Workcell, robot: int | str, loc: tuple) -> int:
+    if robot in (1, 2):
+        return int(robot) - 1
+    names = [arm.name for arm in workcell.arms]
+    if robot in names:
+        return names.index(robot)
+    raise InvalidInput(loc, f"unknown robot {robot!r}; use 1, 2, {names[0]!r} or {names[1]!r}")
+
+
+def _criteria(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray) -> SecondaryCriteria:
+    secondary = request.secondary
+    criteria = SecondaryCriteria()
+    if secondary.joint_limit_avoidance:
+        criteria.joint_limits = JointLimitAvoidance()
+    if secondary.obstacle_avoidance and request.workcell.obstacles:
+        criteria.obstacles = ObstacleAvoidance()
+    if secondary.arm_clearance is not False:
+        clearance = 0.0 if secondary.arm_clearance is True else float(secondary.arm_clearance)
+        criteria.arms = ArmClearance(clearance=clearance)
+    for i, constraint in enumerate(secondary.absolute):
+        arm = _arm_index(workcell, constraint.robot, ("secondary", "absolute", i, "robot"))
+        if constraint.type == "pose":
+            criteria.absolute.append(AbsolutePose(arm, se3_from_pose(constraint.target)))
+        elif constraint.type == "orientation":
+            t = constraint.target
+            criteria.absolute.append(AbsoluteOrientation(arm, pin.Quaternion(t.w, t.x, t.y, t.z).toRotationMatrix()))
+        else:
+            criteria.absolute.append(Pointing(arm, _vector(constraint.axis), _vector(constraint.world_axis)))
+    if secondary.posture:
+        criteria.posture = Posture(q0.copy())
+    return criteria
+
+
+def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
+    started = time.perf_counter()
+    try:
+        workcell = workcell_from_schema(request.workcell)
+    except InvalidInput as error:
+        raise error.under("workcell") from None
+    q0 = workcell.check_positions(request.start, ("start",))
+    if request.mode == "hqp":
+        raise InvalidInput(("mode",), "mode 'hqp' is not available yet; use 'pinv'")
+    clearance = Clearance(workcell, _obstacles(request.workcell))
+    settings = PlannerSettings(
+        step=request.timing.sample_period,
+        position_tolerance=request.tolerances.position,
+        orientation_tolerance=request.tolerances.orientation,
+        velocity_scale=request.timing.velocity_scale,
+    )
+    planner = Planner(workcell, clearance, _criteria(request, workcell, q0), pinv.resolve, settings)
+    outcome = planner.plan(q0, [_task_spec(t) for t in request.tasks])
+    times, velocities, accelerations = integration_timing(outcome.path, settings.step)
+    metrics = trajectory_metrics(workcell, clearance, outcome, times, compute_started=started)
+    warnings = []
+    if metrics.max_joint_limit_violation > 0.0:
+        warnings.append(f"joint limits exceeded by up to {metrics.max_joint_limit_violation:.3g} (pinv mode has no hard limits; hqp has)")
+    return schemas.Trajectory(
+        status="failed" if outcome.failure else "succeeded",
+        reason=outcome.failure,
+        mode=request.mode,
+        joint_names=workcell.joint_names,
+        points=[
+            schemas.TrajectoryPoint(positions=p.tolist(), velocities=v.tolist(), accelerations=a.tolist(), time_from_start=float(t))
+            for p, v, a, t in zip(outcome.path, velocities, accelerations, times)
+        ],
+        segments=[
+            schemas.Segment(task=s.task, type=s.type, start_index=s.start_index, end_index=s.end_index, converged=s.converged,
+                            final_error=schemas.SegmentError(position=s.final_position_error, orientation=s.final_orientation_error))
+            for s in outcome.segments
+        ],
+        metrics=metrics,
+        warnings=warnings,
+    )

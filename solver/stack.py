@@ -1,0 +1,44 @@
+"""The per-step task stack both resolvers read: the relative task of the current phase,
+then the secondary rows (section 4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .tasks import Rows
+
+
+@dataclass
+class MatingTask:
+    """Eq. 9's primary: J_R qdot = [v_R; w_R]."""
+
+    J_R: np.ndarray
+    twist: np.ndarray  # (6,)
+
+
+@dataclass
+class ApproachTask:
+    """Eq. 10's primary: J_RD qdot = [d_dot; w] first, then J_RP qdot = v_R."""
+
+    J_R: np.ndarray
+    J_RD: np.ndarray
+    distance_and_rotation: np.ndarray  # (4,) [d_dot; w]
+    linear: np.ndarray  # (3,) v_R
+
+    @property
+    def J_RP(self) -> np.ndarray:
+        return self.J_R[:3]
+
+
+@dataclass
+class StepStack:
+    primary: MatingTask | ApproachTask
+    secondary: list[Rows] = field(default_factory=list)
+
+    def composite(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Eq. 12: J_C and z_H stacked from every secondary criterion."""
+        if not self.secondary:
+            return None
+        return np.vstack([r.J for r in self.secondary]), np.concatenate([r.z for r in self.secondary])

@@ -1,0 +1,163 @@
+"""Secondary criteria of section 4: each yields rows (J_i, z_i) of the composite
+J_C qdot = z_H (eqs. 11-12), or nothing when it has nothing to ask for."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .clearance import Proximity
+from .jacobians import KinematicState
+
+
+@dataclass(frozen=True)
+class Rows:
+    name: str
+    J: np.ndarray  # m x N
+    z: np.ndarray  # m
+
+
+@dataclass(frozen=True)
+class ObstacleAvoidance:
+    """Eqs. 13-14: per link near obstacles, the point Jacobian J_iO at its closest point and
+    z_iO = gain * sum(-n_hat / d), the vector sum over the obstacles within `influence`."""
+
+    gain: float = 0.01  # m^2/s: 1 cm/s away at 1 m, 10 cm/s at 10 cm
+    influence: float = 0.25  # m
+    cap: float = 0.3  # m/s, the most asked of one link
+
+    def rows(self, state: KinematicState, link_joint_ids: list[int], hits: list[Proximity]) -> list[Rows]:
+        by_link: dict[int, list[Proximity]] = {}
+        for hit in hits:
+            if hit.distance < self.influence:
+                by_link.setdefault(hit.a, []).append(hit)
+        out = []
+        for link, link_hits in by_link.items():
+            nearest = min(link_hits, key=lambda h: h.distance)
+            z = self.gain * sum(-h.normal / max(h.distance, 1e-6) for h in link_hits)
+            norm = np.linalg.norm(z)
+            z = z * (self.cap / norm) if norm > self.cap else z
+            out.append(Rows(f"obstacle/link{link}", state.point_jacobian(link_joint_ids[link], nearest.point_a), z))
+        return out
+
+
+@dataclass(frozen=True)
+class ArmClearance:
+    """The arms kept apart: per pair of bodies (one per arm) within `clearance + influence`,
+    one row n_hat^T (J_b - J_a) (the rate the gap opens) asking gain / (d - clearance), as
+    eq. 14 asks of obstacles, at most `cap`."""
+
+    clearance: float = 0.0
+    gain: float = 0.01
+    influence: float = 0.15
+    cap: float = 0.3
+
+    def rows(self, state: KinematicState, link_joint_ids: list[int], hits: list[Proximity]) -> list[Rows]:
+        out = []
+        for hit in hits:
+            gap = hit.distance - self.clearance
+            if gap >= self.influence:
+                continue
+            J_a = state.point_jacobian(link_joint_ids[hit.a], hit.point_a)
+            J_b = state.point_jacobian(link_joint_ids[hit.b], hit.point_b)
+            out.append(Rows(f"arms/{hit.a}-{hit.b}", (hit.normal @ (J_b - J_a))[None, :],
+                            np.array([min(self.gain / max(gap, 1e-6), self.cap)])))
+        return out
+
+
+@dataclass(frozen=True)
+class JointLimitAvoidance:
+    """Eq. 15: one row e_i^T per joint whose beneficial velocity matters, z_iL = -gain dH/dq_i
+    with H_i = (u - l)^2 / (4 (u - q)(q - l)), which grows without bound at the limits
+    (Zghal, Dubey & Euler 1990). Rows with |z_iL| < threshold are dropped (the paper's
+    dropping rule). Outside its limits a joint is pushed back at the cap."""
+
+    gain: float = 0.02
+    threshold: float = 0.01  # rad/s
+    cap: float = 1.0  # rad/s
+
+    def rows(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> list[Rows]:
+        bounded = np.isfinite(lower) & np.isfinite(upper)
+        l, u, x = lower[bounded], upper[bounded], q[bounded]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gradient = (u - l) ** 2 * (2 * x - u - l) / (4 * (u - x) ** 2 * (x - l) ** 2)
+        z = np.clip(-self.gain * gradient, -self.cap, self.cap)
+        z = np.where(x >= u, -self.cap, np.where(x <= l, self.cap, z))
+        keep = np.abs(z) >= self.threshold
+        indices = np.flatnonzero(bounded)[keep]
+        if not indices.size:
+            return []
+        J = np.zeros((indices.size, q.size))
+        J[np.arange(indices.size), indices] = 1.0
+        return [Rows("joint_limits", J, z[keep])]
+
+
+@dataclass(frozen=True)
+class AbsolutePose:
+    """Eq. 16, six rows: tool `arm` to a world pose, z = gain [p_t - p; log3(R_t R^T)]."""
+
+    arm: int
+    target: pin.SE3
+    gain: float = 5.0
+
+    def rows(self, state: KinematicState) -> list[Rows]:
+        T = state.tool_poses[self.arm]
+        error = np.concatenate([self.target.translation - T.translation, pin.log3(self.target.rotation @ T.rotation.T)])
+        return [Rows(f"absolute_pose/{self.arm}", state.absolute_jacobian(self.arm), self.gain * error)]
+
+
+@dataclass(frozen=True)
+class AbsoluteOrientation:
+    """Eq. 16, the three angular rows: z = gain log3(R_t R^T)."""
+
+    arm: int
+    target: np.ndarray  # rotation matrix
+    gain: float = 5.0
+
+    def rows(self, state: KinematicState) -> list[Rows]:
+        R = state.tool_poses[self.arm].rotation
+        return [Rows(f"absolute_orientation/{self.arm}", state.absolute_jacobian(self.arm)[3:], self.gain * pin.log3(self.target @ R.T))]
+
+
+@dataclass(frozen=True)
+class Pointing:
+    """Section 5's two-row constraint: keep the tool axis u = R a parallel to `world_axis` w.
+    Rows b_k^T J_w for an orthonormal pair b_1, b_2 perpendicular to u (a rotation about u
+    leaves u alone), z_k = gain * angle * b_k . (u x w) / |u x w|."""
+
+    arm: int
+    axis: np.ndarray  # in the tool frame
+    world_axis: np.ndarray
+    gain: float = 5.0
+
+    def error_angle(self, state: KinematicState) -> float:
+        u = state.tool_poses[self.arm].rotation @ self.axis
+        return math.acos(float(np.clip(u @ self.world_axis, -1.0, 1.0)))
+
+    def rows(self, state: KinematicState) -> list[Rows]:
+        u = state.tool_poses[self.arm].rotation @ self.axis
+        helper = np.eye(3)[int(np.argmin(np.abs(u)))]
+        b1 = np.cross(u, helper)
+        b1 /= np.linalg.norm(b1)
+        b2 = np.cross(u, b1)
+        basis = np.vstack([b1, b2])
+        cross = np.cross(u, self.world_axis)
+        sine = np.linalg.norm(cross)
+        angle = math.atan2(sine, float(u @ self.world_axis))
+        # At exactly opposite axes any perpendicular rotation works: pick b1.
+        omega = cross / sine * angle if sine > 1e-12 else (b1 * angle if angle > 1.0 else np.zeros(3))
+        return [Rows(f"pointing/{self.arm}", basis @ state.absolute_jacobian(self.arm)[3:], self.gain * (basis @ omega))]
+
+
+@dataclass(frozen=True)
+class Posture:
+    """Closed paths (section 5): every joint back towards the start, z = gain (q_0 - q)."""
+
+    reference: np.ndarray
+    gain: float = 0.5
+
+    def rows(self, q: np.ndarray) -> list[Rows]:
+        return [Rows("posture", np.eye(q.size), self.gain * (self.reference - q))]
