@@ -18,7 +18,7 @@ $(BIN)/.runtime: pyproject.toml constraints.txt | $(BIN)/python
 	touch $@
 
 $(BIN)/.dev: pyproject.toml constraints.txt | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test,bench]'
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test,bench,plot]'
 	touch $@ $(BIN)/.runtime
 
 run: $(BIN)/.runtime
@@ -29,12 +29,13 @@ test: $(BIN)/.dev
 
 bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_jacobian.py
+	$(BIN)/python bench/bench_plan.py
 
 # Re-resolve the lock from pyproject.toml's ranges (then commit constraints.txt).
 lock:
 	rm -rf /tmp/tandem-lock && $(PYTHON) -m venv /tmp/tandem-lock
 	/tmp/tandem-lock/bin/python -m pip install --quiet --upgrade pip
-	/tmp/tandem-lock/bin/python -m pip install --quiet -e '.[test,bench]'
+	/tmp/tandem-lock/bin/python -m pip install --quiet -e '.[test,bench,plot]'
 	/tmp/tandem-lock/bin/python -m pip freeze --exclude-editable | grep -v '^-e' > constraints.txt
 
 clean:

@@ -87,6 +87,11 @@ class Secondary(Strict):
     )
     absolute: list[AbsoluteConstraint] = Field(default_factory=list, max_length=8)
     posture: bool = Field(default=False, description="Return towards the start configuration (closed paths).")
+    self_motion: Literal["constrained", "projected"] = Field(
+        default="constrained",
+        description="pinv mode: 'constrained' is section 4's least squares on the self-motion tangent "
+        "plane, (J_C P_JR)^+ z_H; 'projected' is eq. 11 as printed, P_JR J_C^+ z_H.",
+    )
 
 
 class Timing(Strict):

@@ -8,7 +8,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
 from .problems import install_problem_handlers, use_problem_media_type
-from .routers import health, kinematics, robots
+from .routers import health, kinematics, plan, robots
 from .warmup import warm_up
 
 
@@ -26,7 +26,7 @@ app = FastAPI(
     lifespan=lifespan,
 )
 install_problem_handlers(app)
-for module in (health, robots, kinematics):
+for module in (health, robots, kinematics, plan):
     app.include_router(module.router)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -93,7 +94,8 @@ def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
         orientation_tolerance=request.tolerances.orientation,
         velocity_scale=request.timing.velocity_scale,
     )
-    planner = Planner(workcell, clearance, _criteria(request, workcell, q0), pinv.resolve, settings)
+    resolve = partial(pinv.resolve, self_motion=request.secondary.self_motion)
+    planner = Planner(workcell, clearance, _criteria(request, workcell, q0), resolve, settings)
     outcome = planner.plan(q0, [_task_spec(t) for t in request.tasks])
     times, velocities, accelerations = integration_timing(outcome.path, settings.step)
     metrics = trajectory_metrics(workcell, clearance, outcome, times, compute_started=started)

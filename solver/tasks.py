@@ -101,7 +101,7 @@ class AbsolutePose:
 
     arm: int
     target: pin.SE3
-    gain: float = 5.0
+    gain: float = 10.0
 
     def rows(self, state: KinematicState) -> list[Rows]:
         T = state.tool_poses[self.arm]
@@ -115,7 +115,7 @@ class AbsoluteOrientation:
 
     arm: int
     target: np.ndarray  # rotation matrix
-    gain: float = 5.0
+    gain: float = 10.0
 
     def rows(self, state: KinematicState) -> list[Rows]:
         R = state.tool_poses[self.arm].rotation
@@ -131,7 +131,7 @@ class Pointing:
     arm: int
     axis: np.ndarray  # in the tool frame
     world_axis: np.ndarray
-    gain: float = 5.0
+    gain: float = 10.0
 
     def error_angle(self, state: KinematicState) -> float:
         u = state.tool_poses[self.arm].rotation @ self.axis

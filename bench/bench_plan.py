@@ -1,0 +1,100 @@
+"""Plan time for the square request, and the cost of one integration step beside the same
+closed loop in Pink (pin-pink's RelativeFrameTask, QP-based differential IK), in one process.
+
+Run: make bench (or python bench/bench_plan.py)."""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pink
+import pinocchio as pin
+from pink.tasks import RelativeFrameTask
+
+import schemas
+from solver.clearance import Clearance
+from solver.convert import workcell_from_schema
+from solver.plan import _task_spec, plan
+from solver.planner import Planner, PlannerSettings, SecondaryCriteria
+from solver.resolve import pinv
+from solver.sequence import error_norms
+
+SQUARE = Path(__file__).resolve().parent.parent / "examples" / "square_two_ur5.json"
+REPEAT = 5
+
+
+def best_seconds(function) -> float:
+    times = []
+    for _ in range(REPEAT):
+        started = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - started)
+    return min(times)
+
+
+def tandem_loop(request: schemas.PlanRequest, secondary: bool):
+    """The planner's integration loop alone (no metrics, no timing)."""
+    workcell = workcell_from_schema(request.workcell)
+    criteria = SecondaryCriteria()
+    if secondary:
+        from solver.plan import _criteria
+
+        criteria = _criteria(request, workcell, np.array(request.start))
+    planner = Planner(workcell, Clearance(workcell, []), criteria, pinv.resolve, PlannerSettings())
+    outcome = planner.plan(np.array(request.start), [_task_spec(t) for t in request.tasks])
+    return workcell, outcome
+
+
+def pink_loop(request: schemas.PlanRequest, reference, steps: int, solver: str):
+    """The same square through Pink: each step, the relative frame task's target is the
+    reference pose one step ahead; solve_ik's QP gives v; integrate."""
+    workcell = workcell_from_schema(request.workcell)
+    names = [f"{arm.name}/tool" for arm in workcell.arms]
+    configuration = pink.Configuration(workcell.model, workcell.data, np.array(request.start))
+    task = RelativeFrameTask(names[1], names[0], position_cost=1.0, orientation_cost=1.0)
+    dt = 0.01
+    worst = 0.0
+    for k in range(steps):
+        target, _ = reference.at((k + 1) * dt)
+        task.set_target(target)
+        velocity = pink.solve_ik(configuration, [task], dt, solver=solver, limits=[])
+        configuration.integrate_inplace(velocity, dt)
+        current = configuration.get_transform(names[1], names[0])
+        worst = max(worst, error_norms(target, current)[0])
+    return worst
+
+
+def main() -> None:
+    body = json.loads(SQUARE.read_text())
+    request = schemas.PlanRequest.model_validate(body)
+    bare = schemas.PlanRequest.model_validate({**copy.deepcopy(body), "secondary": {}})
+
+    full_plan = best_seconds(lambda: plan(request))
+    loop_secondary = best_seconds(lambda: tandem_loop(request, True))
+    loop_bare = best_seconds(lambda: tandem_loop(bare, False))
+    _, outcome = tandem_loop(bare, False)
+    steps = len(outcome.path) - 1
+    reference = outcome.segments[0].reference
+    rows = [("tandem pinv, relative task only", loop_bare / steps),
+            ("tandem pinv, + joint limits + arm clearance (the example)", loop_secondary / steps)]
+    accuracy = {}
+    for solver in ("daqp", "proxqp"):
+        seconds = best_seconds(lambda: pink_loop(bare, reference, steps, solver))
+        accuracy[solver] = pink_loop(bare, reference, steps, solver)
+        rows.append((f"pink RelativeFrameTask, solve_ik {solver}", seconds / steps))
+    baseline = rows[0][1]
+    print(f"square request (examples/square_two_ur5.json): {steps} integration steps")
+    print(f"  full POST /v1/plan work (plan + metrics + timing): {full_plan * 1e3:.1f} ms, best of {REPEAT}")
+    print(f"{'per integration step':60s} {'us/step':>9s} {'x tandem':>9s}")
+    for name, seconds in rows:
+        print(f"{name:60s} {seconds * 1e6:9.1f} {seconds / baseline:9.2f}")
+    print("tracking error of the square, max over steps: "
+          + ", ".join(f"pink/{s} {e * 1e3:.3f} mm" for s, e in accuracy.items()))
+
+
+if __name__ == "__main__":
+    main()

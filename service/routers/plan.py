@@ -1,0 +1,19 @@
+"""POST /v1/plan."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from schemas import PlanRequest, Trajectory
+from solver.plan import plan as plan_trajectory
+
+from ..problems import problem_responses
+
+router = APIRouter(prefix="/v1", tags=["plan"])
+
+
+@router.post("/plan", responses=problem_responses(422))
+def plan(request: PlanRequest) -> Trajectory:
+    """A relative task sequence -> a timed joint trajectory for both arms. An unreachable
+    task is a 200 with `status: failed` and a `reason`, not an HTTP error."""
+    return plan_trajectory(request)
