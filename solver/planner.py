@@ -197,7 +197,12 @@ class Planner:
                 d_dot, omega, linear = d_dot / demand, omega / demand, linear / demand
                 primary = ApproachTask(J_R, relative_distance_jacobian(T_R, J_R), np.concatenate([[d_dot], omega]), linear)
             else:
-                target, feedforward = reference.at(tau)
+                target, _ = reference.at(tau)
+                # Feed-forward: the reference's secant over the coming step (exact for the
+                # step actually integrated, ramps and turns included).
+                horizon = min(s.step, reference.next_break(tau) - tau) if tracking else s.step
+                ahead, _ = reference.at(tau + horizon)
+                feedforward = pose_error(ahead, target) / horizon
                 error = pose_error(target, T_R)
                 if tracking and max(np.linalg.norm(error[:3]), np.linalg.norm(error[3:])) > s.max_tracking_error:
                     failure = (f"{label}: could not follow the relative path (error {np.linalg.norm(error[:3]):.3g} m, "

@@ -25,28 +25,67 @@ def error_norms(target: pin.SE3, current: pin.SE3) -> tuple[float, float]:
 
 
 @dataclass(frozen=True)
+class TimeLaw:
+    """Progress u(t) along a piece of `length` (in seconds at cruise), at unit cruise rate,
+    speeding up and slowing down at `acceleration` (1/s): a trapezoid, or a triangle when
+    the piece is too short to reach cruise. Starts and ends at rest."""
+
+    length: float
+    acceleration: float
+
+    @property
+    def ramp(self) -> float:
+        return min(1.0 / self.acceleration, math.sqrt(self.length / self.acceleration))
+
+    @property
+    def duration(self) -> float:
+        peak = self.acceleration * self.ramp
+        return 2 * self.ramp + (self.length - peak * self.ramp) / peak if peak > 0 else 0.0
+
+    def at(self, t: float) -> tuple[float, float]:
+        """(u, du/dt)."""
+        a, ramp, total = self.acceleration, self.ramp, self.duration
+        peak = a * ramp
+        if t <= 0.0:
+            return 0.0, 0.0
+        if t >= total:
+            return self.length, 0.0
+        if t < ramp:
+            return 0.5 * a * t * t, a * t
+        if t <= total - ramp:
+            return 0.5 * peak * ramp + peak * (t - ramp), peak
+        left = total - t
+        return self.length - 0.5 * a * left * left, a * left
+
+
+@dataclass(frozen=True)
 class _Piece:
     start: pin.SE3
     end: pin.SE3
     rotation_vector: np.ndarray  # log3(R_a^T R_b)
     t0: float
     duration: float
+    law: TimeLaw
 
 
 class MoveReference:
     """Straight lines in position and slerp in orientation through the waypoints, each
-    piece timed by the slower of its linear and angular speeds."""
+    piece at the slower of its linear and angular speeds, starting and stopping at each
+    waypoint with a trapezoidal time law (`acceleration`: how many times the cruise speed
+    per second it gains), so corners are exact and no joint is asked to jump."""
 
-    def __init__(self, start: pin.SE3, waypoints: list[pin.SE3], linear_speed: float, angular_speed: float, min_duration: float):
+    def __init__(self, start: pin.SE3, waypoints: list[pin.SE3], linear_speed: float, angular_speed: float,
+                 min_duration: float, acceleration: float = 5.0):
         self.pieces: list[_Piece] = []
         t0 = 0.0
         previous = start
         for waypoint in waypoints:
             phi = pin.log3(previous.rotation.T @ waypoint.rotation)
             length = float(np.linalg.norm(waypoint.translation - previous.translation))
-            duration = max(length / linear_speed, float(np.linalg.norm(phi)) / angular_speed, min_duration)
-            self.pieces.append(_Piece(previous, waypoint, phi, t0, duration))
-            t0 += duration
+            cruise_time = max(length / linear_speed, float(np.linalg.norm(phi)) / angular_speed, min_duration)
+            law = TimeLaw(cruise_time, acceleration)
+            self.pieces.append(_Piece(previous, waypoint, phi, t0, law.duration, law))
+            t0 += law.duration
             previous = waypoint
         self.duration = t0
         self.end = previous
@@ -65,10 +104,11 @@ class MoveReference:
         piece = self._piece(tau)
         if piece is None:
             return self.end, np.zeros(6)
-        s = (tau - piece.t0) / piece.duration
+        u, rate = piece.law.at(tau - piece.t0)
+        s, s_dot = u / piece.law.length, rate / piece.law.length
         delta = piece.end.translation - piece.start.translation
         pose = pin.SE3(piece.start.rotation @ pin.exp3(s * piece.rotation_vector), piece.start.translation + s * delta)
-        twist = np.concatenate([delta, piece.start.rotation @ piece.rotation_vector]) / piece.duration
+        twist = np.concatenate([delta, piece.start.rotation @ piece.rotation_vector]) * s_dot
         return pose, twist
 
 
@@ -77,7 +117,7 @@ class ScrewReference:
     the axis (right-handed for positive turns and pitch): T(theta) = H(theta) T_start."""
 
     def __init__(self, start: pin.SE3, axis: np.ndarray, point: np.ndarray, pitch: float, turns: float,
-                 angular_speed: float, linear_speed: float):
+                 angular_speed: float, linear_speed: float, acceleration: float = 5.0):
         self.start, self.axis, self.point = start, axis, point
         self.lead = pitch / (2.0 * math.pi)  # advance per radian
         self.total_angle = 2.0 * math.pi * turns
@@ -85,8 +125,9 @@ class ScrewReference:
         radius = float(np.linalg.norm(np.cross(axis, start.translation - point)))
         origin_speed_per_rad = math.hypot(radius, self.lead)
         rate = min(angular_speed, linear_speed / origin_speed_per_rad) if origin_speed_per_rad > 0 else angular_speed
-        self.rate = math.copysign(rate, self.total_angle)
-        self.duration = abs(self.total_angle) / rate
+        self.rate = math.copysign(rate, self.total_angle)  # the thread rate, kept between the ramps
+        self.law = TimeLaw(abs(self.total_angle) / rate, acceleration)
+        self.duration = self.law.duration
         self.end = self._pose(self.total_angle)
 
     def _pose(self, theta: float) -> pin.SE3:
@@ -100,10 +141,11 @@ class ScrewReference:
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:
         if tau >= self.duration:
             return self.end, np.zeros(6)
-        theta = self.rate * tau
+        u, u_dot = self.law.at(tau)
+        theta, theta_dot = self.rate * u, self.rate * u_dot
         pose = self._pose(theta)
-        w = self.rate * self.axis
-        v = np.cross(w, pose.translation - self.point) + self.rate * self.lead * self.axis
+        w = theta_dot * self.axis
+        v = np.cross(w, pose.translation - self.point) + theta_dot * self.lead * self.axis
         return pose, np.concatenate([v, w])
 
     def advance(self, pose: pin.SE3) -> float:
