@@ -14,8 +14,9 @@ from .clearance import Clearance, obstacle_body
 from .convert import se3_from_pose, workcell_from_schema
 from .errors import InvalidInput
 from .metrics import trajectory_metrics
-from .planner import ApproachSpec, MoveSpec, Planner, PlannerSettings, ScrewSpec, SecondaryCriteria, TaskSpec
+from .planner import ApproachSpec, HardLimits, MoveSpec, Planner, PlannerSettings, ScrewSpec, SecondaryCriteria, TaskSpec
 from .resolve import pinv
+from .resolve.hqp import HQPResolver
 from .tasks import AbsoluteOrientation, AbsolutePose, ArmClearance, JointLimitAvoidance, ObstacleAvoidance, Pointing, Posture
 from .timing import integration_timing
 from .workcell import Workcell
@@ -85,16 +86,26 @@ def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
     except InvalidInput as error:
         raise error.under("workcell") from None
     q0 = workcell.check_positions(request.start, ("start",))
-    if request.mode == "hqp":
-        raise InvalidInput(("mode",), "mode 'hqp' is not available yet; use 'pinv'")
     clearance = Clearance(workcell, _obstacles(request.workcell))
+    hard = None
+    if request.mode == "hqp":
+        secondary = request.secondary
+        hard = HardLimits(
+            acceleration_scale=request.timing.acceleration_scale,
+            obstacles=secondary.obstacle_avoidance and bool(request.workcell.obstacles),
+            arms=secondary.arm_clearance is not False,
+            arm_safety=0.0 if secondary.arm_clearance in (True, False) else float(secondary.arm_clearance),
+        )
+        resolve = HQPResolver(request.solver)
+    else:
+        resolve = partial(pinv.resolve, self_motion=request.secondary.self_motion)
     settings = PlannerSettings(
         step=request.timing.sample_period,
         position_tolerance=request.tolerances.position,
         orientation_tolerance=request.tolerances.orientation,
         velocity_scale=request.timing.velocity_scale,
+        hard=hard,
     )
-    resolve = partial(pinv.resolve, self_motion=request.secondary.self_motion)
     planner = Planner(workcell, clearance, _criteria(request, workcell, q0), resolve, settings)
     outcome = planner.plan(q0, [_task_spec(t) for t in request.tasks])
     times, velocities, accelerations = integration_timing(outcome.path, settings.step)

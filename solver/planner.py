@@ -18,6 +18,7 @@ import pinocchio as pin
 from .clearance import Clearance
 from .jacobians import KinematicState, relative_distance_jacobian
 from .sequence import MoveReference, ScrewReference, error_norms, pose_error
+from .resolve.hqp import HardConstraints, InfeasibleStep
 from .stack import ApproachTask, MatingTask, StepStack
 from .tasks import (
     AbsoluteOrientation,
@@ -72,6 +73,22 @@ class SecondaryCriteria:
 
 
 @dataclass(frozen=True)
+class HardLimits:
+    """hqp mode's hard inequalities (every level obeys them): joint position limits as
+    velocity bounds over the step (with the braking distance the acceleration limit needs),
+    velocity limits, acceleration limits between consecutive steps, and velocity dampers
+    d_dot >= -xi (d - d_s) / (d_i - d_s) on obstacle and arm distances."""
+
+    acceleration_scale: float = 1.0
+    obstacles: bool = False
+    arms: bool = False
+    arm_safety: float = 0.0  # d_s for the arms: the requested clearance
+    obstacle_safety: float = 0.005  # d_s for obstacles, m
+    damper_influence: float = 0.1  # d_i - d_s, m
+    damper_speed: float = 0.2  # xi, m/s
+
+
+@dataclass(frozen=True)
 class PlannerSettings:
     step: float = 0.01  # integration step, s
     position_gain: float = 10.0  # 1/s, closed loop on the relative pose error
@@ -82,6 +99,30 @@ class PlannerSettings:
     stall_time: float = 2.0  # s without progress ends a segment as failed
     max_tracking_error: float = 0.05  # m (or rad) behind the reference ends a segment as failed
     max_steps: int = 100_000
+    hard: HardLimits | None = None  # None: no hard limits (pinv); the resolver scales steps instead
+
+
+@dataclass
+class LevelReport:
+    name: str
+    max_residual: float = 0.0
+    final_residual: float = 0.0
+
+
+@dataclass
+class SegmentDiagnostics:
+    """hqp mode: what each level was left with, and which hard constraints bound, per segment."""
+
+    levels: dict[str, LevelReport] = field(default_factory=dict)
+    active: dict[str, int] = field(default_factory=dict)  # constraint -> steps it was active
+
+    def record(self, residuals: list[tuple[str, float]], active: list[str]) -> None:
+        for name, value in residuals:
+            report = self.levels.setdefault(name, LevelReport(name))
+            report.max_residual = max(report.max_residual, value)
+            report.final_residual = value
+        for name in active:
+            self.active[name] = self.active.get(name, 0) + 1
 
 
 @dataclass
@@ -93,7 +134,8 @@ class SegmentOutcome:
     converged: bool
     final_position_error: float
     final_orientation_error: float
-    reference: MoveReference | ScrewReference | None  # None for approach
+    reference: MoveReference | ScrewReference | None  # None for approach and recovery
+    diagnostics: SegmentDiagnostics | None = None
 
 
 @dataclass
@@ -106,8 +148,10 @@ class PathOutcome:
 
 
 class Planner:
+    """`resolve(stack)` returns (qdot, diagnostics or None): the pinv chain, or the HQP."""
+
     def __init__(self, workcell: Workcell, clearance: Clearance, criteria: SecondaryCriteria,
-                 resolve: Callable[[StepStack], np.ndarray], settings: PlannerSettings):
+                 resolve: Callable[[StepStack], tuple[np.ndarray, object]], settings: PlannerSettings):
         self.workcell = workcell
         self.clearance = clearance
         self.criteria = criteria
@@ -115,42 +159,147 @@ class Planner:
         self.settings = settings
         self.link_joint_ids = [body.joint_id for body in clearance.links]
         self.velocity_limit = workcell.velocity_limit * settings.velocity_scale
+        hard = settings.hard
+        self.acceleration_limit = workcell.acceleration_limit * (hard.acceleration_scale if hard else 1.0)
         influences = []
         if criteria.obstacles:
             influences.append(criteria.obstacles.influence)
         if criteria.arms:
             influences.append(criteria.arms.clearance + criteria.arms.influence)
+        if hard and hard.obstacles:
+            influences.append(hard.obstacle_safety + hard.damper_influence)
+        if hard and hard.arms:
+            influences.append(hard.arm_safety + hard.damper_influence)
         self.proximity_range = max(influences, default=0.0)
+        self.qdot = np.zeros(workcell.dof)  # the last step's joint velocity
 
-    def secondary_rows(self, state: KinematicState) -> list[Rows]:
+    # -- the stack ----------------------------------------------------------------------
+    def secondary_rows(self, state: KinematicState, obstacle_hits, arm_hits) -> list[Rows]:
         c = self.criteria
         rows: list[Rows] = []
         if c.joint_limits:
             rows += c.joint_limits.rows(state.q, self.workcell.lower, self.workcell.upper)
         for constraint in c.absolute:
             rows += constraint.rows(state)
-        if self.proximity_range > 0.0:
-            obstacle_hits, arm_hits = self.clearance.evaluate(within=self.proximity_range)
-            if c.obstacles:
-                rows += c.obstacles.rows(state, self.link_joint_ids, obstacle_hits)
-            if c.arms:
-                rows += c.arms.rows(state, self.link_joint_ids, arm_hits)
+        if c.obstacles:
+            rows += c.obstacles.rows(state, self.link_joint_ids, obstacle_hits)
+        if c.arms:
+            rows += c.arms.rows(state, self.link_joint_ids, arm_hits)
         if c.posture:
             rows += c.posture.rows(state.q)
         return rows
 
+    def hard_constraints(self, state: KinematicState, h: float, obstacle_hits, arm_hits) -> HardConstraints:
+        """Bounds on qdot for a step of h seconds, and the distance dampers."""
+        wc, hard = self.workcell, self.settings.hard
+        q, v, a = state.q, self.velocity_limit, self.acceleration_limit
+        with np.errstate(invalid="ignore"):
+            room_up, room_down = np.maximum(wc.upper - q, 0.0), np.maximum(q - wc.lower, 0.0)
+            # Fastest speed that can still brake before the limit: v h + v^2 / 2a <= room.
+            brake_up = a * (np.sqrt(h * h + 2 * room_up / a) - h)
+            brake_down = a * (np.sqrt(h * h + 2 * room_down / a) - h)
+        candidates_up = np.vstack([v, room_up / h, np.nan_to_num(brake_up, nan=np.inf, posinf=np.inf), self.qdot + a * h])
+        candidates_down = np.vstack([v, room_down / h, np.nan_to_num(brake_down, nan=np.inf, posinf=np.inf), a * h - self.qdot])
+        kinds = ("velocity", "position", "position", "acceleration")
+        which_up, which_down = candidates_up.argmin(axis=0), candidates_down.argmin(axis=0)
+        upper = candidates_up.min(axis=0)
+        lower = -candidates_down.min(axis=0)
+        conflict = lower > upper  # cannot brake within the acceleration limit: position wins
+        if np.any(conflict):
+            safe_up = np.minimum(v, room_up / h)
+            safe_down = -np.minimum(v, room_down / h)
+            clipped = np.clip(self.qdot, safe_down, safe_up)
+            lower = np.where(conflict, clipped, lower)
+            upper = np.where(conflict, clipped, upper)
+        names = wc.joint_names
+        upper_names = [f"{n} {kinds[k]} upper" for n, k in zip(names, which_up)]
+        lower_names = [f"{n} {kinds[k]} lower" for n, k in zip(names, which_down)]
+        rows, bounds, row_names = [], [], []
+        if hard.obstacles:
+            for hit in obstacle_hits:
+                gap = hit.distance - hard.obstacle_safety
+                if gap < hard.damper_influence:
+                    # d_dot = -n^T J_a qdot >= -xi gap / d_i
+                    rows.append(hit.normal @ state.point_jacobian(self.link_joint_ids[hit.a], hit.point_a))
+                    bounds.append(hard.damper_speed * gap / hard.damper_influence)
+                    row_names.append(f"obstacle {hit.b} / link {hit.a}")
+        if hard.arms:
+            for hit in arm_hits:
+                gap = hit.distance - hard.arm_safety
+                if gap < hard.damper_influence:
+                    J_a = state.point_jacobian(self.link_joint_ids[hit.a], hit.point_a)
+                    J_b = state.point_jacobian(self.link_joint_ids[hit.b], hit.point_b)
+                    rows.append(-hit.normal @ (J_b - J_a))
+                    bounds.append(hard.damper_speed * gap / hard.damper_influence)
+                    row_names.append(f"arms {hit.a} / {hit.b}")
+        G = np.vstack(rows) if rows else np.zeros((0, wc.dof))
+        return HardConstraints(lower, upper, lower_names, upper_names, G, np.array(bounds), row_names)
+
+    def _time_scale(self, J_R: np.ndarray, feedforward: np.ndarray, feedback: np.ndarray, hard: HardConstraints) -> float:
+        """The largest s in [0, 1] keeping x = x_prev + J_R^+ (s ff + fb - J_R x_prev) (the
+        step closest to the last one that does the task) within the hard constraints: how
+        fast the reference may advance (the path keeps its shape)."""
+        JJt = J_R @ J_R.T + 1e-9 * np.eye(6)
+        x_ff, x_fb = (J_R.T @ np.linalg.solve(JJt, np.column_stack([feedforward, feedback - J_R @ self.qdot]))).T
+        x_fb = x_fb + self.qdot
+        scale = 1.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            up = np.where(x_ff > 1e-12, (hard.upper - x_fb) / x_ff, np.inf)
+            down = np.where(x_ff < -1e-12, (hard.lower - x_fb) / x_ff, np.inf)
+            scale = min(scale, up.min(), down.min())
+            if hard.G.size:  # the distance dampers: G (s x_ff + x_fb) <= h
+                g_ff, g_fb = hard.G @ x_ff, hard.G @ x_fb
+                rows = np.where(g_ff > 1e-12, (hard.h - g_fb) / g_ff, np.inf)
+                scale = min(scale, rows.min())
+        return float(np.clip(scale, 0.0, 1.0))
+
+    # -- planning -----------------------------------------------------------------------
     def plan(self, q0: np.ndarray, tasks: Sequence[TaskSpec]) -> PathOutcome:
         self._path = [q0.copy()]
         self._tau = [0.0]
         self._segment_of_point = [0]
+        self.qdot = np.zeros(self.workcell.dof)
         segments: list[SegmentOutcome] = []
         failure = None
-        for index, task in enumerate(tasks):
-            outcome, failure = self._run_segment(index, task)
+        wc = self.workcell
+        if self.settings.hard and (np.any(q0 > wc.upper) or np.any(q0 < wc.lower)):
+            outcome, failure = self._recover()
             segments.append(outcome)
+        for index, task in enumerate(tasks):
             if failure:
                 break
+            outcome, failure = self._run_segment(index, task)
+            segments.append(outcome)
         return PathOutcome(np.array(self._path), np.array(self._tau), np.array(self._segment_of_point), segments, failure)
+
+    def _append(self, q: np.ndarray, tau: float, segment: int) -> None:
+        self._path.append(q)
+        self._tau.append(tau)
+        self._segment_of_point.append(segment)
+
+    def _recover(self) -> tuple[SegmentOutcome, str | None]:
+        """Bring joints that start outside their limits back inside, each at its velocity and
+        acceleration limits, before the first task (segment task -1)."""
+        wc, s = self.workcell, self.settings
+        q = self._path[-1].copy()
+        start_index = len(self._path) - 1
+        v, a, h = self.velocity_limit, self.acceleration_limit, s.step
+        for _ in range(s.max_steps):
+            excess = np.where(q > wc.upper, q - wc.upper, np.where(q < wc.lower, q - wc.lower, 0.0))
+            if not excess.any() and not self.qdot.any():
+                break
+            # Head back at the speed that brakes to rest on the limit; others come to rest.
+            wanted = -np.sign(excess) * np.minimum(v, np.sqrt(2 * a * np.abs(excess)))
+            self.qdot = np.clip(wanted, self.qdot - a * h, self.qdot + a * h)
+            q = q + h * self.qdot
+            inside = (q <= wc.upper) & (q >= wc.lower) & (excess != 0.0)
+            q = np.where(inside & (np.abs(self.qdot) < a * h), np.clip(q, wc.lower, wc.upper), q)
+            self.qdot = np.where(inside & (np.abs(self.qdot) < a * h), 0.0, self.qdot)
+            self._append(q.copy(), 0.0, -1)
+        pose = KinematicState(wc, q).relative_pose
+        outside = [n for n, x, lo, hi in zip(wc.joint_names, q, wc.lower, wc.upper) if x > hi or x < lo]
+        failure = f"recovery: {', '.join(outside)} still outside their limits" if outside else None
+        return SegmentOutcome(-1, "recovery", start_index, len(self._path) - 1, failure is None, 0.0, 0.0, None), failure
 
     def _run_segment(self, index: int, task: TaskSpec) -> tuple[SegmentOutcome, str | None]:
         s = self.settings
@@ -165,6 +314,7 @@ class Planner:
             reference = ScrewReference(start_pose, task.axis, task.point, task.pitch, task.turns, task.angular_speed, task.linear_speed)
         goal = task.target if isinstance(task, ApproachSpec) else reference.end
         label = f"task {index} ({task.type})"
+        diagnostics = SegmentDiagnostics() if s.hard else None
 
         tau = 0.0
         last_rotation = None
@@ -174,6 +324,7 @@ class Planner:
         failure = None
         position_error = orientation_error = math.inf
         step = 0
+        recent_active: list[str] = []
         while True:
             state = KinematicState(wc, q)
             T_R = state.relative_pose
@@ -182,6 +333,17 @@ class Planner:
             if not tracking and position_error <= s.position_tolerance and orientation_error <= s.orientation_tolerance:
                 break
             J_R = state.relative_jacobian()
+            # pinv lands each step on the next waypoint (and the end) instead of cutting past
+            # it; hqp keeps whole steps (its acceleration bounds scale with the step) and
+            # clamps the reference there instead: the time law is at rest at waypoints.
+            next_break = reference.next_break(tau) if tracking else math.inf
+            h = min(s.step, next_break - tau) if tracking and not s.hard else s.step
+            if self.proximity_range > 0.0:
+                obstacle_hits, arm_hits = self.clearance.evaluate(within=self.proximity_range)
+            else:
+                obstacle_hits, arm_hits = [], []
+            hard = self.hard_constraints(state, h, obstacle_hits, arm_hits) if s.hard else None
+            time_scale = 1.0
             if reference is None:
                 error = pose_error(goal, T_R)
                 if last_rotation is not None and np.linalg.norm(error[3:]) > math.pi - 0.05 and error[3:] @ last_rotation < 0:
@@ -200,47 +362,59 @@ class Planner:
                 target, _ = reference.at(tau)
                 # Feed-forward: the reference's secant over the coming step (exact for the
                 # step actually integrated, ramps and turns included).
-                horizon = min(s.step, reference.next_break(tau) - tau) if tracking else s.step
-                ahead, _ = reference.at(tau + horizon)
-                feedforward = pose_error(ahead, target) / horizon
+                ahead, _ = reference.at(min(tau + h, next_break))
+                feedforward = pose_error(ahead, target) / h
                 error = pose_error(target, T_R)
                 if tracking and max(np.linalg.norm(error[:3]), np.linalg.norm(error[3:])) > s.max_tracking_error:
                     failure = (f"{label}: could not follow the relative path (error {np.linalg.norm(error[:3]):.3g} m, "
                                f"{np.linalg.norm(error[3:]):.3g} rad at t = {tau:.2f} s of {reference.duration:.2f} s)")
                     break
-                gains = np.repeat([s.position_gain, s.orientation_gain], 3)
-                primary = MatingTask(J_R, feedforward + gains * error)
-            qdot = self.resolve(StepStack(primary, self.secondary_rows(state)))
+                feedback = np.repeat([s.position_gain, s.orientation_gain], 3) * error
+                if hard is not None and tracking:
+                    time_scale = self._time_scale(J_R, feedforward, feedback, hard)
+                primary = MatingTask(J_R, time_scale * feedforward + feedback)
+            stack = StepStack(primary, self.secondary_rows(state, obstacle_hits, arm_hits), hard)
+            try:
+                qdot, solution = self.resolve(stack)
+            except InfeasibleStep as error:
+                failure = f"{label}: the hard constraints cannot all hold at t = {tau:.2f} s ({error})"
+                break
             if not np.all(np.isfinite(qdot)):
                 failure = f"{label}: the resolver returned a non-finite joint velocity"
                 break
-            peak = np.max(np.abs(qdot) / self.velocity_limit)
-            scale = 1.0 / peak if peak > 1.0 else 1.0
-            advance = scale * s.step
-            if tracking:  # land on each waypoint (and the end) instead of cutting past it
-                advance = min(advance, reference.next_break(tau) - tau)
-            q = q + advance * qdot
+            if hard is None:  # pinv: scale the whole step to the velocity limits
+                peak = np.max(np.abs(qdot) / self.velocity_limit)
+                time_scale = 1.0 / peak if peak > 1.0 else 1.0
+                advance = min(time_scale * s.step, h)
+                q = q + advance * qdot
+                self.qdot = qdot * (advance / s.step)
+            else:
+                diagnostics.record(solution.residuals, solution.active)
+                recent_active = solution.active
+                advance = min(time_scale * h, next_break - tau) if tracking else time_scale * h
+                q = q + h * qdot
+                self.qdot = qdot
             tau += advance
-            self._path.append(q)
-            self._tau.append(tau)
-            self._segment_of_point.append(index)
+            self._append(q, tau, index)
             step += 1
 
             progress = position_error + 0.1 * orientation_error  # 0.1 m per rad
             if tracking:  # progress is the reference's: it must keep moving
                 best = math.inf
-                if scale > 1e-2:
+                if time_scale > 1e-2:
                     best_step = step
             elif progress < best * (1.0 - 1e-3):
                 best, best_step = progress, step
             if step - best_step > stall_steps:
+                blocking = sorted({n.rsplit(" ", 2)[0] for n in recent_active if " position " in n})
+                because = f"; blocked by the position limits of {', '.join(blocking)}" if blocking else "; the target may be out of reach"
                 failure = (f"{label}: stalled {position_error:.3g} m / {orientation_error:.3g} rad from its "
-                           f"{'target' if reference is None else 'final waypoint'}; the target may be out of reach")
+                           f"{'target' if reference is None else 'final waypoint'}{because}")
                 break
             if len(self._path) > s.max_steps:
                 failure = f"{label}: step limit ({s.max_steps}) reached {position_error:.3g} m from the target"
                 break
         end_index = len(self._path) - 1
         outcome = SegmentOutcome(index, task.type, start_index, end_index, failure is None,
-                                 position_error, orientation_error, reference)
+                                 position_error, orientation_error, reference, diagnostics)
         return outcome, failure

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .resolve.hqp import HardConstraints
 from .tasks import Rows
 
 
@@ -36,6 +37,7 @@ class ApproachTask:
 class StepStack:
     primary: MatingTask | ApproachTask
     secondary: list[Rows] = field(default_factory=list)
+    hard: HardConstraints | None = None  # hqp mode's inequalities
 
     def composite(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Eq. 12: J_C and z_H stacked from every secondary criterion."""

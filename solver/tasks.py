@@ -77,7 +77,7 @@ class JointLimitAvoidance:
 
     gain: float = 0.02
     threshold: float = 0.01  # rad/s
-    cap: float = 1.0  # rad/s
+    cap: float = 0.3  # rad/s
 
     def rows(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> list[Rows]:
         bounded = np.isfinite(lower) & np.isfinite(upper)

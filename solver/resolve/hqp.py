@@ -3,7 +3,8 @@
 optimum it reached, and every level obeys the same hard constraints
 lb <= x <= ub, G x <= h.
 
-One QP per level; a solved level's task values are frozen as equalities Q^T x = Q^T x* on an
+When the unconstrained hierarchy (the null-space chain) already satisfies every hard
+constraint it is the answer, and no QP is solved. Otherwise: one QP per level; a solved level's task values are frozen (to a 1e-9 band) as Q^T x = Q^T x* on an
 orthonormal basis Q of all rows so far (dependent rows across levels stay well posed). The
 last level is damping, min ||x||^2, which makes the optimum unique, so every backend lands on
 the same point: proxqp and osqp through qpsolvers, daqp through its own dense interface
@@ -21,7 +22,7 @@ import qpsolvers
 import scipy.sparse as sparse
 
 FREEZE_RANK_TOLERANCE = 1e-9
-REGULARISATION = 1e-10  # keeps each level's Hessian positive definite
+REGULARISATION = 1e-6  # mu: each level minimises ||A x - b||^2 + mu ||x||^2 (positive definite)
 
 
 @dataclass
@@ -29,13 +30,15 @@ class Level:
     name: str
     A: np.ndarray  # m x N
     b: np.ndarray  # m
+    damping: float = REGULARISATION  # mu of this level: min ||A x - b||^2 + mu ||x||^2
 
 
 @dataclass
 class HardConstraints:
     lower: np.ndarray  # N
     upper: np.ndarray  # N
-    bound_names: list[str]
+    lower_names: list[str]  # what sets each bound (e.g. "left/elbow_joint position lower")
+    upper_names: list[str]
     G: np.ndarray  # k x N, G x <= h
     h: np.ndarray
     row_names: list[str] = field(default_factory=list)
@@ -53,8 +56,8 @@ class InfeasibleStep(RuntimeError):
 
 
 def _active(hard: HardConstraints, x: np.ndarray, tolerance: float = 1e-7) -> list[str]:
-    names = [n for n, lo, hi, v in zip(hard.bound_names, hard.lower, hard.upper, x)
-             if v >= hi - tolerance * max(1.0, abs(hi)) or v <= lo + tolerance * max(1.0, abs(lo))]
+    names = [n for n, hi, v in zip(hard.upper_names, hard.upper, x) if v >= hi - tolerance * max(1.0, abs(hi))]
+    names += [n for n, lo, v in zip(hard.lower_names, hard.lower, x) if v <= lo + tolerance * max(1.0, abs(lo))]
     if hard.G.size:
         slack = hard.h - hard.G @ x
         names += [n for n, s, limit in zip(hard.row_names, slack, hard.h) if s <= tolerance * max(1.0, abs(limit))]
@@ -65,9 +68,10 @@ class HierarchicalQP:
     """Solve a list of levels under hard constraints. `solver` is proxqp, osqp or daqp;
     daqp uses its native hierarchical mode."""
 
-    def __init__(self, solver: str = "proxqp", tolerance: float = 1e-9):
+    def __init__(self, solver: str = "proxqp", tolerance: float = 1e-8):
         self.solver = solver
         self.tolerance = tolerance
+        self.failed_levels: list[str] = []
         if solver == "daqp":
             import daqp
 
@@ -75,60 +79,122 @@ class HierarchicalQP:
 
     def solve(self, levels: list[Level], hard: HardConstraints) -> Solution:
         levels = [lv for lv in levels if lv.A.shape[0]]
-        x = self._solve_sequential(levels, hard)
+        self.failed_levels = []
+        x = self._unconstrained(levels, hard.lower.size)
+        if not self._feasible(x, hard):
+            x = self._solve_sequential(levels, hard)
+        # Solver noise within tolerance: keep the bounds exact.
+        x = np.clip(x, hard.lower, hard.upper)
         residuals = [(lv.name, float(np.linalg.norm(lv.A @ x - lv.b))) for lv in levels]
-        return Solution(x, residuals, _active(hard, x))
+        return Solution(x, residuals, _active(hard, x) + [f"{name} (solver gave up)" for name in self.failed_levels])
+
+    # -- the unconstrained hierarchy: exact when no hard constraint binds ---------------
+    @staticmethod
+    def _unconstrained(levels: list[Level], n: int) -> np.ndarray:
+        """The null-space chain without inequalities, each level regularised as the QPs are:
+        x_k = x_{k-1} + M^T (M M^T + mu I)^-1 (b_k - A_k x_{k-1}) with M = A_k P_{k-1}, then
+        P_k removes M's row space (rank by FREEZE_RANK_TOLERANCE, as the QPs freeze)."""
+        x = np.zeros(n)
+        P = np.eye(n)
+        for level in levels:
+            M = level.A @ P
+            U, sv, Vt = np.linalg.svd(M, full_matrices=False)
+            gains = sv / (sv * sv + level.damping)
+            x = x + Vt.T @ (gains * (U.T @ (level.b - level.A @ x)))
+            r = int(np.count_nonzero(sv > FREEZE_RANK_TOLERANCE * max(sv[0], 1.0))) if sv.size else 0
+            P = P - Vt[:r].T @ Vt[:r]
+        return x
+
+    @staticmethod
+    def _feasible(x: np.ndarray, hard: HardConstraints) -> bool:
+        if np.any(x > hard.upper) or np.any(x < hard.lower):
+            return False
+        return not hard.G.size or bool(np.all(hard.G @ x <= hard.h))
 
     # -- one QP per level ---------------------------------------------------------------
-    def _daqp(self, P, q, G, h, A, b, lower, upper) -> np.ndarray:
-        """DAQP's dense interface directly: simple bounds first, then G rows, then equalities."""
-        n = q.size
-        rows = [M for M in (G, A) if M is not None]
-        M = np.vstack(rows) if rows else np.zeros((0, n))
-        upper_all = np.concatenate([upper] + ([h] if G is not None else []) + ([b] if A is not None else []))
-        lower_all = np.concatenate([lower] + ([np.full(h.size, -1e30)] if G is not None else []) + ([b] if A is not None else []))
-        sense = np.zeros(upper_all.size, dtype=np.int32)
-        if A is not None:
-            sense[upper_all.size - b.size:] = 5
-        x, _, flag, _ = self._daqp_solve(P, q, np.ascontiguousarray(M), upper_all, lower_all, sense,
-                                         primal_tol=self.tolerance, eps_prox=0.0)
-        if flag < 0:
-            raise InfeasibleStep(f"daqp exit flag {flag}")
-        return np.asarray(x)
-
-    def _qp(self, P, q, G, h, A, b, lower, upper) -> np.ndarray:
+    def _qp(self, P, q, C, c_low, c_high) -> np.ndarray:
+        """min 1/2 z'Pz + q'z s.t. c_low <= C z <= c_high."""
         if self.solver == "daqp":
-            return self._daqp(P, q, G, h, A, b, lower, upper)
+            z, _, flag, _ = self._daqp_solve(P, q, np.ascontiguousarray(C), c_high, c_low,
+                                             np.zeros(c_high.size, dtype=np.int32), primal_tol=self.tolerance, eps_prox=0.0)
+            if flag < 0:
+                raise InfeasibleStep(f"daqp exit flag {flag}")
+            return np.asarray(z)
+        finite = np.isfinite(c_low)
+        G = np.vstack([C, -C[finite]])
+        h = np.concatenate([c_high, -c_low[finite]])
         options = {"eps_abs": self.tolerance, "eps_rel": 0.0}
         if self.solver == "osqp":
             # osqp wants CSC; build it once here rather than letting qpsolvers convert.
-            P, G = sparse.csc_matrix(P), sparse.csc_matrix(G) if G is not None else None
-            A = sparse.csc_matrix(A) if A is not None else None
+            P, G = sparse.csc_matrix(P), sparse.csc_matrix(G)
             options.update(polishing=True, max_iter=20000, eps_rel=self.tolerance)
-        x = qpsolvers.solve_qp(P, q, G, h, A, b, lower, upper, solver=self.solver, **options)
-        if x is None:
+        z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
+        if z is None:
             raise InfeasibleStep(f"{self.solver} found no solution")
-        return x
+        return z
 
     def _solve_sequential(self, levels: list[Level], hard: HardConstraints) -> np.ndarray:
+        """Level by level on the remaining freedom x = x* + Z z, Z an orthonormal basis of the
+        null space of every row solved so far: higher levels keep their values exactly and
+        each QP starts from a feasible point (z = 0)."""
         n = hard.lower.size
-        G = hard.G if hard.G.size else None
-        h = hard.h if hard.G.size else None
-        frozen_rows = np.zeros((0, n))
         x = np.zeros(n)
-        for level in levels + [Level("damping", np.eye(n), np.zeros(n))]:
-            P = level.A.T @ level.A + REGULARISATION * np.eye(n)
-            q = -level.A.T @ level.b
-            if frozen_rows.shape[0]:
-                A_eq, b_eq = frozen_rows, frozen_rows @ x
-            else:
-                A_eq = b_eq = None
-            x = self._qp(P, q, G, h, A_eq, b_eq, hard.lower, hard.upper)
-            # Freeze this level's achieved values on an orthonormal basis of all rows so far.
-            stacked = np.vstack([frozen_rows, level.A])
-            _, s, Vt = np.linalg.svd(stacked, full_matrices=False)
-            rank = int(np.count_nonzero(s > FREEZE_RANK_TOLERANCE * max(s[0], 1.0))) if s.size else 0
-            frozen_rows = Vt[:rank]
-            if rank == n:
+        Z = np.eye(n)
+        solved_rows = np.zeros((0, n))
+        for level in levels + [Level("damping", np.eye(n), np.zeros(n), damping=0.0)]:
+            AZ = level.A @ Z
+            P = AZ.T @ AZ + level.damping * np.eye(Z.shape[1])
+            q = -AZ.T @ (level.b - level.A @ x)
+            C = np.vstack([Z, hard.G @ Z]) if hard.G.size else Z
+            c_high = np.concatenate([hard.upper - x, hard.h - hard.G @ x]) if hard.G.size else hard.upper - x
+            c_low = np.concatenate([hard.lower - x, np.full(hard.h.size, -np.inf)]) if hard.G.size else hard.lower - x
+            try:
+                x = x + Z @ self._qp(P, q, C, np.minimum(c_low, 0.0), np.maximum(c_high, 0.0))
+            except InfeasibleStep:
+                # z = 0 is feasible by construction: a solver that gives up on a degenerate
+                # level leaves it where the levels above put it (reported as its residual).
+                self.failed_levels.append(level.name)
+            solved_rows = np.vstack([solved_rows, level.A])
+            _, sv, Vt = np.linalg.svd(solved_rows, full_matrices=True)
+            rank = int(np.count_nonzero(sv > FREEZE_RANK_TOLERANCE * max(sv[0], 1.0))) if sv.size else 0
+            if rank >= n:
                 break
+            Z = Vt[rank:].T
         return x
+
+# The level list (data): the primary first (J_R, or J_RD then J_RP for approach, eq. 10's
+# priority), then the secondary rows grouped by criterion; damping closes every solve.
+# Secondary levels are damped least squares (mu = SECONDARY_DAMPING): a criterion asking
+# for a joint's velocity must not drive the other joints of the self-motion without bound.
+SECONDARY_DAMPING = 0.05
+SECONDARY_LEVELS: tuple[tuple[str, frozenset[str]], ...] = (
+    ("absolute", frozenset({"absolute_pose", "absolute_orientation", "pointing"})),
+    ("clearance_limits_posture", frozenset({"obstacle", "arms", "joint_limits", "posture"})),
+)
+
+
+def levels_from_stack(stack) -> list[Level]:
+    from ..stack import ApproachTask
+
+    primary = stack.primary
+    if isinstance(primary, ApproachTask):
+        levels = [Level("relative_distance", primary.J_RD, primary.distance_and_rotation),
+                  Level("relative_position", primary.J_RP, primary.linear)]
+    else:
+        levels = [Level("relative", primary.J_R, primary.twist)]
+    for name, criteria in SECONDARY_LEVELS:
+        rows = [r for r in stack.secondary if r.name.split("/", 1)[0] in criteria]
+        if rows:
+            levels.append(Level(name, np.vstack([r.J for r in rows]), np.concatenate([r.z for r in rows]), SECONDARY_DAMPING))
+    return levels
+
+
+class HQPResolver:
+    """The planner's resolver in hqp mode."""
+
+    def __init__(self, solver: str):
+        self.qp = HierarchicalQP(solver)
+
+    def __call__(self, stack) -> tuple[np.ndarray, Solution]:
+        solution = self.qp.solve(levels_from_stack(stack), stack.hard)
+        return solution.x, solution

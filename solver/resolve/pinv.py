@@ -8,7 +8,7 @@ from ..linalg import damped_pseudo_inverse
 from ..stack import ApproachTask, MatingTask, StepStack
 
 
-def resolve(stack: StepStack, self_motion: str = "constrained") -> np.ndarray:
+def resolve(stack: StepStack, self_motion: str = "constrained") -> tuple[np.ndarray, None]:
     """qdot for one step.
 
     Mating (eq. 9): qdot = J_R^+ [v_R; w_R] + qdot_H.
@@ -35,4 +35,4 @@ def resolve(stack: StepStack, self_motion: str = "constrained") -> np.ndarray:
             qdot = qdot + relative.projector @ (damped_pseudo_inverse(J_C).pinv @ z_H)
         else:
             qdot = qdot + damped_pseudo_inverse(J_C @ relative.projector).pinv @ z_H
-    return qdot
+    return qdot, None
