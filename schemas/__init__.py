@@ -19,6 +19,11 @@ from .robot import (
 
 from .plan import (
     AbsoluteConstraint,
+    ActiveConstraint,
+    Comparison,
+    ComparisonRow,
+    LevelDiagnostics,
+    SegmentDiagnostics,
     ApproachTask,
     Metrics,
     MoveTask,

@@ -128,13 +128,32 @@ class SegmentError(BaseModel):
     orientation: float
 
 
+class LevelDiagnostics(BaseModel):
+    name: str
+    max_residual: float = Field(description="Largest ||A_k qdot - b_k|| this level was left with over the segment.")
+    final_residual: float
+
+
+class ActiveConstraint(BaseModel):
+    name: str = Field(description="e.g. 'left/elbow_joint position upper', 'arms 3 / 11'.")
+    steps: int = Field(description="Integration steps it was active in.")
+
+
+class SegmentDiagnostics(BaseModel):
+    """hqp mode: which level gave way, and which hard constraints bound."""
+
+    levels: list[LevelDiagnostics]
+    active_constraints: list[ActiveConstraint]
+
+
 class Segment(BaseModel):
-    task: int
+    task: int = Field(description="Index into tasks; -1 for the recovery motion that brings a start outside its limits back inside (hqp).")
     type: str
     start_index: int
     end_index: int
     converged: bool
     final_error: SegmentError
+    diagnostics: SegmentDiagnostics | None = None
 
 
 class Metrics(BaseModel):
@@ -156,3 +175,15 @@ class Trajectory(BaseModel):
     segments: list[Segment]
     metrics: Metrics
     warnings: list[str] = Field(default_factory=list)
+
+
+class ComparisonRow(BaseModel):
+    metric: str
+    pinv: float | None
+    hqp: float | None
+
+
+class Comparison(BaseModel):
+    pinv: Trajectory
+    hqp: Trajectory
+    table: list[ComparisonRow]

@@ -79,6 +79,43 @@ def _criteria(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray) 
     return criteria
 
 
+def _segment(s) -> schemas.Segment:
+    diagnostics = None
+    if s.diagnostics is not None:
+        diagnostics = schemas.SegmentDiagnostics(
+            levels=[schemas.LevelDiagnostics(name=r.name, max_residual=r.max_residual, final_residual=r.final_residual)
+                    for r in s.diagnostics.levels.values()],
+            active_constraints=[schemas.ActiveConstraint(name=name, steps=steps)
+                                for name, steps in sorted(s.diagnostics.active.items(), key=lambda kv: -kv[1])],
+        )
+    return schemas.Segment(task=s.task, type=s.type, start_index=s.start_index, end_index=s.end_index, converged=s.converged,
+                           final_error=schemas.SegmentError(position=s.final_position_error, orientation=s.final_orientation_error),
+                           diagnostics=diagnostics)
+
+
+def compare(request: schemas.PlanRequest) -> schemas.Comparison:
+    """The same request in both modes, and their metrics side by side."""
+    runs = {mode: plan(request.model_copy(update={"mode": mode})) for mode in ("pinv", "hqp")}
+
+    def path_length(t: schemas.Trajectory) -> float:
+        q = np.array([p.positions for p in t.points])
+        return float(np.abs(np.diff(q, axis=0)).sum()) if len(q) > 1 else 0.0
+
+    rows = [
+        ("task_position_error", lambda t: t.metrics.max_position_error),
+        ("task_orientation_error", lambda t: t.metrics.max_orientation_error),
+        ("max_joint_limit_violation", lambda t: t.metrics.max_joint_limit_violation),
+        ("min_obstacle_distance", lambda t: t.metrics.min_obstacle_distance),
+        ("min_arm_distance", lambda t: t.metrics.min_arm_distance),
+        ("joint_path_length", path_length),
+        ("duration", lambda t: t.metrics.duration),
+        ("compute_time", lambda t: t.metrics.compute_time),
+        ("succeeded", lambda t: 1.0 if t.status == "succeeded" else 0.0),
+    ]
+    table = [schemas.ComparisonRow(metric=name, pinv=value(runs["pinv"]), hqp=value(runs["hqp"])) for name, value in rows]
+    return schemas.Comparison(pinv=runs["pinv"], hqp=runs["hqp"], table=table)
+
+
 def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
     started = time.perf_counter()
     try:
@@ -122,11 +159,7 @@ def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
             schemas.TrajectoryPoint(positions=p.tolist(), velocities=v.tolist(), accelerations=a.tolist(), time_from_start=float(t))
             for p, v, a, t in zip(outcome.path, velocities, accelerations, times)
         ],
-        segments=[
-            schemas.Segment(task=s.task, type=s.type, start_index=s.start_index, end_index=s.end_index, converged=s.converged,
-                            final_error=schemas.SegmentError(position=s.final_position_error, orientation=s.final_orientation_error))
-            for s in outcome.segments
-        ],
+        segments=[_segment(s) for s in outcome.segments],
         metrics=metrics,
         warnings=warnings,
     )

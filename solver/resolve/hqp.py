@@ -68,7 +68,7 @@ class HierarchicalQP:
     """Solve a list of levels under hard constraints. `solver` is proxqp, osqp or daqp;
     daqp uses its native hierarchical mode."""
 
-    def __init__(self, solver: str = "proxqp", tolerance: float = 1e-8):
+    def __init__(self, solver: str = "proxqp", tolerance: float = 1e-7):
         self.solver = solver
         self.tolerance = tolerance
         self.failed_levels: list[str] = []
@@ -127,11 +127,13 @@ class HierarchicalQP:
         if self.solver == "osqp":
             # osqp wants CSC; build it once here rather than letting qpsolvers convert.
             P, G = sparse.csc_matrix(P), sparse.csc_matrix(G)
-            options.update(polishing=True, max_iter=20000, eps_rel=self.tolerance)
-        z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
-        if z is None:
-            raise InfeasibleStep(f"{self.solver} found no solution")
-        return z
+            options.update(max_iter=20000, eps_rel=self.tolerance)
+        for attempt in range(3):  # an ADMM/ALM solver can misjudge a tight degenerate QP: loosen, retry
+            z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
+            if z is not None:
+                return z
+            options["eps_abs"] *= 10.0
+        raise InfeasibleStep(f"{self.solver} found no solution")
 
     def _solve_sequential(self, levels: list[Level], hard: HardConstraints) -> np.ndarray:
         """Level by level on the remaining freedom x = x* + Z z, Z an orthonormal basis of the
@@ -149,7 +151,11 @@ class HierarchicalQP:
             c_high = np.concatenate([hard.upper - x, hard.h - hard.G @ x]) if hard.G.size else hard.upper - x
             c_low = np.concatenate([hard.lower - x, np.full(hard.h.size, -np.inf)]) if hard.G.size else hard.lower - x
             try:
-                x = x + Z @ self._qp(P, q, C, np.minimum(c_low, 0.0), np.maximum(c_high, 0.0))
+                # A margin of ten solver tolerances keeps z = 0 strictly inside, so no
+                # backend mistakes a tight bound for infeasibility; the final clip keeps
+                # the bounds exact.
+                margin = 10 * self.tolerance
+                x = x + Z @ self._qp(P, q, C, np.minimum(c_low, 0.0) - margin, np.maximum(c_high, 0.0) + margin)
             except InfeasibleStep:
                 # z = 0 is feasible by construction: a solver that gives up on a degenerate
                 # level leaves it where the levels above put it (reported as its residual).
