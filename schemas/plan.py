@@ -16,6 +16,11 @@ DEFAULT_ANGULAR_SPEED = 0.5  # rad/s of the relative motion
 class SpeedFields(Strict):
     linear_speed: PositiveFloat = Field(default=DEFAULT_LINEAR_SPEED, le=5.0, description="Relative linear speed, m/s.")
     angular_speed: PositiveFloat = Field(default=DEFAULT_ANGULAR_SPEED, le=10.0, description="Relative angular speed, rad/s.")
+    keep_speed: bool = Field(
+        default=False,
+        description="Keep these speeds in the timed trajectory (an insertion at a set rate) instead of "
+        "re-timing the segment as fast as the joint limits allow.",
+    )
 
 
 class ApproachTask(SpeedFields):
@@ -43,6 +48,7 @@ class ScrewTask(Strict):
     turns: float = Field(ge=-100.0, le=100.0)
     angular_speed: PositiveFloat = Field(default=1.0, le=10.0, description="Rotation rate about the axis, rad/s.")
     linear_speed: PositiveFloat = Field(default=DEFAULT_LINEAR_SPEED, le=5.0, description="Cap on the relative linear speed, m/s.")
+    keep_speed: bool = Field(default=True, description="Keep the thread rate in the timed trajectory (default for a screw).")
 
     @model_validator(mode="after")
     def _moves(self) -> "ScrewTask":
@@ -94,10 +100,25 @@ class Secondary(Strict):
     )
 
 
+class JointLimitOverride(Strict):
+    joint: str = Field(description="A name from joint_names, e.g. 'left/elbow_joint'.")
+    velocity: PositiveFloat | None = None
+    acceleration: PositiveFloat | None = None
+
+
 class Timing(Strict):
-    sample_period: PositiveFloat = Field(default=0.01, ge=0.001, le=1.0)
+    sample_period: PositiveFloat = Field(default=0.01, ge=0.001, le=1.0,
+                                         description="Output sampling period, s; also the planner's integration step.")
     velocity_scale: PositiveFloat = Field(default=1.0, le=1.0)
     acceleration_scale: PositiveFloat = Field(default=1.0, le=1.0)
+    parameterization: Literal["time_optimal", "integration"] = Field(
+        default="time_optimal",
+        description="'time_optimal': TOPP-RA over the whole 2-arm path under the limits (screws keep their "
+        "thread rate); 'integration': the planner's own steps, untouched.",
+    )
+    limits: list[JointLimitOverride] = Field(default_factory=list, max_length=128,
+                                             description="Per-joint overrides of the descriptions' limits.")
+    ros2: bool = Field(default=False, description="Also return the trajectory as a ROS 2 trajectory_msgs/JointTrajectory.")
 
 
 class Tolerances(Strict):
@@ -166,6 +187,32 @@ class Metrics(BaseModel):
     compute_time: float
 
 
+class Ros2Duration(BaseModel):
+    sec: int
+    nanosec: int
+
+
+class Ros2TrajectoryPoint(BaseModel):
+    positions: list[float]
+    velocities: list[float]
+    accelerations: list[float]
+    effort: list[float] = Field(default_factory=list)
+    time_from_start: Ros2Duration
+
+
+class Ros2Header(BaseModel):
+    stamp: Ros2Duration = Field(default_factory=lambda: Ros2Duration(sec=0, nanosec=0))
+    frame_id: str = ""
+
+
+class Ros2JointTrajectory(BaseModel):
+    """trajectory_msgs/msg/JointTrajectory, field for field (stamp 0: start on receipt)."""
+
+    header: Ros2Header = Field(default_factory=Ros2Header)
+    joint_names: list[str]
+    points: list[Ros2TrajectoryPoint]
+
+
 class Trajectory(BaseModel):
     status: Literal["succeeded", "failed"]
     reason: str | None = None
@@ -175,6 +222,7 @@ class Trajectory(BaseModel):
     segments: list[Segment]
     metrics: Metrics
     warnings: list[str] = Field(default_factory=list)
+    ros2_joint_trajectory: Ros2JointTrajectory | None = None
 
 
 class ComparisonRow(BaseModel):

@@ -1,4 +1,5 @@
-"""Metrics computed on the final trajectory (API.md), from forward kinematics."""
+"""Metrics computed on the final (timed, resampled) trajectory (API.md), by forward
+kinematics of its samples."""
 
 from __future__ import annotations
 
@@ -11,37 +12,39 @@ import schemas
 
 from .clearance import Clearance
 from .jacobians import KinematicState
-from .planner import PathOutcome
+from .planner import SegmentOutcome
 from .sequence import error_norms
 from .workcell import Workcell
 
 
-def joint_limit_violation(workcell: Workcell, path: np.ndarray) -> float:
-    over = np.maximum(path - workcell.upper, workcell.lower - path)
+def joint_limit_violation(workcell: Workcell, positions: np.ndarray) -> float:
+    over = np.maximum(positions - workcell.upper, workcell.lower - positions)
     return float(max(over.max(initial=0.0), 0.0))
 
 
-def tracking_errors(workcell: Workcell, outcome: PathOutcome) -> tuple[float | None, float | None]:
-    """Max distance of T_R from the move/screw reference at each point's reference time."""
+def tracking_errors(workcell: Workcell, positions: np.ndarray, tau: np.ndarray, segments: list[SegmentOutcome],
+                    bounds: list[tuple[int, int]]) -> tuple[float | None, float | None]:
+    """Max distance of T_R from the move/screw reference at each sample's reference time."""
     worst_position = worst_orientation = None
-    for segment in outcome.segments:
+    for segment, (first, last) in zip(segments, bounds):
         if segment.reference is None:
             continue
         worst_position = worst_position or 0.0
         worst_orientation = worst_orientation or 0.0
-        for k in range(segment.start_index, segment.end_index + 1):
-            T_R = KinematicState(workcell, outcome.path[k]).relative_pose
-            tau = outcome.tau[k] if k > segment.start_index else 0.0
-            target, _ = segment.reference.at(tau)
+        for k in range(first, last + 1):
+            T_R = KinematicState(workcell, positions[k]).relative_pose
+            # A segment's first and last samples are shared with its neighbours (at rest).
+            local = 0.0 if k == first else segment.reference.duration if k == last else tau[k]
+            target, _ = segment.reference.at(local)
             position, orientation = error_norms(target, T_R)
             worst_position = max(worst_position, position)
             worst_orientation = max(worst_orientation, orientation)
     return worst_position, worst_orientation
 
 
-def minimum_distances(workcell: Workcell, clearance: Clearance, path: np.ndarray) -> tuple[float | None, float]:
+def minimum_distances(workcell: Workcell, clearance: Clearance, positions: np.ndarray) -> tuple[float | None, float]:
     min_obstacle, min_arm = None, np.inf
-    for q in path:
+    for q in positions:
         pin.forwardKinematics(workcell.model, workcell.data, q)
         obstacle, arm = clearance.minimum_distances()
         if obstacle is not None:
@@ -50,16 +53,16 @@ def minimum_distances(workcell: Workcell, clearance: Clearance, path: np.ndarray
     return min_obstacle, float(min_arm)
 
 
-def trajectory_metrics(workcell: Workcell, clearance: Clearance, outcome: PathOutcome, times: np.ndarray,
-                       compute_started: float) -> schemas.Metrics:
-    max_position, max_orientation = tracking_errors(workcell, outcome)
-    min_obstacle, min_arm = minimum_distances(workcell, clearance, outcome.path)
+def trajectory_metrics(workcell: Workcell, clearance: Clearance, times: np.ndarray, positions: np.ndarray, tau: np.ndarray,
+                       segments: list[SegmentOutcome], bounds: list[tuple[int, int]], compute_started: float) -> schemas.Metrics:
+    max_position, max_orientation = tracking_errors(workcell, positions, tau, segments, bounds)
+    min_obstacle, min_arm = minimum_distances(workcell, clearance, positions)
     return schemas.Metrics(
         duration=float(times[-1]),
         max_position_error=max_position,
         max_orientation_error=max_orientation,
         min_obstacle_distance=min_obstacle,
         min_arm_distance=min_arm,
-        max_joint_limit_violation=joint_limit_violation(workcell, outcome.path),
+        max_joint_limit_violation=joint_limit_violation(workcell, positions),
         compute_time=time.perf_counter() - compute_started,
     )

@@ -18,7 +18,7 @@ from .planner import ApproachSpec, HardLimits, MoveSpec, Planner, PlannerSetting
 from .resolve import pinv
 from .resolve.hqp import HQPResolver
 from .tasks import AbsoluteOrientation, AbsolutePose, ArmClearance, JointLimitAvoidance, ObstacleAvoidance, Pointing, Posture
-from .timing import integration_timing
+from .timing import SegmentPath, Timed, integration_timing, time_optimal
 from .workcell import Workcell
 
 
@@ -116,6 +116,44 @@ def compare(request: schemas.PlanRequest) -> schemas.Comparison:
     return schemas.Comparison(pinv=runs["pinv"], hqp=runs["hqp"], table=table)
 
 
+def _apply_limit_overrides(workcell: Workcell, overrides: list[schemas.JointLimitOverride]) -> None:
+    for i, override in enumerate(overrides):
+        if override.joint not in workcell.joint_names:
+            raise InvalidInput(("timing", "limits", i, "joint"), f"unknown joint {override.joint!r}; joints are {', '.join(workcell.joint_names)}")
+        k = workcell.joint_names.index(override.joint)
+        if override.velocity is not None:
+            workcell.velocity_limit[k] = override.velocity
+        if override.acceleration is not None:
+            workcell.acceleration_limit[k] = override.acceleration
+
+
+def _timed(request: schemas.PlanRequest, workcell: Workcell, outcome, step: float) -> Timed:
+    """The final samples: time-optimal (TOPP-RA) or the planner's own steps."""
+    timing = request.timing
+    bounds = [(s.start_index, s.end_index) for s in outcome.segments]
+    if timing.parameterization == "integration" or len(outcome.path) < 2:
+        times, velocities, accelerations = integration_timing(outcome.path, step)
+        return Timed(times, outcome.path, velocities, accelerations, outcome.tau, bounds)
+    pieces, labels = [], []
+    for segment, (first, last) in zip(outcome.segments, bounds):
+        tau = outcome.tau[first : last + 1].copy()
+        tau[0] = 0.0  # the first point closes the previous segment
+        keep_speed = segment.task >= 0 and request.tasks[segment.task].keep_speed and segment.type != "approach"
+        pieces.append(SegmentPath(outcome.path[first : last + 1], tau, keep_speed=keep_speed))
+        labels.append(f"task {segment.task} ({segment.type})" if segment.task >= 0 else "recovery")
+    return time_optimal(pieces, labels, workcell.velocity_limit * timing.velocity_scale,
+                        workcell.acceleration_limit * timing.acceleration_scale, timing.sample_period)
+
+
+def _ros2(joint_names: list[str], timed: Timed) -> schemas.Ros2JointTrajectory:
+    points = []
+    for t, q, v, a in zip(timed.times, timed.positions, timed.velocities, timed.accelerations):
+        nanoseconds = int(round(t * 1e9))
+        points.append(schemas.Ros2TrajectoryPoint(positions=q.tolist(), velocities=v.tolist(), accelerations=a.tolist(),
+                                                  time_from_start=schemas.Ros2Duration(sec=nanoseconds // 10**9, nanosec=nanoseconds % 10**9)))
+    return schemas.Ros2JointTrajectory(joint_names=joint_names, points=points)
+
+
 def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
     started = time.perf_counter()
     try:
@@ -123,6 +161,7 @@ def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
     except InvalidInput as error:
         raise error.under("workcell") from None
     q0 = workcell.check_positions(request.start, ("start",))
+    _apply_limit_overrides(workcell, request.timing.limits)
     clearance = Clearance(workcell, _obstacles(request.workcell))
     hard = None
     if request.mode == "hqp":
@@ -145,21 +184,31 @@ def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
     )
     planner = Planner(workcell, clearance, _criteria(request, workcell, q0), resolve, settings)
     outcome = planner.plan(q0, [_task_spec(t) for t in request.tasks])
-    times, velocities, accelerations = integration_timing(outcome.path, settings.step)
-    metrics = trajectory_metrics(workcell, clearance, outcome, times, compute_started=started)
-    warnings = []
+    timed = _timed(request, workcell, outcome, settings.step)
+    failure = outcome.failure
+    if timed.failure:  # keep the untimed path visible, and say why it cannot run
+        failure = failure or timed.failure
+        times, velocities, accelerations = integration_timing(outcome.path, settings.step)
+        timed = Timed(times, outcome.path, velocities, accelerations, outcome.tau,
+                      [(s.start_index, s.end_index) for s in outcome.segments])
+    metrics = trajectory_metrics(workcell, clearance, timed.times, timed.positions, timed.tau, outcome.segments,
+                                 timed.segment_bounds, compute_started=started)
+    warnings = list(timed.warnings)
     if metrics.max_joint_limit_violation > 0.0:
         warnings.append(f"joint limits exceeded by up to {metrics.max_joint_limit_violation:.3g} (pinv mode has no hard limits; hqp has)")
+    for segment, (first, last) in zip(outcome.segments, timed.segment_bounds):
+        segment.start_index, segment.end_index = first, last
     return schemas.Trajectory(
-        status="failed" if outcome.failure else "succeeded",
-        reason=outcome.failure,
+        status="failed" if failure else "succeeded",
+        reason=failure,
         mode=request.mode,
         joint_names=workcell.joint_names,
         points=[
             schemas.TrajectoryPoint(positions=p.tolist(), velocities=v.tolist(), accelerations=a.tolist(), time_from_start=float(t))
-            for p, v, a, t in zip(outcome.path, velocities, accelerations, times)
+            for p, v, a, t in zip(timed.positions, timed.velocities, timed.accelerations, timed.times)
         ],
         segments=[_segment(s) for s in outcome.segments],
         metrics=metrics,
         warnings=warnings,
+        ros2_joint_trajectory=_ros2(workcell.joint_names, timed) if request.timing.ros2 else None,
     )

@@ -99,6 +99,7 @@ class PlannerSettings:
     stall_time: float = 2.0  # s without progress ends a segment as failed
     max_tracking_error: float = 0.05  # m (or rad) behind the reference ends a segment as failed
     max_steps: int = 100_000
+    max_joint_step: float = 0.01  # rad (or m) per step: a dense path keeps the timed spline on it
     hard: HardLimits | None = None  # None: no hard limits (pinv); the resolver scales steps instead
 
 
@@ -158,7 +159,8 @@ class Planner:
         self.resolve = resolve
         self.settings = settings
         self.link_joint_ids = [body.joint_id for body in clearance.links]
-        self.velocity_limit = workcell.velocity_limit * settings.velocity_scale
+        # The planner's own speed cap: the limit, and no more than max_joint_step per step.
+        self.velocity_limit = np.minimum(workcell.velocity_limit * settings.velocity_scale, settings.max_joint_step / settings.step)
         hard = settings.hard
         self.acceleration_limit = workcell.acceleration_limit * (hard.acceleration_scale if hard else 1.0)
         influences = []

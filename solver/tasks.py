@@ -23,7 +23,8 @@ class Rows:
 @dataclass(frozen=True)
 class ObstacleAvoidance:
     """Eqs. 13-14: per link near obstacles, the point Jacobian J_iO at its closest point and
-    z_iO = gain * sum(-n_hat / d), the vector sum over the obstacles within `influence`."""
+    z_iO = gain * sum(-n_hat (1/d - 1/d_i)), the vector sum over the obstacles within the
+    influence distance d_i (eq. 14's 1/d, offset so the push starts from zero at d_i)."""
 
     gain: float = 0.01  # m^2/s: 1 cm/s away at 1 m, 10 cm/s at 10 cm
     influence: float = 0.25  # m
@@ -37,7 +38,8 @@ class ObstacleAvoidance:
         out = []
         for link, link_hits in by_link.items():
             nearest = min(link_hits, key=lambda h: h.distance)
-            z = self.gain * sum(-h.normal / max(h.distance, 1e-6) for h in link_hits)
+            # Eq. 14's -n/d, less its value at the influence distance so it fades in smoothly.
+            z = self.gain * sum(-h.normal * (1.0 / max(h.distance, 1e-6) - 1.0 / self.influence) for h in link_hits)
             norm = np.linalg.norm(z)
             z = z * (self.cap / norm) if norm > self.cap else z
             out.append(Rows(f"obstacle/link{link}", state.point_jacobian(link_joint_ids[link], nearest.point_a), z))
@@ -47,8 +49,8 @@ class ObstacleAvoidance:
 @dataclass(frozen=True)
 class ArmClearance:
     """The arms kept apart: per pair of bodies (one per arm) within `clearance + influence`,
-    one row n_hat^T (J_b - J_a) (the rate the gap opens) asking gain / (d - clearance), as
-    eq. 14 asks of obstacles, at most `cap`."""
+    one row n_hat^T (J_b - J_a) (the rate the gap opens) asking gain (1/g - 1/influence) of
+    the gap g = d - clearance, as eq. 14 asks of obstacles, at most `cap`."""
 
     clearance: float = 0.0
     gain: float = 0.01
@@ -64,7 +66,7 @@ class ArmClearance:
             J_a = state.point_jacobian(link_joint_ids[hit.a], hit.point_a)
             J_b = state.point_jacobian(link_joint_ids[hit.b], hit.point_b)
             out.append(Rows(f"arms/{hit.a}-{hit.b}", (hit.normal @ (J_b - J_a))[None, :],
-                            np.array([min(self.gain / max(gap, 1e-6), self.cap)])))
+                            np.array([min(self.gain * (1.0 / max(gap, 1e-6) - 1.0 / self.influence), self.cap)])))
         return out
 
 

@@ -1,15 +1,201 @@
-"""Geometric joint path -> timestamps, velocities and accelerations.
+"""Geometric joint path -> timed trajectory a controller can execute.
 
-The integration timing: point k at k * step (the planner already scaled each step to the
-velocity limits), velocities and accelerations by central differences, at rest at both ends.
+`time_optimal`: each segment of the path (a task's share, which starts and ends at rest) is
+timed as one 2-arm path by TOPP-RA under every joint's velocity and acceleration limits, so
+the arms stay coordinated and the relative motion keeps exactly its planned shape. Screw
+segments keep their own time law (the thread rate), slowed uniformly only if a limit would
+be crossed. The result is sampled on one uniform grid (plus the exact end), and the limits
+are verified on the samples themselves; where TOPP-RA's grid let them slip between grid
+points, the segment is timed again on a denser grid with tightened limits.
+
+`integration_timing`: the planner's own steps, point k at k * step.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass, field
+
 import numpy as np
+import toppra
+import toppra.algorithm as toppra_algorithm
+import toppra.constraint as toppra_constraint
+from scipy.interpolate import CubicSpline
+
+toppra.setup_logging("CRITICAL")
+
+VELOCITY_SLACK = 1e-3  # verified bound: limits hold to 0.1% on the samples
+ACCELERATION_SLACK = 1e-2
+RETRIES = 3
+MIN_SPACING = 1e-4  # rad (or m) of joint-space arc length between spline knots
+
+
+@dataclass
+class SegmentPath:
+    """One segment's share of the geometric path."""
+
+    points: np.ndarray  # (K, N)
+    tau: np.ndarray  # (K,) the planner's reference time along it
+    keep_speed: bool  # time it by tau (screw) rather than time-optimally
+
+
+@dataclass
+class Timed:
+    times: np.ndarray  # (M,)
+    positions: np.ndarray  # (M, N)
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    tau: np.ndarray  # (M,) reference time of each sample within its segment
+    segment_bounds: list[tuple[int, int]]  # sample index range of each segment
+    warnings: list[str] = field(default_factory=list)
+    failure: str | None = None
+
+
+class _Piece:
+    """A timed segment: evaluate q, qd, qdd and tau at local times."""
+
+    def __init__(self, duration: float, evaluate):
+        self.duration = duration
+        self.evaluate = evaluate
+
+
+def _arc_length(points: np.ndarray) -> np.ndarray:
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def _distinct(key: np.ndarray, spacing: float) -> np.ndarray:
+    """Indices of points at least `spacing` apart in `key` (which never decreases), the last
+    point always kept: pauses and the crowded tail of a converging segment would otherwise
+    make the spline ring."""
+    keep = [0]
+    for i in range(1, len(key)):
+        if key[i] - key[keep[-1]] >= spacing:
+            keep.append(i)
+    if keep[-1] != len(key) - 1:
+        if len(keep) > 1 and key[-1] - key[keep[-1]] < spacing:
+            keep[-1] = len(key) - 1
+        else:
+            keep.append(len(key) - 1)
+    return np.array(keep) if key[-1] - key[0] > 0 else np.array([0])
+
+
+def _rest_piece(q: np.ndarray, tau: float) -> _Piece:
+    n = q.size
+    return _Piece(0.0, lambda t: (np.tile(q, (len(t), 1)), np.zeros((len(t), n)), np.zeros((len(t), n)), np.full(len(t), tau)))
+
+
+def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray, grid: int) -> _Piece | None:
+    arc = _arc_length(segment.points)
+    keep = _distinct(arc, MIN_SPACING)
+    if keep.size < 2:
+        return _rest_piece(segment.points[-1], segment.tau[-1])
+    s = arc[keep] / arc[keep][-1]
+    path = toppra.SplineInterpolator(s, segment.points[keep])
+    constraints = [
+        toppra_constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
+        toppra_constraint.JointAccelerationConstraint(np.column_stack([-acceleration, acceleration])),
+    ]
+    gridpoints = np.unique(np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]]))
+    instance = toppra_algorithm.TOPPRA(constraints, path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel")
+    trajectory = instance.compute_trajectory(0.0, 0.0)
+    if trajectory is None:
+        return None
+    tau = segment.tau[keep]
+
+    def evaluate(t: np.ndarray):
+        t = np.clip(t, 0.0, trajectory.duration)
+        # The path parameter at each time, to map samples back to reference time.
+        path_s, _, _ = trajectory._eval_params(t)
+        return trajectory(t, 0), trajectory(t, 1), trajectory(t, 2), np.interp(path_s, s, tau)
+
+    return _Piece(float(trajectory.duration), evaluate)
+
+
+def _keep_speed_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray) -> tuple[_Piece, float]:
+    """q(tau) on a spline clamped at rest; stretched uniformly by the factor (>= 1) the
+    limits need. Returns the piece and the stretch."""
+    tau = segment.tau - segment.tau[0]
+    keep = _distinct(tau, 1e-9)
+    if keep.size < 2:
+        return _rest_piece(segment.points[-1], segment.tau[-1]), 1.0
+    spline = CubicSpline(tau[keep], segment.points[keep], bc_type="clamped")
+    probe = np.linspace(0.0, tau[keep][-1], max(200, 4 * keep.size))
+    stretch = max(1.0,
+                  float((np.abs(spline(probe, 1)) / velocity).max()),
+                  math.sqrt(float((np.abs(spline(probe, 2)) / acceleration).max())))
+    stretch *= 1.0 + VELOCITY_SLACK if stretch > 1.0 else 1.0
+
+    def evaluate(t: np.ndarray):
+        local = np.clip(t / stretch, 0.0, tau[keep][-1])
+        return spline(local), spline(local, 1) / stretch, spline(local, 2) / stretch**2, local + segment.tau[0]
+
+    return _Piece(float(tau[keep][-1] * stretch), evaluate), stretch
+
+
+def _worst_ratios(piece: _Piece, velocity: np.ndarray, acceleration: np.ndarray, period: float) -> tuple[float, float]:
+    t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 4)) + 1))
+    _, qd, qdd, _ = piece.evaluate(t)
+    return float((np.abs(qd) / velocity).max()), float((np.abs(qdd) / acceleration).max())
+
+
+def time_optimal(segments: list[SegmentPath], labels: list[str], velocity: np.ndarray, acceleration: np.ndarray,
+                 period: float) -> Timed:
+    pieces: list[_Piece] = []
+    warnings: list[str] = []
+    for segment, label in zip(segments, labels):
+        if segment.keep_speed:
+            piece, stretch = _keep_speed_piece(segment, velocity, acceleration)
+            if stretch > 1.0:
+                warnings.append(f"{label}: slowed by {stretch:.3g}x to stay within the joint limits")
+            pieces.append(piece)
+            continue
+        grid = int(np.clip(2 * len(segment.points), 200, 2000))
+        v_limit, a_limit = velocity.copy(), acceleration.copy()
+        piece = None
+        for _ in range(RETRIES + 1):
+            piece = _toppra_piece(segment, v_limit, a_limit, grid)
+            if piece is None:
+                return Timed(*(np.zeros((0,)),) * 5, segment_bounds=[], warnings=warnings,
+                             failure=f"{label}: the path cannot be timed within the joint limits (TOPP-RA found no parameterisation)")
+            v_ratio, a_ratio = _worst_ratios(piece, velocity, acceleration, period)
+            if v_ratio <= 1.0 + VELOCITY_SLACK and a_ratio <= 1.0 + ACCELERATION_SLACK:
+                break
+            # Limits slipped between grid points: tighten by the overshoot, densify the grid.
+            v_limit = v_limit / max(v_ratio, 1.0) * (1.0 - VELOCITY_SLACK)
+            a_limit = a_limit / max(a_ratio, 1.0) * (1.0 - ACCELERATION_SLACK)
+            grid = min(2 * grid, 8000)
+        else:
+            warnings.append(f"{label}: limits exceeded between samples by up to {100 * (max(v_ratio, a_ratio) - 1):.2g}%")
+        pieces.append(piece)
+
+    starts = np.concatenate([[0.0], np.cumsum([p.duration for p in pieces])])
+    total = float(starts[-1])
+    times = np.arange(0.0, total, period)
+    if times.size == 0 or total - times[-1] > 1e-9:
+        times = np.append(times, total)
+    count = len(times)
+    n = velocity.size
+    positions, velocities, accelerations = np.zeros((count, n)), np.zeros((count, n)), np.zeros((count, n))
+    tau = np.zeros(count)
+    bounds = []
+    for k, piece in enumerate(pieces):
+        last = k == len(pieces) - 1
+        # Samples in [start, end) belong to this piece; the last piece takes the end too.
+        mask = (times >= starts[k] - 1e-12) & ((times < starts[k + 1] - 1e-12) | last)
+        if np.any(mask):
+            q, qd, qdd, tk = piece.evaluate(times[mask] - starts[k])
+            positions[mask], velocities[mask], accelerations[mask], tau[mask] = q, qd, qdd, tk
+        first = int(np.searchsorted(times, starts[k] - 1e-12, side="left"))
+        end = int(np.searchsorted(times, starts[k + 1] - 1e-12, side="left"))
+        bounds.append((min(first, count - 1), min(end, count - 1)))
+    velocities[0] = velocities[-1] = 0.0  # at rest (TOPP-RA ends at zero path speed)
+    return Timed(times, positions, velocities, accelerations, tau, bounds, warnings)
 
 
 def integration_timing(path: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Point k at k * step; velocities and accelerations by central differences, zero at
+    both ends."""
     times = np.arange(len(path)) * step
     velocities = np.zeros_like(path)
     accelerations = np.zeros_like(path)
