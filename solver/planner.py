@@ -148,6 +148,12 @@ class PathOutcome:
     failure: str | None
 
 
+def _blocking(active: list[str]) -> str:
+    """'; blocked by ...' naming the joints held at their position limits, or ''."""
+    joints = sorted({name.rsplit(" ", 2)[0] for name in active if " position " in name})
+    return f"; blocked by the position limits of {', '.join(joints)}" if joints else ""
+
+
 class Planner:
     """`resolve(stack)` returns (qdot, diagnostics or None): the pinv chain, or the HQP."""
 
@@ -235,7 +241,11 @@ class Planner:
                     bounds.append(hard.damper_speed * gap / hard.damper_influence)
                     row_names.append(f"arms {hit.a} / {hit.b}")
         G = np.vstack(rows) if rows else np.zeros((0, wc.dof))
-        return HardConstraints(lower, upper, lower_names, upper_names, G, np.array(bounds), row_names)
+        constraints = HardConstraints(lower, upper, lower_names, upper_names, G, np.array(bounds), row_names)
+        # The speed-only bounds (velocity, acceleration) set how fast the reference may go;
+        # position limits are the redundancy's to get around, not a reason to slow down.
+        self._speed_bounds = (np.maximum(-v, self.qdot - a * h), np.minimum(v, self.qdot + a * h))
+        return constraints
 
     def _time_scale(self, J_R: np.ndarray, feedforward: np.ndarray, feedback: np.ndarray, hard: HardConstraints) -> float:
         """The largest s in [0, 1] keeping x = x_prev + J_R^+ (s ff + fb - J_R x_prev) (the
@@ -245,9 +255,10 @@ class Planner:
         x_ff, x_fb = (J_R.T @ np.linalg.solve(JJt, np.column_stack([feedforward, feedback - J_R @ self.qdot]))).T
         x_fb = x_fb + self.qdot
         scale = 1.0
+        lower, upper = self._speed_bounds
         with np.errstate(divide="ignore", invalid="ignore"):
-            up = np.where(x_ff > 1e-12, (hard.upper - x_fb) / x_ff, np.inf)
-            down = np.where(x_ff < -1e-12, (hard.lower - x_fb) / x_ff, np.inf)
+            up = np.where(x_ff > 1e-12, (upper - x_fb) / x_ff, np.inf)
+            down = np.where(x_ff < -1e-12, (lower - x_fb) / x_ff, np.inf)
             scale = min(scale, up.min(), down.min())
             if hard.G.size:  # the distance dampers: G (s x_ff + x_fb) <= h
                 g_ff, g_fb = hard.G @ x_ff, hard.G @ x_fb
@@ -369,7 +380,8 @@ class Planner:
                 error = pose_error(target, T_R)
                 if tracking and max(np.linalg.norm(error[:3]), np.linalg.norm(error[3:])) > s.max_tracking_error:
                     failure = (f"{label}: could not follow the relative path (error {np.linalg.norm(error[:3]):.3g} m, "
-                               f"{np.linalg.norm(error[3:]):.3g} rad at t = {tau:.2f} s of {reference.duration:.2f} s)")
+                               f"{np.linalg.norm(error[3:]):.3g} rad at t = {tau:.2f} s of {reference.duration:.2f} s)"
+                               f"{_blocking(recent_active)}")
                     break
                 feedback = np.repeat([s.position_gain, s.orientation_gain], 3) * error
                 if hard is not None and tracking:
@@ -408,10 +420,9 @@ class Planner:
             elif progress < best * (1.0 - 1e-3):
                 best, best_step = progress, step
             if step - best_step > stall_steps:
-                blocking = sorted({n.rsplit(" ", 2)[0] for n in recent_active if " position " in n})
-                because = f"; blocked by the position limits of {', '.join(blocking)}" if blocking else "; the target may be out of reach"
                 failure = (f"{label}: stalled {position_error:.3g} m / {orientation_error:.3g} rad from its "
-                           f"{'target' if reference is None else 'final waypoint'}{because}")
+                           f"{'target' if reference is None else 'final waypoint'}"
+                           f"{_blocking(recent_active) or '; the target may be out of reach'}")
                 break
             if len(self._path) > s.max_steps:
                 failure = f"{label}: step limit ({s.max_steps}) reached {position_error:.3g} m from the target"

@@ -133,6 +133,14 @@ def _keep_speed_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: 
     return _Piece(float(tau[keep][-1] * stretch), evaluate), stretch
 
 
+def _stretched(piece: _Piece, factor: float) -> _Piece:
+    def evaluate(t: np.ndarray):
+        q, qd, qdd, tau = piece.evaluate(t / factor)
+        return q, qd / factor, qdd / factor**2, tau
+
+    return _Piece(piece.duration * factor, evaluate)
+
+
 def _worst_ratios(piece: _Piece, velocity: np.ndarray, acceleration: np.ndarray, period: float) -> tuple[float, float]:
     t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 4)) + 1))
     _, qd, qdd, _ = piece.evaluate(t)
@@ -159,14 +167,16 @@ def time_optimal(segments: list[SegmentPath], labels: list[str], velocity: np.nd
                 return Timed(*(np.zeros((0,)),) * 5, segment_bounds=[], warnings=warnings,
                              failure=f"{label}: the path cannot be timed within the joint limits (TOPP-RA found no parameterisation)")
             v_ratio, a_ratio = _worst_ratios(piece, velocity, acceleration, period)
-            if v_ratio <= 1.0 + VELOCITY_SLACK and a_ratio <= 1.0 + ACCELERATION_SLACK:
+            if v_ratio <= 1.0 and a_ratio <= 1.0:
                 break
-            # Limits slipped between grid points: tighten by the overshoot, densify the grid.
+            # Limits slipped between TOPP-RA's grid points: tighten by the overshoot, densify.
             v_limit = v_limit / max(v_ratio, 1.0) * (1.0 - VELOCITY_SLACK)
             a_limit = a_limit / max(a_ratio, 1.0) * (1.0 - ACCELERATION_SLACK)
             grid = min(2 * grid, 8000)
         else:
-            warnings.append(f"{label}: limits exceeded between samples by up to {100 * (max(v_ratio, a_ratio) - 1):.2g}%")
+            # What is left (a fraction of a percent) goes by stretching time uniformly:
+            # velocities scale by 1/k and accelerations by 1/k^2, so the limits hold exactly.
+            piece = _stretched(piece, max(v_ratio, math.sqrt(a_ratio)) * (1.0 + 1e-9))
         pieces.append(piece)
 
     starts = np.concatenate([[0.0], np.cumsum([p.duration for p in pieces])])
