@@ -20,7 +20,8 @@ import numpy as np
 import toppra
 import toppra.algorithm as toppra_algorithm
 import toppra.constraint as toppra_constraint
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import PchipInterpolator
+from toppra.interpolator import AbstractGeometricPath
 
 toppra.setup_logging("CRITICAL")
 
@@ -49,6 +50,33 @@ class Timed:
     segment_bounds: list[tuple[int, int]]  # sample index range of each segment
     warnings: list[str] = field(default_factory=list)
     failure: str | None = None
+
+
+class MonotonePath(AbstractGeometricPath):
+    """The joint path through the planner's points by PCHIP: each joint moves monotonically
+    between neighbouring points, so the interpolated path never leaves the range the points
+    span (a cubic spline could overshoot a joint limit the points sit on)."""
+
+    def __init__(self, s: np.ndarray, points: np.ndarray):
+        self._s = s
+        self._points = points
+        self._splines = [PchipInterpolator(s, points, axis=0)]
+        self._splines += [self._splines[0].derivative(1), self._splines[0].derivative(2)]
+
+    def __call__(self, path_positions, order: int = 0) -> np.ndarray:
+        return self._splines[order](path_positions)
+
+    @property
+    def dof(self) -> int:
+        return self._points.shape[1]
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([self._s[0], self._s[-1]])
+
+    @property
+    def waypoints(self):
+        return self._s, self._points
 
 
 class _Piece:
@@ -91,7 +119,7 @@ def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.n
     if keep.size < 2:
         return _rest_piece(segment.points[-1], segment.tau[-1])
     s = arc[keep] / arc[keep][-1]
-    path = toppra.SplineInterpolator(s, segment.points[keep])
+    path = MonotonePath(s, segment.points[keep])
     constraints = [
         toppra_constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
         toppra_constraint.JointAccelerationConstraint(np.column_stack([-acceleration, acceleration])),
@@ -113,14 +141,17 @@ def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.n
 
 
 def _keep_speed_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray) -> tuple[_Piece, float]:
-    """q(tau) on a spline clamped at rest; stretched uniformly by the factor (>= 1) the
-    limits need. Returns the piece and the stretch."""
+    """q(tau) on the monotone interpolant of the planner's points, stretched uniformly by
+    the factor (>= 1) the limits need. Returns the piece and the stretch."""
     tau = segment.tau - segment.tau[0]
     keep = _distinct(tau, 1e-9)
     if keep.size < 2:
         return _rest_piece(segment.points[-1], segment.tau[-1]), 1.0
-    spline = CubicSpline(tau[keep], segment.points[keep], bc_type="clamped")
-    probe = np.linspace(0.0, tau[keep][-1], max(200, 4 * keep.size))
+    spline = MonotonePath(tau[keep], segment.points[keep])
+    knots = tau[keep]
+    # |q''| peaks at the knots (it is linear between them): probe them and densely between.
+    inner = np.clip(np.concatenate([knots - 1e-9, knots + 1e-9]), 0.0, knots[-1])
+    probe = np.unique(np.concatenate([knots, inner, np.linspace(0.0, knots[-1], 8 * keep.size)]))
     stretch = max(1.0,
                   float((np.abs(spline(probe, 1)) / velocity).max()),
                   math.sqrt(float((np.abs(spline(probe, 2)) / acceleration).max())))
@@ -142,9 +173,12 @@ def _stretched(piece: _Piece, factor: float) -> _Piece:
 
 
 def _worst_ratios(piece: _Piece, velocity: np.ndarray, acceleration: np.ndarray, period: float) -> tuple[float, float]:
-    t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 4)) + 1))
+    """Worst |qd|/limit and |qdd|/limit on a probe ten times denser than the samples, with a
+    0.1% margin for what can lie between probe points."""
+    t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 10)) + 1))
     _, qd, qdd, _ = piece.evaluate(t)
-    return float((np.abs(qd) / velocity).max()), float((np.abs(qdd) / acceleration).max())
+    margin = 1.0 + 1e-3
+    return float((np.abs(qd) / velocity).max()) * margin, float((np.abs(qdd) / acceleration).max()) * margin
 
 
 def time_optimal(segments: list[SegmentPath], labels: list[str], velocity: np.ndarray, acceleration: np.ndarray,

@@ -15,11 +15,15 @@ lexicographic optimum that the sequential levels and the null-space hierarchy ag
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 import qpsolvers
 import scipy.sparse as sparse
+
+# osqp 1.x announces a future default on every solve; the retry below handles failures.
+warnings.filterwarnings("ignore", category=PendingDeprecationWarning, module="osqp")
 
 FREEZE_RANK_TOLERANCE = 1e-9
 REGULARISATION = 1e-6  # mu: each level minimises ||A x - b||^2 + mu ||x||^2 (positive definite)
@@ -68,8 +72,9 @@ class HierarchicalQP:
     """Solve a list of levels under hard constraints. `solver` is proxqp, osqp or daqp;
     daqp uses its native hierarchical mode."""
 
-    def __init__(self, solver: str = "proxqp", tolerance: float = 1e-7):
+    def __init__(self, solver: str = "proxqp", tolerance: float = 1e-7, shortcut: bool = True):
         self.solver = solver
+        self.shortcut = shortcut  # try the unconstrained hierarchy first
         self.tolerance = tolerance
         self.failed_levels: list[str] = []
         if solver == "daqp":
@@ -80,8 +85,8 @@ class HierarchicalQP:
     def solve(self, levels: list[Level], hard: HardConstraints) -> Solution:
         levels = [lv for lv in levels if lv.A.shape[0]]
         self.failed_levels = []
-        x = self._unconstrained(levels, hard.lower.size)
-        if not self._feasible(x, hard):
+        x = self._unconstrained(levels, hard.lower.size) if self.shortcut else None
+        if x is None or not self._feasible(x, hard):
             x = self._solve_sequential(levels, hard)
         # Solver noise within tolerance: keep the bounds exact.
         x = np.clip(x, hard.lower, hard.upper)

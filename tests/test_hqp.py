@@ -1,0 +1,169 @@
+"""hqp mode: the lexicographic resolver against independent formulations, hard limits that
+pinv crosses, the priority order, recovery from a start outside the limits, all backends."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear, minimize
+
+from conftest import UR5_DH, dh_description, pose
+from planning import example, positions, run, tool_poses
+from solver.resolve.hqp import HardConstraints, HierarchicalQP, Level
+
+BACKENDS = ["proxqp", "osqp", "daqp"]
+N = 12
+
+
+def random_levels(rng):
+    return [Level("l1", rng.normal(size=(6, N)), rng.normal(size=6)),
+            Level("l2", rng.normal(size=(4, N)), rng.normal(size=4)),
+            Level("l3", rng.normal(size=(5, N)), rng.normal(size=5))]
+
+
+def box(limit: float) -> HardConstraints:
+    names = [f"q{i}" for i in range(N)]
+    return HardConstraints(-limit * np.ones(N), limit * np.ones(N), names, names, np.zeros((0, N)), np.zeros(0))
+
+
+def null_space_hierarchy(levels) -> np.ndarray:
+    """Siciliano & Slotine's recursive solution, with numpy's pseudo-inverse."""
+    x, P = np.zeros(N), np.eye(N)
+    for level in levels:
+        M = level.A @ P
+        M_pinv = np.linalg.pinv(M, rcond=1e-10)
+        x = x + M_pinv @ (level.b - level.A @ x)
+        P = P - M_pinv @ M
+    return x
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_three_levels_equal_the_null_space_hierarchy_when_no_bound_binds(backend, rng):
+    levels = random_levels(rng)
+    solution = HierarchicalQP(backend, shortcut=False).solve(levels, box(100.0))
+    assert np.abs(solution.x - null_space_hierarchy(levels)).max() <= 1e-4
+    assert solution.residuals[0][1] <= 1e-5 and solution.residuals[1][1] <= 1e-5  # 6 + 4 rows of 12 fit
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_three_level_conflict_under_active_bounds_is_lexicographic(backend, rng):
+    levels = random_levels(rng)
+    hard = box(0.3)
+    solution = HierarchicalQP(backend, shortcut=False).solve(levels, hard)
+    x = solution.x
+    assert np.all(x <= 0.3 + 1e-12) and np.all(x >= -0.3 - 1e-12) and solution.active
+    # Level 1: the best bounded least squares there is (scipy's lsq_linear, independently).
+    best_1 = lsq_linear(levels[0].A, levels[0].b, bounds=(-0.3, 0.3), tol=1e-12).cost
+    assert 0.5 * np.sum((levels[0].A @ x - levels[0].b) ** 2) <= best_1 + 1e-5
+    # Level 2: the best it can do while level 1 keeps its optimum (SLSQP, independently).
+    A1x = levels[0].A @ x
+    level_2 = minimize(lambda y: 0.5 * np.sum((levels[1].A @ y - levels[1].b) ** 2), x,
+                       jac=lambda y: levels[1].A.T @ (levels[1].A @ y - levels[1].b), method="SLSQP",
+                       bounds=[(-0.3, 0.3)] * N, constraints=[{"type": "eq", "fun": lambda y: levels[0].A @ y - A1x}],
+                       options={"ftol": 1e-12, "maxiter": 500})
+    assert 0.5 * np.sum((levels[1].A @ x - levels[1].b) ** 2) <= level_2.fun + 1e-4
+    # Every backend lands on the same point.
+    reference = HierarchicalQP("daqp", shortcut=False).solve(levels, hard).x
+    assert np.abs(x - reference).max() <= 1e-4
+
+
+def test_hqp_keeps_the_limits_pinv_crosses_and_still_reaches_the_target():
+    # The nut-on-bolt screw with the right wrist started half a turn nearer its upper limit:
+    # the pseudo-inverse splits the two turns between the wrists and drives it past 2 pi.
+    body = example("screw_nut_bolt")
+    body["start"][11] = math.pi / 2
+    body["secondary"] = {}
+    limit = 2 * math.pi
+    results = {}
+    for mode in ("pinv", "hqp"):
+        body["mode"] = mode
+        results[mode] = run(body)
+    assert results["pinv"].metrics.max_joint_limit_violation > 1.5  # shown: pinv crosses the limit
+    trajectory = results["hqp"]
+    assert trajectory.status == "succeeded" and all(s.converged for s in trajectory.segments)
+    q = positions(trajectory)
+    v = np.array([p.velocities for p in trajectory.points])
+    a = np.array([p.accelerations for p in trajectory.points])
+    v_limit = np.array([3.15, 3.15, 3.15, 3.2, 3.2, 3.2] * 2)
+    assert np.max(np.abs(q) - limit) <= 1e-9 and np.max(np.abs(q[:, 2]) - math.pi) <= 1e-9  # UR5 ranges
+    assert np.max(np.abs(v) - v_limit) <= 1e-9
+    assert np.max(np.abs(a) - 10.0) <= 1e-9  # the catalog UR5's acceleration limit
+    assert trajectory.metrics.max_position_error <= 1e-3 and trajectory.metrics.max_orientation_error <= 1e-3
+
+
+def test_pinv_and_hqp_track_equally_where_no_inequality_binds():
+    body = example("square_two_ur5")
+    for mode in ("pinv", "hqp"):
+        body["mode"] = mode
+        trajectory = run(body)
+        assert trajectory.status == "succeeded"
+        assert trajectory.metrics.max_position_error <= 1e-3 and trajectory.metrics.max_orientation_error <= 1e-3
+        if mode == "hqp":
+            active = [c.name for c in trajectory.segments[0].diagnostics.active_constraints if "position" in c.name]
+            assert not active  # nothing near a position limit on the square
+
+
+def test_level_one_is_exact_when_level_two_conflicts():
+    # Both tools held still in the world (level 2) against a relative square (level 1).
+    body = example("square_two_ur5")
+    start = tool_poses(body, run({**body, "tasks": [{"type": "move", "waypoints": [body["tasks"][0]["waypoints"][-1]]}]}))[0]
+    absolute = []
+    for robot, T in ((1, start[0]), (2, start[1])):
+        x, y, z, w = __import__("pinocchio").Quaternion(T.rotation).coeffs()
+        absolute.append({"robot": robot, "type": "pose", "target": {
+            "position": dict(zip("xyz", T.translation.tolist())), "orientation": {"x": x, "y": y, "z": z, "w": w}}})
+    body.update(mode="hqp", secondary={"absolute": absolute})
+    trajectory = run(body)
+    assert trajectory.status == "succeeded"
+    assert trajectory.metrics.max_position_error <= 1e-3  # level 1 exact
+    levels = {level.name: level for level in trajectory.segments[0].diagnostics.levels}
+    assert levels["relative"].max_residual <= 1e-4
+    assert levels["absolute"].max_residual > 1e-3  # level 2 gives way...
+    moved = [max(np.linalg.norm(t[k].translation - start[k].translation) for t in tool_poses(body, trajectory)) for k in (0, 1)]
+    assert all(0.02 < m < 0.08 for m in moved)  # ...as little as it can: the 0.1 m square is shared
+
+
+def test_start_outside_limits_is_recovered_first():
+    body = example("square_two_ur5")
+    description = dh_description(UR5_DH, "standard")
+    for link in description["dh"]["links"]:
+        link.update(lower=-2 * math.pi, upper=2 * math.pi)
+    description["dh"]["links"][3]["lower"] = 0.05  # wrist 1 starts at -0.0091, 0.059 below
+    body["workcell"]["robots"][0].update(description=description, base=pose(rz=math.pi))
+    body.update(mode="hqp", secondary={})
+    trajectory = run(body)
+    assert trajectory.status == "succeeded", trajectory.reason
+    recovery = trajectory.segments[0]
+    assert (recovery.task, recovery.type) == (-1, "recovery")
+    q = positions(trajectory)
+    assert q[0, 3] < 0.05 and np.all(q[recovery.end_index:, 3] >= 0.05 - 1e-9)
+    assert trajectory.metrics.max_position_error <= 1e-3
+
+
+def test_all_backends_give_the_same_trajectory_with_active_limits():
+    body = example("screw_nut_bolt")
+    body["start"][11] = math.pi / 2
+    body.update(mode="hqp", secondary={}, timing={"parameterization": "integration"})  # the planner's own steps
+    runs = {}
+    for backend in BACKENDS:
+        body["solver"] = backend
+        runs[backend] = run(body)
+        assert runs[backend].status == "succeeded"
+        active = {c.name for s in runs[backend].segments if s.diagnostics for c in s.diagnostics.active_constraints}
+        assert "right/wrist_3_joint position upper" in active  # the wrist really sits on its limit
+    reference = positions(runs["daqp"])
+    for backend in ("proxqp", "osqp"):
+        other = positions(runs[backend])
+        # Solver tolerance 1e-7 rad/s per step, integrated in closed loop over ~1500 steps.
+        assert other.shape == reference.shape and np.abs(other - reference).max() <= 2e-3
+
+
+def test_velocity_dampers_keep_the_obstacle_distance():
+    body = example("square_two_ur5")
+    body["workcell"]["obstacles"] = [{"type": "sphere", "center": {"x": -0.05, "y": 0.25, "z": 0.45}, "radius": 0.05}]
+    body.update(mode="hqp", secondary={"obstacle_avoidance": True})
+    trajectory = run(body)
+    assert trajectory.status == "succeeded" and trajectory.metrics.max_position_error <= 1e-3
+    assert trajectory.metrics.min_obstacle_distance >= 0.005 - 1e-6
