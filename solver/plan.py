@@ -142,7 +142,8 @@ def _timed(request: schemas.PlanRequest, workcell: Workcell, outcome, step: floa
         pieces.append(SegmentPath(outcome.path[first : last + 1], tau, keep_speed=keep_speed))
         labels.append(f"task {segment.task} ({segment.type})" if segment.task >= 0 else "recovery")
     return time_optimal(pieces, labels, workcell.velocity_limit * timing.velocity_scale,
-                        workcell.acceleration_limit * timing.acceleration_scale, timing.sample_period)
+                        workcell.acceleration_limit * timing.acceleration_scale, timing.sample_period,
+                        workcell.lower, workcell.upper)
 
 
 def _ros2(joint_names: list[str], timed: Timed) -> schemas.Ros2JointTrajectory:

@@ -20,7 +20,7 @@ import numpy as np
 import toppra
 import toppra.algorithm as toppra_algorithm
 import toppra.constraint as toppra_constraint
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import CubicSpline, PchipInterpolator
 from toppra.interpolator import AbstractGeometricPath
 
 toppra.setup_logging("CRITICAL")
@@ -113,13 +113,16 @@ def _rest_piece(q: np.ndarray, tau: float) -> _Piece:
     return _Piece(0.0, lambda t: (np.tile(q, (len(t), 1)), np.zeros((len(t), n)), np.zeros((len(t), n)), np.full(len(t), tau)))
 
 
-def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray, grid: int) -> _Piece | None:
+def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray, grid: int,
+                  monotone: bool = False) -> _Piece | None:
     arc = _arc_length(segment.points)
     keep = _distinct(arc, MIN_SPACING)
     if keep.size < 2:
         return _rest_piece(segment.points[-1], segment.tau[-1])
     s = arc[keep] / arc[keep][-1]
-    path = MonotonePath(s, segment.points[keep])
+    # A C2 cubic spline gives TOPP-RA smooth path accelerations; the monotone interpolant
+    # is the fallback where the spline would overshoot a limit the points sit on.
+    path = MonotonePath(s, segment.points[keep]) if monotone else toppra.SplineInterpolator(s, segment.points[keep])
     constraints = [
         toppra_constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
         toppra_constraint.JointAccelerationConstraint(np.column_stack([-acceleration, acceleration])),
@@ -140,16 +143,19 @@ def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.n
     return _Piece(float(trajectory.duration), evaluate)
 
 
-def _keep_speed_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray) -> tuple[_Piece, float]:
+def _keep_speed_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray,
+                      monotone: bool = False) -> tuple[_Piece, float]:
     """q(tau) on the monotone interpolant of the planner's points, stretched uniformly by
     the factor (>= 1) the limits need. Returns the piece and the stretch."""
     tau = segment.tau - segment.tau[0]
     keep = _distinct(tau, 1e-9)
     if keep.size < 2:
         return _rest_piece(segment.points[-1], segment.tau[-1]), 1.0
-    spline = MonotonePath(tau[keep], segment.points[keep])
+    spline = (MonotonePath(tau[keep], segment.points[keep]) if monotone
+              else CubicSpline(tau[keep], segment.points[keep], bc_type="clamped"))
     knots = tau[keep]
-    # |q''| peaks at the knots (it is linear between them): probe them and densely between.
+    # |q''| of either interpolant peaks at the knots (it is linear between them): probe
+    # them and densely between.
     inner = np.clip(np.concatenate([knots - 1e-9, knots + 1e-9]), 0.0, knots[-1])
     probe = np.unique(np.concatenate([knots, inner, np.linspace(0.0, knots[-1], 8 * keep.size)]))
     stretch = max(1.0,
@@ -181,45 +187,73 @@ def _worst_ratios(piece: _Piece, velocity: np.ndarray, acceleration: np.ndarray,
     return float((np.abs(qd) / velocity).max()) * margin, float((np.abs(qdd) / acceleration).max()) * margin
 
 
+def _leaves_range(piece: _Piece, lower: np.ndarray, upper: np.ndarray, period: float) -> bool:
+    t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 10)) + 1))
+    q = piece.evaluate(t)[0]
+    return bool(np.any(q > upper) or np.any(q < lower))
+
+
 def time_optimal(segments: list[SegmentPath], labels: list[str], velocity: np.ndarray, acceleration: np.ndarray,
-                 period: float) -> Timed:
+                 period: float, limits_lower: np.ndarray, limits_upper: np.ndarray) -> Timed:
+    """The interpolated path of each segment must stay within the joint limits (widened to
+    that segment's own points where a pinv path, or a start, is already outside)."""
     pieces: list[_Piece] = []
     warnings: list[str] = []
     for segment, label in zip(segments, labels):
+        lower = np.minimum(limits_lower, segment.points.min(axis=0))
+        upper = np.maximum(limits_upper, segment.points.max(axis=0))
         if segment.keep_speed:
             piece, stretch = _keep_speed_piece(segment, velocity, acceleration)
+            if _leaves_range(piece, lower, upper, period):
+                piece, stretch = _keep_speed_piece(segment, velocity, acceleration, monotone=True)
             if stretch > 1.0:
                 warnings.append(f"{label}: slowed by {stretch:.3g}x to stay within the joint limits")
             pieces.append(piece)
             continue
-        grid = int(np.clip(2 * len(segment.points), 200, 2000))
-        v_limit, a_limit = velocity.copy(), acceleration.copy()
-        piece = None
-        for _ in range(RETRIES + 1):
-            piece = _toppra_piece(segment, v_limit, a_limit, grid)
-            if piece is None:
-                return Timed(*(np.zeros((0,)),) * 5, segment_bounds=[], warnings=warnings,
-                             failure=f"{label}: the path cannot be timed within the joint limits (TOPP-RA found no parameterisation)")
-            v_ratio, a_ratio = _worst_ratios(piece, velocity, acceleration, period)
-            if v_ratio <= 1.0 and a_ratio <= 1.0:
-                break
-            # Limits slipped between TOPP-RA's grid points: tighten by the overshoot, densify.
-            v_limit = v_limit / max(v_ratio, 1.0) * (1.0 - VELOCITY_SLACK)
-            a_limit = a_limit / max(a_ratio, 1.0) * (1.0 - ACCELERATION_SLACK)
-            grid = min(2 * grid, 8000)
-        else:
-            # What is left (a fraction of a percent) goes by stretching time uniformly:
-            # velocities scale by 1/k and accelerations by 1/k^2, so the limits hold exactly.
-            piece = _stretched(piece, max(v_ratio, math.sqrt(a_ratio)) * (1.0 + 1e-9))
+        piece = _time_segment(segment, label, velocity, acceleration, period, monotone=False)
+        if piece is not None and _leaves_range(piece, lower, upper, period):
+            piece = _time_segment(segment, label, velocity, acceleration, period, monotone=True)
+        if piece is None:
+            return Timed(*(np.zeros((0,)),) * 5, segment_bounds=[], warnings=warnings,
+                         failure=f"{label}: the path cannot be timed within the joint limits (TOPP-RA found no parameterisation)")
         pieces.append(piece)
+    return _sample(pieces, velocity.size, period, warnings)
 
+
+def _time_segment(segment: SegmentPath, label: str, velocity: np.ndarray, acceleration: np.ndarray, period: float,
+                  monotone: bool) -> _Piece | None:
+    """TOPP-RA, then verified on a dense probe: where the limits slipped between its grid
+    points, tightened and densified (a few times), and what is left stretched away."""
+    grid = int(np.clip(2 * len(segment.points), 200, 2000))
+    v_limit, a_limit = velocity.copy(), acceleration.copy()
+    piece = None
+    for _ in range(RETRIES + 1):
+        piece = _toppra_piece(segment, v_limit, a_limit, grid, monotone)
+        if piece is None:
+            return None
+        v_ratio, a_ratio = _worst_ratios(piece, velocity, acceleration, period)
+        if v_ratio <= 1.0 and a_ratio <= 1.0:
+            break
+        # Limits slipped between TOPP-RA's grid points: tighten by the overshoot, densify.
+        v_limit = v_limit / max(v_ratio, 1.0) * (1.0 - VELOCITY_SLACK)
+        a_limit = a_limit / max(a_ratio, 1.0) * (1.0 - ACCELERATION_SLACK)
+        grid = min(2 * grid, 8000)
+    else:
+        # What is left (a fraction of a percent) goes by stretching time uniformly:
+        # velocities scale by 1/k and accelerations by 1/k^2, so the limits hold exactly.
+        piece = _stretched(piece, max(v_ratio, math.sqrt(a_ratio)) * (1.0 + 1e-9))
+    return piece
+
+
+def _sample(pieces: list[_Piece], n: int, period: float, warnings: list[str]) -> Timed:
+    """All pieces on one uniform grid (plus the exact end)."""
     starts = np.concatenate([[0.0], np.cumsum([p.duration for p in pieces])])
     total = float(starts[-1])
     times = np.arange(0.0, total, period)
-    if times.size == 0 or total - times[-1] > 1e-9:
-        times = np.append(times, total)
+    if times.size > 1 and total - times[-1] < 0.5 * period:
+        times = times[:-1]  # no sliver of an interval at the end: the last is 0.5 to 1.5 periods
+    times = np.append(times, total) if total > 0.0 else np.zeros(1)
     count = len(times)
-    n = velocity.size
     positions, velocities, accelerations = np.zeros((count, n)), np.zeros((count, n)), np.zeros((count, n))
     tau = np.zeros(count)
     bounds = []
@@ -234,6 +268,14 @@ def time_optimal(segments: list[SegmentPath], labels: list[str], velocity: np.nd
         end = int(np.searchsorted(times, starts[k + 1] - 1e-12, side="left"))
         bounds.append((min(first, count - 1), min(end, count - 1)))
     velocities[0] = velocities[-1] = 0.0  # at rest (TOPP-RA ends at zero path speed)
+    # Reported accelerations are the mean acceleration around each sample, the central
+    # difference of the exact velocities: consistent with the samples a controller
+    # interpolates (TOPP-RA's bang-bang switches fall between samples), and never above the
+    # limit, being means of accelerations within it.
+    if count >= 3:
+        accelerations[1:-1] = (velocities[2:] - velocities[:-2]) / (times[2:] - times[:-2])[:, None]
+        accelerations[0] = (velocities[1] - velocities[0]) / (times[1] - times[0])
+        accelerations[-1] = (velocities[-1] - velocities[-2]) / (times[-1] - times[-2])
     return Timed(times, positions, velocities, accelerations, tau, bounds, warnings)
 
 

@@ -1,0 +1,151 @@
+"""Time-optimal timing (TOPP-RA), checked from the returned samples by finite differences."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import schemas
+from planning import example, positions, run
+from solver.convert import workcell_from_schema
+from solver.jacobians import KinematicState
+
+UR5_VELOCITY = np.array([3.15, 3.15, 3.15, 3.2, 3.2, 3.2] * 2)
+UR5_ACCELERATION = np.full(12, 10.0)  # catalog default for URDF arms
+
+
+def samples(trajectory):
+    t = np.array([p.time_from_start for p in trajectory.points])
+    q = positions(trajectory)
+    v = np.array([p.velocities for p in trajectory.points])
+    a = np.array([p.accelerations for p in trajectory.points])
+    return t, q, v, a
+
+
+CASES = {
+    "square pinv": ("square_two_ur5", "pinv", 1.0, 1.0),
+    "square hqp half speed": ("square_two_ur5", "hqp", 0.5, 0.3),
+    "screw pinv": ("screw_nut_bolt", "pinv", 1.0, 1.0),
+    "reversal hqp": ("reversal_then_mate", "hqp", 1.0, 1.0),
+}
+
+
+@pytest.fixture(scope="module", params=list(CASES))
+def timed(request):
+    name, mode, velocity_scale, acceleration_scale = CASES[request.param]
+    body = example(name)
+    body["mode"] = mode
+    body["timing"] = {"sample_period": 0.01, "velocity_scale": velocity_scale, "acceleration_scale": acceleration_scale}
+    trajectory = run(body)
+    assert trajectory.status == "succeeded", trajectory.reason
+    return body, trajectory, UR5_VELOCITY * velocity_scale, UR5_ACCELERATION * acceleration_scale
+
+
+def test_samples_are_uniform_and_start_and_end_at_rest(timed):
+    body, trajectory, _, _ = timed
+    t, _, v, _ = samples(trajectory)
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0)
+    assert np.allclose(np.diff(t)[:-1], 0.01, atol=1e-12) and 0.005 - 1e-12 <= np.diff(t)[-1] <= 0.015 + 1e-12
+    assert not v[0].any() and not v[-1].any()
+    assert trajectory.metrics.duration == pytest.approx(t[-1])
+
+
+def test_finite_differences_respect_the_scaled_limits(timed):
+    _, trajectory, v_limit, a_limit = timed
+    t, q, v, a = samples(trajectory)
+    dt = np.diff(t)
+    fd_velocity = np.diff(q, axis=0) / dt[:, None]
+    assert np.all(np.abs(fd_velocity) <= v_limit * 1.01)
+    fd_acceleration = np.diff(fd_velocity, axis=0) / ((dt[1:] + dt[:-1]) / 2)[:, None]
+    assert np.all(np.abs(fd_acceleration) <= a_limit * 1.05)
+    # The reported values themselves never exceed the limits.
+    assert np.all(np.abs(v) <= v_limit + 1e-9) and np.all(np.abs(a) <= a_limit + 1e-9)
+
+
+def test_reported_velocities_and_accelerations_match_finite_differences(timed):
+    _, trajectory, v_limit, a_limit = timed
+    t, q, v, a = samples(trajectory)
+    dt = np.diff(t)[:, None]
+    # Over one period the position moves by the mean velocity (trapezoid rule)...
+    mean_velocity = np.diff(q, axis=0) / dt
+    assert np.all(np.abs(mean_velocity - (v[1:] + v[:-1]) / 2) <= 0.01 * v_limit)
+    # ...and the reported acceleration is the velocity's central difference.
+    central = (v[2:] - v[:-2]) / (t[2:] - t[:-2])[:, None]
+    assert np.all(np.abs(central - a[1:-1]) <= 0.05 * a_limit)
+
+
+def test_relative_motion_keeps_its_planned_shape(timed):
+    body, trajectory, _, _ = timed
+    untimed_body = copy.deepcopy(body)
+    untimed_body["timing"]["parameterization"] = "integration"
+    untimed = run(untimed_body)
+    workcell = workcell_from_schema(schemas.Workcell.model_validate(body["workcell"]))
+    path = positions(untimed)
+    worst_position = worst_orientation = 0.0
+    for q in positions(trajectory):
+        # The nearest point of the untimed joint path (a polyline), then compare T_R there.
+        nearest = int(np.argmin(np.linalg.norm(path - q, axis=1)))
+        candidates = []
+        for j in (nearest - 1, nearest):
+            if 0 <= j < len(path) - 1:
+                a, b = path[j], path[j + 1]
+                s = np.clip((q - a) @ (b - a) / max((b - a) @ (b - a), 1e-30), 0.0, 1.0)
+                candidates.append(a + s * (b - a))
+        on_path = min(candidates, key=lambda p: np.linalg.norm(p - q)) if candidates else path[nearest]
+        T_timed = KinematicState(workcell, q).relative_pose.copy()
+        T_path = KinematicState(workcell, on_path).relative_pose
+        worst_position = max(worst_position, np.linalg.norm(T_timed.translation - T_path.translation))
+        worst_orientation = max(worst_orientation, np.linalg.norm(pin.log3(T_timed.rotation.T @ T_path.rotation)))
+    assert worst_position <= 0.5e-3 and worst_orientation <= 0.5e-3
+
+
+def test_each_time_optimal_segment_saturates_a_limit(timed):
+    body, trajectory, v_limit, a_limit = timed
+    _, _, v, a = samples(trajectory)
+    for segment in trajectory.segments:
+        task = body["tasks"][segment.task] if segment.task >= 0 else {}
+        if task.get("type") == "screw" or task.get("keep_speed"):
+            continue  # keeps its own rate by design
+        window = slice(segment.start_index, segment.end_index + 1)
+        saturation = max((np.abs(v[window]) / v_limit).max(), (np.abs(a[window]) / a_limit).max())
+        assert saturation >= 0.95, (segment.type, saturation)
+
+
+def test_screw_keeps_its_thread_rate():
+    body = example("screw_nut_bolt")
+    body["secondary"] = {}
+    trajectory = run(body)
+    assert trajectory.status == "succeeded" and not trajectory.warnings
+    screw = trajectory.segments[1]
+    t, q, _, _ = samples(trajectory)
+    workcell = workcell_from_schema(schemas.Workcell.model_validate(body["workcell"]))
+    axis = np.array([0.0, 0.0, -1.0])
+    middle = (screw.start_index + screw.end_index) // 2
+    R = [KinematicState(workcell, q[k]).relative_pose.rotation.copy() for k in (middle, middle + 10)]
+    rate = axis @ pin.log3(R[1] @ R[0].T) / (t[middle + 10] - t[middle])
+    assert rate == pytest.approx(body["tasks"][1]["angular_speed"], rel=0.01)
+
+
+def test_ros2_export_is_one_joint_trajectory_for_both_arms():
+    body = example("square_two_ur5")
+    body["timing"] = {"ros2": True}
+    trajectory = run(body)
+    message = trajectory.ros2_joint_trajectory
+    assert message.joint_names == trajectory.joint_names and len(message.points) == len(trajectory.points)
+    for ros, point in zip(message.points, trajectory.points):
+        assert ros.time_from_start.sec + ros.time_from_start.nanosec * 1e-9 == pytest.approx(point.time_from_start, abs=1e-9)
+        assert 0 <= ros.time_from_start.nanosec < 10**9
+        assert ros.positions == point.positions and ros.velocities == point.velocities
+
+
+def test_limit_overrides_apply():
+    body = example("square_two_ur5")
+    body["timing"] = {"limits": [{"joint": "left/shoulder_pan_joint", "velocity": 0.05, "acceleration": 0.5}]}
+    trajectory = run(body)
+    _, _, v, a = samples(trajectory)
+    assert np.abs(v[:, 0]).max() <= 0.05 + 1e-9 and np.abs(a[:, 0]).max() <= 0.5 + 1e-9
+    assert trajectory.metrics.duration > run(example("square_two_ur5")).metrics.duration
