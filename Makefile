@@ -30,6 +30,8 @@ test: $(BIN)/.dev
 bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_jacobian.py
 	$(BIN)/python bench/bench_plan.py
+	$(BIN)/python bench/bench_hqp.py
+	$(BIN)/python bench/bench_timing.py
 
 # Re-resolve the lock from pyproject.toml's ranges (then commit constraints.txt).
 lock:

@@ -75,3 +75,44 @@ def test_cli_writes_the_trajectory_and_plots(tmp_path):
     assert trajectory["status"] == "succeeded"
     for name in ("relative_path.png", "world_path.png", "joints.png"):
         assert (tmp_path / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_hqp_plan_reports_levels_and_active_constraints(client):
+    request = example("screw_nut_bolt")
+    request["start"][11] = 1.5708
+    request.update(mode="hqp", solver="daqp", secondary={})
+    body = client.post("/v1/plan", json=request).json()
+    assert body["status"] == "succeeded" and body["mode"] == "hqp"
+    diagnostics = body["segments"][1]["diagnostics"]
+    assert [level["name"] for level in diagnostics["levels"]] == ["relative"]
+    assert any(c["name"] == "right/wrist_3_joint position upper" for c in diagnostics["active_constraints"])
+
+
+def test_compare_returns_both_trajectories_and_a_table(client):
+    request = example("screw_nut_bolt")
+    request["start"][11] = 1.5708
+    request["secondary"] = {}
+    response = client.post("/v1/compare", json=request)
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert body["pinv"]["mode"] == "pinv" and body["hqp"]["mode"] == "hqp"
+    table = {row["metric"]: row for row in body["table"]}
+    assert {"task_position_error", "max_joint_limit_violation", "min_obstacle_distance", "min_arm_distance",
+            "joint_path_length", "duration", "compute_time"} <= set(table)
+    assert table["max_joint_limit_violation"]["pinv"] > 1.5 and table["max_joint_limit_violation"]["hqp"] == 0.0
+
+
+def test_unknown_joint_in_a_limit_override_is_a_422(client):
+    request = example("square_two_ur5")
+    request["timing"] = {"limits": [{"joint": "left/elbow", "velocity": 1.0}]}
+    response = client.post("/v1/plan", json=request)
+    assert response.status_code == 422
+    assert response.json()["errors"][0]["loc"] == ["body", "timing", "limits", 0, "joint"]
+
+
+def test_zero_limit_is_a_422(client):
+    request = example("square_two_ur5")
+    request["timing"] = {"limits": [{"joint": "left/elbow_joint", "velocity": 0.0}]}
+    response = client.post("/v1/plan", json=request)
+    assert response.status_code == 422
+    assert response.json()["errors"][0]["loc"][:5] == ["body", "timing", "limits", 0, "velocity"]

@@ -60,11 +60,12 @@ class InfeasibleStep(RuntimeError):
 
 
 def _active(hard: HardConstraints, x: np.ndarray, tolerance: float = 1e-7) -> list[str]:
-    names = [n for n, hi, v in zip(hard.upper_names, hard.upper, x) if v >= hi - tolerance * max(1.0, abs(hi))]
-    names += [n for n, lo, v in zip(hard.lower_names, hard.lower, x) if v <= lo + tolerance * max(1.0, abs(lo))]
+    at_upper = np.flatnonzero(x >= hard.upper - tolerance * np.maximum(1.0, np.abs(hard.upper)))
+    at_lower = np.flatnonzero(x <= hard.lower + tolerance * np.maximum(1.0, np.abs(hard.lower)))
+    names = [hard.upper_names[i] for i in at_upper] + [hard.lower_names[i] for i in at_lower]
     if hard.G.size:
-        slack = hard.h - hard.G @ x
-        names += [n for n, s, limit in zip(hard.row_names, slack, hard.h) if s <= tolerance * max(1.0, abs(limit))]
+        tight = np.flatnonzero(hard.h - hard.G @ x <= tolerance * np.maximum(1.0, np.abs(hard.h)))
+        names += [hard.row_names[i] for i in tight]
     return names
 
 
@@ -98,16 +99,23 @@ class HierarchicalQP:
     def _unconstrained(levels: list[Level], n: int) -> np.ndarray:
         """The null-space chain without inequalities, each level regularised as the QPs are:
         x_k = x_{k-1} + M^T (M M^T + mu I)^-1 (b_k - A_k x_{k-1}) with M = A_k P_{k-1}, then
-        P_k removes M's row space (rank by FREEZE_RANK_TOLERANCE, as the QPs freeze)."""
+        P_k removes M's row space (rank by FREEZE_RANK_TOLERANCE, as the QPs freeze). One
+        eigendecomposition of the m x m Gram matrix M M^T per level (m <= n rows)."""
         x = np.zeros(n)
-        P = np.eye(n)
+        P = None  # identity until the first level
         for level in levels:
-            M = level.A @ P
-            U, sv, Vt = np.linalg.svd(M, full_matrices=False)
-            gains = sv / (sv * sv + level.damping)
-            x = x + Vt.T @ (gains * (U.T @ (level.b - level.A @ x)))
-            r = int(np.count_nonzero(sv > FREEZE_RANK_TOLERANCE * max(sv[0], 1.0))) if sv.size else 0
-            P = P - Vt[:r].T @ Vt[:r]
+            M = level.A if P is None else level.A @ P
+            residual = level.b - level.A @ x
+            if M.shape[0] > n:  # more rows than joints: work in the n x n Gram matrix
+                eigenvalues, V = np.linalg.eigh(M.T @ M)
+                x = x + V @ ((V.T @ (M.T @ residual)) / (eigenvalues + level.damping))
+                row_space = V[:, eigenvalues > FREEZE_RANK_TOLERANCE**2 * max(eigenvalues[-1], 1.0)].T
+            else:
+                eigenvalues, U = np.linalg.eigh(M @ M.T)
+                x = x + M.T @ (U @ ((U.T @ residual) / (eigenvalues + level.damping)))
+                kept = eigenvalues > FREEZE_RANK_TOLERANCE**2 * max(eigenvalues[-1], 1.0)
+                row_space = (U[:, kept].T @ M) / np.sqrt(eigenvalues[kept])[:, None]
+            P = (np.eye(n) if P is None else P) - row_space.T @ row_space
         return x
 
     @staticmethod

@@ -1,0 +1,117 @@
+"""Cost of one HQP step (3 levels + damping, hard position / velocity / acceleration
+bounds) beside Pink's one-level QP with the same limits (daqp and proxqp), in one process,
+and the whole square plan in both modes. Run: make bench (or python bench/bench_hqp.py)."""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pink
+from pink.limits import AccelerationLimit, ConfigurationLimit, VelocityLimit
+from pink.tasks import RelativeFrameTask
+
+import schemas
+from solver.convert import workcell_from_schema
+from solver.plan import plan
+from solver.resolve import hqp
+
+SQUARE = Path(__file__).resolve().parent.parent / "examples" / "square_two_ur5.json"
+REPEAT = 5
+
+
+def best(function, repeat: int = REPEAT) -> float:
+    times = []
+    for _ in range(repeat):
+        started = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - started)
+    return min(times)
+
+
+def three_level_request() -> schemas.PlanRequest:
+    body = json.loads(SQUARE.read_text())
+    body.update(mode="hqp", solver="daqp", secondary={
+        "absolute": [{"robot": 2, "type": "pointing", "axis": {"x": 1.0}, "world_axis": {"z": 1.0}}],
+        "joint_limit_avoidance": True,
+        "posture": True,
+    })
+    return schemas.PlanRequest.model_validate(body)
+
+
+def recorded_stacks(request: schemas.PlanRequest) -> list:
+    """The per-step stacks of a real hqp plan of the square."""
+    stacks = []
+    original = hqp.HQPResolver.__call__
+
+    def recording(self, stack):
+        stacks.append(copy.deepcopy(stack))
+        return original(self, stack)
+
+    hqp.HQPResolver.__call__ = recording
+    try:
+        plan(request)
+    finally:
+        hqp.HQPResolver.__call__ = original
+    return stacks
+
+
+def pink_step_cost(request: schemas.PlanRequest, steps: int, solver: str) -> float:
+    """Per step: Pink's configuration update plus solve_ik on one RelativeFrameTask with
+    configuration, velocity and acceleration limits: one QP."""
+    workcell = workcell_from_schema(request.workcell)
+    model = workcell.model
+    model.lowerPositionLimit, model.upperPositionLimit = workcell.lower.copy(), workcell.upper.copy()
+    model.velocityLimit = workcell.velocity_limit.copy()
+    configuration = pink.Configuration(model, model.createData(), np.array(request.start))
+    task = RelativeFrameTask("right/tool", "left/tool", position_cost=1.0, orientation_cost=1.0)
+    task.set_target(configuration.get_transform("right/tool", "left/tool"))
+    limits = [ConfigurationLimit(model), VelocityLimit(model), AccelerationLimit(model, workcell.acceleration_limit)]
+    q = np.array(request.start)
+
+    def loop():
+        for _ in range(steps):
+            configuration.update(q)
+            pink.solve_ik(configuration, [task], 0.01, solver=solver, limits=limits)
+
+    return best(loop) / steps
+
+
+def main() -> None:
+    request = three_level_request()
+    stacks = recorded_stacks(request)
+    levels = {len(hqp.levels_from_stack(s)) for s in stacks}
+    resolver = hqp.HQPResolver("daqp")
+    forced = hqp.HQPResolver("daqp")
+    forced.qp.shortcut = False
+    rows = []
+    for name, r in (("tandem HQP resolve, daqp (unconstrained hierarchy when it is feasible)", resolver),
+                    ("tandem HQP resolve, daqp, every level a QP", forced)):
+        rows.append((name, best(lambda: [r(s) for s in stacks]) / len(stacks)))
+    for backend in ("proxqp", "osqp"):
+        r = hqp.HQPResolver(backend)
+        r.qp.shortcut = False
+        rows.append((f"tandem HQP resolve, {backend}, every level a QP", best(lambda: [r(s) for s in stacks[:100]], 2) / 100))
+    total = best(lambda: plan(request), 3)
+    planner_steps = len(stacks)
+    rows.append(("tandem hqp whole step (plan of the square / its steps)", total / planner_steps))
+    for solver in ("daqp", "proxqp"):
+        rows.append((f"pink solve_ik + update, one QP, {solver}, same limits", pink_step_cost(request, 200, solver)))
+    pink_daqp = rows[-2][1]
+    print(f"square, 3 levels (relative; pointing; joint limits + posture) + damping, {planner_steps} steps; "
+          f"levels per step: {sorted(levels)}")
+    print(f"{'per step':72s} {'us':>8s} {'x pink daqp':>12s}")
+    for name, seconds in rows:
+        print(f"{name:72s} {seconds * 1e6:8.1f} {seconds / pink_daqp:12.2f}")
+    body = json.loads(SQUARE.read_text())
+    for mode in ("pinv", "hqp"):
+        body["mode"] = mode
+        square = schemas.PlanRequest.model_validate(body)
+        print(f"whole square plan (examples/square_two_ur5.json), {mode}: {best(lambda: plan(square), 3) * 1e3:.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
