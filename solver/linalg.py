@@ -12,9 +12,14 @@ DEFAULT_RANK_TOLERANCE = 1e-8  # relative to the largest singular value
 @dataclass(frozen=True)
 class PseudoInverse:
     pinv: np.ndarray  # J^+ (n x m)
-    projector: np.ndarray  # P_J = I - V_r V_r^T (n x n), onto the null space of J
+    row_space: np.ndarray  # V_r^T (r x n): orthonormal basis of J's row space
     singular_values: np.ndarray  # descending
     rank: int
+
+    @property
+    def projector(self) -> np.ndarray:
+        """P_J = I - V_r V_r^T (n x n), onto the null space of J (built when asked)."""
+        return np.eye(self.row_space.shape[1]) - self.row_space.T @ self.row_space
 
 
 def _rank(singular_values: np.ndarray, rank_tolerance: float) -> int:
@@ -31,8 +36,7 @@ def pseudo_inverse(J: np.ndarray, rank_tolerance: float = DEFAULT_RANK_TOLERANCE
     r = _rank(s, rank_tolerance)
     Vr, Ur = Vt[:r], U[:, :r]
     pinv = (Vr.T / s[:r]) @ Ur.T
-    projector = np.eye(J.shape[1]) - Vr.T @ Vr
-    return PseudoInverse(pinv, projector, s, r)
+    return PseudoInverse(pinv, Vr, s, r)
 
 
 def damped_pseudo_inverse(
@@ -51,6 +55,4 @@ def damped_pseudo_inverse(
     damping2 = 0.0 if s_min >= singular_region else (1.0 - (s_min / singular_region) ** 2) * max_damping**2
     gains = s / (s**2 + damping2) if damping2 > 0.0 else np.where(np.arange(s.size) < r, 1.0 / np.maximum(s, 1e-300), 0.0)
     pinv = (Vt.T * gains) @ U.T
-    Vr = Vt[:r]
-    projector = np.eye(J.shape[1]) - Vr.T @ Vr
-    return PseudoInverse(pinv, projector, s, r)
+    return PseudoInverse(pinv, Vt[:r], s, r)

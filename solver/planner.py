@@ -17,7 +17,7 @@ import pinocchio as pin
 
 from .clearance import Clearance
 from .jacobians import KinematicState, relative_distance_jacobian
-from .sequence import MoveReference, ScrewReference, error_norms, pose_error
+from .sequence import MoveReference, ScrewReference, pose_error
 from .resolve.hqp import HardConstraints, InfeasibleStep
 from .stack import ApproachTask, MatingTask, StepStack
 from .tasks import (
@@ -341,7 +341,8 @@ class Planner:
         while True:
             state = KinematicState(wc, q)
             T_R = state.relative_pose
-            position_error, orientation_error = error_norms(goal, T_R)
+            goal_error = pose_error(goal, T_R)
+            position_error, orientation_error = float(np.linalg.norm(goal_error[:3])), float(np.linalg.norm(goal_error[3:]))
             tracking = reference is not None and tau < reference.duration
             if not tracking and position_error <= s.position_tolerance and orientation_error <= s.orientation_tolerance:
                 break
@@ -358,7 +359,7 @@ class Planner:
             hard = self.hard_constraints(state, h, obstacle_hits, arm_hits) if s.hard else None
             time_scale = 1.0
             if reference is None:
-                error = pose_error(goal, T_R)
+                error = goal_error
                 if last_rotation is not None and np.linalg.norm(error[3:]) > math.pi - 0.05 and error[3:] @ last_rotation < 0:
                     error[3:] = -error[3:]  # a half turn has two directions: keep the one under way
                 last_rotation = error[3:]
