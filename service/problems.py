@@ -11,7 +11,10 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from schemas import FieldError, Problem
-from solver.errors import InvalidInput
+from solver.errors import DeadlineExceeded, InvalidInput
+
+from .observability import REJECTIONS
+from .runner import QueueFull
 
 PROBLEM_MEDIA_TYPE = "application/problem+json"
 log = logging.getLogger("tandem")
@@ -23,8 +26,22 @@ def problem_response(status: int, detail: str, errors: list[FieldError] | None =
     return JSONResponse(body.model_dump(exclude_none=True), status_code=status, media_type=PROBLEM_MEDIA_TYPE, headers=headers)
 
 
+TASK_TYPES = {"approach", "move", "screw"}
+
+
+def _field_path(loc) -> list[str | int]:
+    """The field's path in the request, without the union tag pydantic inserts after a
+    task's index ("tasks", 0, "move", "speed" -> "tasks", 0, "speed")."""
+    path: list[str | int] = []
+    for part in loc:
+        if part in TASK_TYPES and len(path) >= 2 and path[-2] == "tasks" and isinstance(path[-1], int):
+            continue
+        path.append(part if isinstance(part, int) else str(part))
+    return path
+
+
 def _field_errors(errors) -> list[FieldError]:
-    return [FieldError(loc=[str(part) if not isinstance(part, int) else part for part in e["loc"]], msg=e["msg"]) for e in errors]
+    return [FieldError(loc=_field_path(e["loc"]), msg=e["msg"]) for e in errors]
 
 
 async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -44,6 +61,16 @@ async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResp
     return problem_response(exc.status_code, detail, headers=getattr(exc, "headers", None))
 
 
+async def _queue_full(request: Request, exc: QueueFull) -> JSONResponse:
+    REJECTIONS.labels("queue_full").inc()
+    return problem_response(503, f"the planner is busy ({exc}); retry shortly", headers={"Retry-After": "1"})
+
+
+async def _deadline(request: Request, exc: DeadlineExceeded) -> JSONResponse:
+    REJECTIONS.labels("deadline").inc()
+    return problem_response(504, f"{exc}; the work was stopped")
+
+
 async def _unexpected_error(request: Request, exc: Exception) -> JSONResponse:
     log.exception("unhandled error on %s %s", request.method, request.url.path)
     return problem_response(500, "internal error; it has been logged")
@@ -53,6 +80,8 @@ def install_problem_handlers(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(InvalidInput, _invalid_input)
     app.add_exception_handler(StarletteHTTPException, _http_error)
+    app.add_exception_handler(QueueFull, _queue_full)
+    app.add_exception_handler(DeadlineExceeded, _deadline)
     app.add_exception_handler(Exception, _unexpected_error)
 
 

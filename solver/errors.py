@@ -18,3 +18,25 @@ class InvalidInput(ValueError):
     def under(self, *prefix: str | int) -> "InvalidInput":
         """The same error, its location prefixed (a caller knows where its input sits)."""
         return InvalidInput(tuple(prefix) + self.loc, self.msg)
+
+
+class DeadlineExceeded(RuntimeError):
+    """The request's time budget ran out; the work stopped where it was."""
+
+
+class Deadline:
+    """A monotonic-clock budget the long loops check (cheaply) as they go."""
+
+    def __init__(self, seconds: float | None):
+        import time
+
+        self._clock = time.monotonic
+        self.expires = None if seconds is None else self._clock() + seconds
+        self.seconds = seconds
+
+    def check(self) -> None:
+        if self.expires is not None and self._clock() > self.expires:
+            raise DeadlineExceeded(f"the {self.seconds:g} s deadline was exceeded")
+
+
+NO_DEADLINE = Deadline(None)

@@ -7,11 +7,12 @@ import numpy as np
 import schemas
 
 from .convert import pose_from_se3, workcell_from_schema
-from .errors import InvalidInput
+from .errors import NO_DEADLINE, Deadline, InvalidInput
 from .jacobians import KinematicState, relative_distance_jacobian, relative_position_jacobian
 
 
-def evaluate_kinematics(request: schemas.KinematicsRequest) -> schemas.KinematicsResponse:
+def evaluate_kinematics(request: schemas.KinematicsRequest, deadline: Deadline = NO_DEADLINE) -> schemas.KinematicsResponse:
+    deadline.check()
     try:
         workcell = workcell_from_schema(request.workcell)
     except InvalidInput as error:

@@ -11,6 +11,7 @@ import pinocchio as pin
 import schemas
 
 from .clearance import Clearance
+from .errors import NO_DEADLINE, Deadline
 from .jacobians import KinematicState
 from .planner import SegmentOutcome
 from .sequence import error_norms
@@ -23,7 +24,7 @@ def joint_limit_violation(workcell: Workcell, positions: np.ndarray) -> float:
 
 
 def tracking_errors(workcell: Workcell, positions: np.ndarray, tau: np.ndarray, segments: list[SegmentOutcome],
-                    bounds: list[tuple[int, int]]) -> tuple[float | None, float | None]:
+                    bounds: list[tuple[int, int]], deadline: Deadline = NO_DEADLINE) -> tuple[float | None, float | None]:
     """Max distance of T_R from the move/screw reference at each sample's reference time."""
     worst_position = worst_orientation = None
     for segment, (first, last) in zip(segments, bounds):
@@ -32,6 +33,8 @@ def tracking_errors(workcell: Workcell, positions: np.ndarray, tau: np.ndarray, 
         worst_position = worst_position or 0.0
         worst_orientation = worst_orientation or 0.0
         for k in range(first, last + 1):
+            if k % 64 == 0:
+                deadline.check()
             T_R = KinematicState(workcell, positions[k]).relative_pose
             # A segment's first and last samples are shared with its neighbours (at rest).
             local = 0.0 if k == first else segment.reference.duration if k == last else tau[k]
@@ -42,9 +45,12 @@ def tracking_errors(workcell: Workcell, positions: np.ndarray, tau: np.ndarray, 
     return worst_position, worst_orientation
 
 
-def minimum_distances(workcell: Workcell, clearance: Clearance, positions: np.ndarray) -> tuple[float | None, float]:
+def minimum_distances(workcell: Workcell, clearance: Clearance, positions: np.ndarray,
+                      deadline: Deadline = NO_DEADLINE) -> tuple[float | None, float]:
     min_obstacle, min_arm = None, np.inf
-    for q in positions:
+    for k, q in enumerate(positions):
+        if k % 64 == 0:
+            deadline.check()
         pin.forwardKinematics(workcell.model, workcell.data, q)
         obstacle, arm = clearance.minimum_distances()
         if obstacle is not None:
@@ -54,9 +60,10 @@ def minimum_distances(workcell: Workcell, clearance: Clearance, positions: np.nd
 
 
 def trajectory_metrics(workcell: Workcell, clearance: Clearance, times: np.ndarray, positions: np.ndarray, tau: np.ndarray,
-                       segments: list[SegmentOutcome], bounds: list[tuple[int, int]], compute_started: float) -> schemas.Metrics:
-    max_position, max_orientation = tracking_errors(workcell, positions, tau, segments, bounds)
-    min_obstacle, min_arm = minimum_distances(workcell, clearance, positions)
+                       segments: list[SegmentOutcome], bounds: list[tuple[int, int]], compute_started: float,
+                       deadline: Deadline = NO_DEADLINE) -> schemas.Metrics:
+    max_position, max_orientation = tracking_errors(workcell, positions, tau, segments, bounds, deadline)
+    min_obstacle, min_arm = minimum_distances(workcell, clearance, positions, deadline)
     return schemas.Metrics(
         duration=float(times[-1]),
         max_position_error=max_position,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
@@ -12,7 +13,8 @@ import schemas
 
 from .clearance import Clearance, obstacle_body
 from .convert import se3_from_pose, workcell_from_schema
-from .errors import InvalidInput
+from .errors import NO_DEADLINE, Deadline, InvalidInput
+from .jacobians import KinematicState
 from .metrics import trajectory_metrics
 from .planner import ApproachSpec, HardLimits, MoveSpec, Planner, PlannerSettings, ScrewSpec, SecondaryCriteria, TaskSpec
 from .resolve import pinv
@@ -93,9 +95,9 @@ def _segment(s) -> schemas.Segment:
                            diagnostics=diagnostics)
 
 
-def compare(request: schemas.PlanRequest) -> schemas.Comparison:
+def compare(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None) -> schemas.Comparison:
     """The same request in both modes, and their metrics side by side."""
-    runs = {mode: plan(request.model_copy(update={"mode": mode})) for mode in ("pinv", "hqp")}
+    runs = {mode: plan(request.model_copy(update={"mode": mode}), deadline, limits) for mode in ("pinv", "hqp")}
 
     def path_length(t: schemas.Trajectory) -> float:
         q = np.array([p.positions for p in t.points])
@@ -127,7 +129,7 @@ def _apply_limit_overrides(workcell: Workcell, overrides: list[schemas.JointLimi
             workcell.acceleration_limit[k] = override.acceleration
 
 
-def _timed(request: schemas.PlanRequest, workcell: Workcell, outcome, step: float) -> Timed:
+def _timed(request: schemas.PlanRequest, workcell: Workcell, outcome, step: float, deadline: Deadline = NO_DEADLINE) -> Timed:
     """The final samples: time-optimal (TOPP-RA) or the planner's own steps."""
     timing = request.timing
     bounds = [(s.start_index, s.end_index) for s in outcome.segments]
@@ -143,7 +145,7 @@ def _timed(request: schemas.PlanRequest, workcell: Workcell, outcome, step: floa
         labels.append(f"task {segment.task} ({segment.type})" if segment.task >= 0 else "recovery")
     return time_optimal(pieces, labels, workcell.velocity_limit * timing.velocity_scale,
                         workcell.acceleration_limit * timing.acceleration_scale, timing.sample_period,
-                        workcell.lower, workcell.upper)
+                        workcell.lower, workcell.upper, deadline)
 
 
 def _ros2(joint_names: list[str], timed: Timed) -> schemas.Ros2JointTrajectory:
@@ -155,14 +157,49 @@ def _ros2(joint_names: list[str], timed: Timed) -> schemas.Ros2JointTrajectory:
     return schemas.Ros2JointTrajectory(joint_names=joint_names, points=points)
 
 
-def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
+@dataclass(frozen=True)
+class PlanLimits:
+    """What one request may ask for (the service sets them from its settings)."""
+
+    max_steps: int = 60_000
+    max_path_length: float = 20.0  # m of relative path per move
+
+
+def _check_size(request: schemas.PlanRequest, start_pose: pin.SE3, limits: PlanLimits) -> None:
+    """Refuse (422, naming the field) what would run past the limits, before running it."""
+    step = request.timing.sample_period
+    seconds = 0.0
+    previous = start_pose.translation
+    for i, task in enumerate(request.tasks):
+        if task.type == "move":
+            points = [previous] + [_vector(w.position) for w in task.waypoints]
+            length = float(sum(np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:])))
+            if length > limits.max_path_length:
+                raise InvalidInput(("tasks", i, "waypoints"), f"the relative path is {length:.3g} m long; the limit is {limits.max_path_length:g} m")
+            seconds += length / task.linear_speed + np.pi * len(task.waypoints) / task.angular_speed / 4
+            previous = points[-1]
+        elif task.type == "screw":
+            seconds += 2 * np.pi * abs(task.turns) / task.angular_speed
+        else:
+            target = _vector(task.target.position)
+            seconds += np.linalg.norm(target - previous) / task.linear_speed + np.pi / task.angular_speed
+            previous = target
+    steps = int(seconds / step)
+    if steps > limits.max_steps:
+        raise InvalidInput(("timing", "sample_period"), f"the tasks need about {steps} integration steps of {step:g} s; "
+                           f"the limit is {limits.max_steps}: use a longer sample_period or fewer, shorter tasks")
+
+
+def plan(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None) -> schemas.Trajectory:
     started = time.perf_counter()
+    limits = limits or PlanLimits()
     try:
         workcell = workcell_from_schema(request.workcell)
     except InvalidInput as error:
         raise error.under("workcell") from None
     q0 = workcell.check_positions(request.start, ("start",))
     _apply_limit_overrides(workcell, request.timing.limits)
+    _check_size(request, KinematicState(workcell, q0).relative_pose, limits)
     clearance = Clearance(workcell, _obstacles(request.workcell))
     hard = None
     if request.mode == "hqp":
@@ -181,11 +218,12 @@ def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
         position_tolerance=request.tolerances.position,
         orientation_tolerance=request.tolerances.orientation,
         velocity_scale=request.timing.velocity_scale,
+        max_steps=limits.max_steps,
         hard=hard,
     )
     planner = Planner(workcell, clearance, _criteria(request, workcell, q0), resolve, settings)
-    outcome = planner.plan(q0, [_task_spec(t) for t in request.tasks])
-    timed = _timed(request, workcell, outcome, settings.step)
+    outcome = planner.plan(q0, [_task_spec(t) for t in request.tasks], deadline)
+    timed = _timed(request, workcell, outcome, settings.step, deadline)
     failure = outcome.failure
     if timed.failure:  # keep the untimed path visible, and say why it cannot run
         failure = failure or timed.failure
@@ -193,7 +231,7 @@ def plan(request: schemas.PlanRequest) -> schemas.Trajectory:
         timed = Timed(times, outcome.path, velocities, accelerations, outcome.tau,
                       [(s.start_index, s.end_index) for s in outcome.segments])
     metrics = trajectory_metrics(workcell, clearance, timed.times, timed.positions, timed.tau, outcome.segments,
-                                 timed.segment_bounds, compute_started=started)
+                                 timed.segment_bounds, compute_started=started, deadline=deadline)
     warnings = list(timed.warnings)
     if metrics.max_joint_limit_violation > 0.0:
         warnings.append(f"joint limits exceeded by up to {metrics.max_joint_limit_violation:.3g} (pinv mode has no hard limits; hqp has)")

@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from .clearance import Clearance
+from .errors import NO_DEADLINE, Deadline
 from .jacobians import KinematicState, relative_distance_jacobian
 from .sequence import MoveReference, ScrewReference, pose_error
 from .resolve.hqp import HardConstraints, InfeasibleStep
@@ -180,6 +181,7 @@ class Planner:
             influences.append(hard.arm_safety + hard.damper_influence)
         self.proximity_range = max(influences, default=0.0)
         self.qdot = np.zeros(workcell.dof)  # the last step's joint velocity
+        self.deadline = NO_DEADLINE
 
     # -- the stack ----------------------------------------------------------------------
     def secondary_rows(self, state: KinematicState, obstacle_hits, arm_hits) -> list[Rows]:
@@ -267,7 +269,8 @@ class Planner:
         return float(np.clip(scale, 0.0, 1.0))
 
     # -- planning -----------------------------------------------------------------------
-    def plan(self, q0: np.ndarray, tasks: Sequence[TaskSpec]) -> PathOutcome:
+    def plan(self, q0: np.ndarray, tasks: Sequence[TaskSpec], deadline: Deadline = NO_DEADLINE) -> PathOutcome:
+        self.deadline = deadline
         self._path = [q0.copy()]
         self._tau = [0.0]
         self._segment_of_point = [0]
@@ -298,6 +301,7 @@ class Planner:
         start_index = len(self._path) - 1
         v, a, h = self.velocity_limit, self.acceleration_limit, s.step
         for _ in range(s.max_steps):
+            self.deadline.check()
             excess = np.where(q > wc.upper, q - wc.upper, np.where(q < wc.lower, q - wc.lower, 0.0))
             if not excess.any() and not self.qdot.any():
                 break
@@ -339,6 +343,7 @@ class Planner:
         step = 0
         recent_active: list[str] = []
         while True:
+            self.deadline.check()
             state = KinematicState(wc, q)
             T_R = state.relative_pose
             goal_error = pose_error(goal, T_R)

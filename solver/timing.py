@@ -23,6 +23,8 @@ import toppra.constraint as toppra_constraint
 from scipy.interpolate import CubicSpline, PchipInterpolator
 from toppra.interpolator import AbstractGeometricPath
 
+from .errors import NO_DEADLINE, Deadline
+
 toppra.setup_logging("CRITICAL")
 
 VELOCITY_SLACK = 1e-3  # verified bound: limits hold to 0.1% on the samples
@@ -194,12 +196,13 @@ def _leaves_range(piece: _Piece, lower: np.ndarray, upper: np.ndarray, period: f
 
 
 def time_optimal(segments: list[SegmentPath], labels: list[str], velocity: np.ndarray, acceleration: np.ndarray,
-                 period: float, limits_lower: np.ndarray, limits_upper: np.ndarray) -> Timed:
+                 period: float, limits_lower: np.ndarray, limits_upper: np.ndarray, deadline: Deadline = NO_DEADLINE) -> Timed:
     """The interpolated path of each segment must stay within the joint limits (widened to
     that segment's own points where a pinv path, or a start, is already outside)."""
     pieces: list[_Piece] = []
     warnings: list[str] = []
     for segment, label in zip(segments, labels):
+        deadline.check()
         lower = np.minimum(limits_lower, segment.points.min(axis=0))
         upper = np.maximum(limits_upper, segment.points.max(axis=0))
         if segment.keep_speed:

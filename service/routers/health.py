@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Request
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+
+from ..observability import metrics_payload
 
 from ..problems import problem_response, problem_responses
 
@@ -22,3 +24,10 @@ def readyz(request: Request) -> JSONResponse:
     if getattr(request.app.state, "ready", False):
         return JSONResponse({"status": "ready"})
     return problem_response(503, "warming up", headers={"Retry-After": "1"})
+
+
+@router.get("/metrics", include_in_schema=False)
+def metrics() -> Response:
+    """Prometheus exposition (aggregated over worker processes when several run)."""
+    payload, content_type = metrics_payload()
+    return Response(payload, media_type=content_type)

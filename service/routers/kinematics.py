@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 
 from schemas import KinematicsRequest, KinematicsResponse
 from solver.kinematics import evaluate_kinematics
@@ -12,7 +12,7 @@ from ..problems import problem_responses
 router = APIRouter(prefix="/v1", tags=["kinematics"])
 
 
-@router.post("/kinematics", responses=problem_responses(422))
-def kinematics(request: KinematicsRequest) -> KinematicsResponse:
+@router.post("/kinematics", responses=problem_responses(413, 422, 503, 504))
+async def kinematics(body: KinematicsRequest, request: Request) -> KinematicsResponse:
     """Tool poses, T_R, J_R / J_RD / J_RP and J_R's singular values at one configuration."""
-    return evaluate_kinematics(request)
+    return await request.app.state.runner.run(lambda deadline: evaluate_kinematics(body, deadline))

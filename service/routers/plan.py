@@ -1,28 +1,49 @@
-"""POST /v1/plan."""
+"""POST /v1/plan and POST /v1/compare: planning in the worker pool, under the deadline."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 
 from schemas import Comparison, PlanRequest, Trajectory
+from solver.plan import PlanLimits
 from solver.plan import compare as compare_modes
 from solver.plan import plan as plan_trajectory
 
+from ..observability import PLAN_FAILURES, PLAN_SECONDS, failure_reason
 from ..problems import problem_responses
 
 router = APIRouter(prefix="/v1", tags=["plan"])
+RESPONSES = problem_responses(413, 422, 503, 504)
 
 
-@router.post("/plan", responses=problem_responses(422))
-def plan(request: PlanRequest) -> Trajectory:
+def _limits(request: Request) -> PlanLimits:
+    settings = request.app.state.settings
+    return PlanLimits(max_steps=settings.max_steps, max_path_length=settings.max_path_length)
+
+
+def _record(trajectory: Trajectory) -> None:
+    PLAN_SECONDS.labels(trajectory.mode).observe(trajectory.metrics.compute_time)
+    if trajectory.status == "failed":
+        PLAN_FAILURES.labels(trajectory.mode, failure_reason(trajectory.reason)).inc()
+
+
+@router.post("/plan", responses=RESPONSES)
+async def plan(body: PlanRequest, request: Request) -> Trajectory:
     """A relative task sequence -> a timed joint trajectory for both arms. An unreachable
     task is a 200 with `status: failed` and a `reason`, not an HTTP error."""
-    return plan_trajectory(request)
+    limits = _limits(request)
+    trajectory = await request.app.state.runner.run(lambda deadline: plan_trajectory(body, deadline, limits))
+    _record(trajectory)
+    return trajectory
 
 
-@router.post("/compare", responses=problem_responses(422))
-def compare(request: PlanRequest) -> Comparison:
+@router.post("/compare", responses=RESPONSES)
+async def compare(body: PlanRequest, request: Request) -> Comparison:
     """The same request in both modes (`mode` is ignored): both trajectories and a table of
     their metrics side by side (task error, joint-limit violation, clearances, joint path
     length, duration, compute time)."""
-    return compare_modes(request)
+    limits = _limits(request)
+    comparison = await request.app.state.runner.run(lambda deadline: compare_modes(body, deadline, limits))
+    _record(comparison.pinv)
+    _record(comparison.hqp)
+    return comparison

@@ -1,0 +1,60 @@
+"""Prometheus metrics (multiprocess-safe under several workers) and JSON log lines."""
+
+from __future__ import annotations
+
+import contextvars
+import json
+import logging
+import os
+import sys
+import time
+
+from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
+from prometheus_client import multiprocess
+
+request_id: contextvars.ContextVar[str] = contextvars.ContextVar("request_id", default="-")
+
+REQUESTS = Counter("tandem_requests_total", "HTTP requests", ["method", "route", "status"])
+LATENCY = Histogram("tandem_request_seconds", "HTTP request latency", ["method", "route"],
+                    buckets=(0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30, 60))
+PLAN_SECONDS = Histogram("tandem_plan_seconds", "Planning time per request", ["mode"],
+                         buckets=(0.05, 0.1, 0.25, 0.5, 1, 2, 5, 10, 30, 60))
+PLAN_FAILURES = Counter("tandem_plan_failures_total", "Plans that ended as status failed, by reason", ["mode", "reason"])
+REJECTIONS = Counter("tandem_rejections_total", "Requests refused before planning", ["reason"])
+
+
+def metrics_payload() -> tuple[bytes, str]:
+    """The exposition text; aggregated over worker processes when PROMETHEUS_MULTIPROC_DIR is set."""
+    if os.environ.get("PROMETHEUS_MULTIPROC_DIR"):
+        registry = CollectorRegistry()
+        multiprocess.MultiProcessCollector(registry)
+        return generate_latest(registry), CONTENT_TYPE_LATEST
+    return generate_latest(), CONTENT_TYPE_LATEST
+
+
+def failure_reason(reason: str | None) -> str:
+    """A low-cardinality label for a failed plan's reason."""
+    text = (reason or "").lower()
+    for key in ("stalled", "could not follow", "hard constraints", "cannot be timed", "step limit", "recovery", "non-finite"):
+        if key in text:
+            return key.replace(" ", "_")
+    return "other"
+
+
+class JsonFormatter(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        line = {"ts": round(time.time(), 3), "level": record.levelname.lower(), "logger": record.name,
+                "msg": record.getMessage(), "request_id": request_id.get()}
+        line.update(getattr(record, "fields", {}))
+        if record.exc_info:
+            line["exception"] = self.formatException(record.exc_info)
+        return json.dumps(line)
+
+
+def configure_logging(level: str = "info") -> None:
+    handler = logging.StreamHandler(sys.stdout)
+    handler.setFormatter(JsonFormatter())
+    root = logging.getLogger("tandem")
+    root.handlers[:] = [handler]
+    root.setLevel(level.upper())
+    root.propagate = False
