@@ -31,9 +31,9 @@ class UnitVector3(Vector3):
 
     @model_validator(mode="after")
     def _normalise(self) -> "UnitVector3":
-        norm = math.sqrt(self.x**2 + self.y**2 + self.z**2)
-        if not norm > 1e-12:
-            raise ValueError("direction must be a non-zero vector")
+        norm = math.hypot(self.x, self.y, self.z)  # no overflow for huge components
+        if not norm > 1e-12 or not math.isfinite(norm):
+            raise ValueError("direction must be a non-zero finite vector")
         self.x, self.y, self.z = self.x / norm, self.y / norm, self.z / norm
         return self
 
@@ -48,8 +48,8 @@ class Quaternion(Strict):
 
     @model_validator(mode="after")
     def _normalise(self) -> "Quaternion":
-        norm = math.sqrt(self.x**2 + self.y**2 + self.z**2 + self.w**2)
-        if not norm > 1e-12:
+        norm = math.hypot(self.x, self.y, self.z, self.w)  # no overflow for huge components
+        if not norm > 1e-12 or not math.isfinite(norm):
             raise ValueError("quaternion must be non-zero (it is normalised, so any non-zero scale works)")
         self.x, self.y, self.z, self.w = (c / norm for c in (self.x, self.y, self.z, self.w))
         return self

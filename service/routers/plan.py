@@ -13,7 +13,7 @@ from ..observability import PLAN_FAILURES, PLAN_SECONDS, failure_reason
 from ..problems import problem_responses
 
 router = APIRouter(prefix="/v1", tags=["plan"])
-RESPONSES = problem_responses(413, 422, 503, 504)
+RESPONSES = problem_responses(400, 413, 422, 503, 504)
 
 
 def _limits(request: Request) -> PlanLimits:
