@@ -22,7 +22,7 @@ $(BIN)/.dev: pyproject.toml constraints.txt | $(BIN)/python
 	touch $@ $(BIN)/.runtime
 
 run: $(BIN)/.runtime
-	$(BIN)/uvicorn service.app:app --host $(HOST) --port $(PORT)
+	TANDEM_HOST=$(HOST) TANDEM_PORT=$(PORT) $(BIN)/python -m service
 
 test: $(BIN)/.dev
 	$(BIN)/python -m pytest
