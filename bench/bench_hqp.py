@@ -59,6 +59,20 @@ def recorded_stacks(request: schemas.PlanRequest) -> list:
     return stacks
 
 
+def planner_loop(request: schemas.PlanRequest) -> float:
+    """The hqp planner's integration loop alone (no metrics, no timing), best of REPEAT."""
+    from solver.clearance import Clearance
+    from solver.plan import HardLimits, PlannerSettings, _criteria, _task_spec
+    from solver.planner import Planner
+
+    workcell = workcell_from_schema(request.workcell)
+    q0 = np.array(request.start)
+    settings = PlannerSettings(step=request.timing.sample_period, hard=HardLimits())
+    planner = Planner(workcell, Clearance(workcell, []), _criteria(request, workcell, q0), hqp.HQPResolver(request.solver), settings)
+    tasks = [_task_spec(t) for t in request.tasks]
+    return best(lambda: planner.plan(q0, tasks), 3)
+
+
 def pink_step_cost(request: schemas.PlanRequest, steps: int, solver: str) -> float:
     """Per step: Pink's configuration update plus solve_ik on one RelativeFrameTask with
     configuration, velocity and acceleration limits: one QP."""
@@ -95,9 +109,8 @@ def main() -> None:
         r = hqp.HQPResolver(backend)
         r.qp.shortcut = False
         rows.append((f"tandem HQP resolve, {backend}, every level a QP", best(lambda: [r(s) for s in stacks[:100]], 2) / 100))
-    total = best(lambda: plan(request), 3)
     planner_steps = len(stacks)
-    rows.append(("tandem hqp whole step (plan of the square / its steps)", total / planner_steps))
+    rows.append(("tandem hqp whole integration step (kinematics, stack, resolve)", planner_loop(request) / planner_steps))
     for solver in ("daqp", "proxqp"):
         rows.append((f"pink solve_ik + update, one QP, {solver}, same limits", pink_step_cost(request, 200, solver)))
     pink_daqp = rows[-2][1]

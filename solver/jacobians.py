@@ -24,6 +24,11 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (numpy's cross costs tens of microseconds in the step loop)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 class KinematicState:
     """Everything kinematic at one configuration, from a single pinocchio pass
     (forward kinematics + joint Jacobians). Valid until the workcell's data is reused."""
@@ -107,7 +112,7 @@ def relative_jacobian_from_u_chain(workcell: Workcell, q: np.ndarray) -> np.ndar
             v, w = sign * a, np.zeros(3)  # eqs. 4-5, prismatic
         else:
             w = sign * a  # eq. 4
-            v = np.cross(w, -p)  # eq. 5
+            v = cross(w, -p)  # eq. 5
         return np.concatenate([v, w])
 
     # Eq. 2, robot 2 from its tool back to its base: U = Tl2^-1 A2_n^-1 ...

@@ -149,6 +149,23 @@ class PathOutcome:
     failure: str | None
 
 
+class BoundNames:
+    """What sets each joint's bound, named only when asked (diagnostics of active bounds):
+    the smallest of the velocity, position, braking-distance and acceleration candidates."""
+
+    KINDS = ("velocity", "position", "position", "acceleration")
+
+    def __init__(self, joint_names: list[str], candidates: np.ndarray, side: str):
+        self.joint_names, self.candidates, self.side = joint_names, candidates, side
+
+    def __getitem__(self, i: int) -> str:
+        kind = self.KINDS[int(np.argmin(self.candidates[:, i]))]
+        return f"{self.joint_names[i]} {kind} {self.side}"
+
+    def __len__(self) -> int:
+        return len(self.joint_names)
+
+
 def _blocking(active: list[str]) -> str:
     """'; blocked by ...' naming the joints held at their position limits, or ''."""
     joints = sorted({name.rsplit(" ", 2)[0] for name in active if " position " in name})
@@ -208,10 +225,8 @@ class Planner:
             # Fastest speed that can still brake before the limit: v h + v^2 / 2a <= room.
             brake_up = a * (np.sqrt(h * h + 2 * room_up / a) - h)
             brake_down = a * (np.sqrt(h * h + 2 * room_down / a) - h)
-        candidates_up = np.vstack([v, room_up / h, np.nan_to_num(brake_up, nan=np.inf, posinf=np.inf), self.qdot + a * h])
-        candidates_down = np.vstack([v, room_down / h, np.nan_to_num(brake_down, nan=np.inf, posinf=np.inf), a * h - self.qdot])
-        kinds = ("velocity", "position", "position", "acceleration")
-        which_up, which_down = candidates_up.argmin(axis=0), candidates_down.argmin(axis=0)
+        candidates_up = np.vstack([v, room_up / h, brake_up, self.qdot + a * h])
+        candidates_down = np.vstack([v, room_down / h, brake_down, a * h - self.qdot])
         upper = candidates_up.min(axis=0)
         lower = -candidates_down.min(axis=0)
         conflict = lower > upper  # cannot brake within the acceleration limit: position wins
@@ -221,9 +236,8 @@ class Planner:
             clipped = np.clip(self.qdot, safe_down, safe_up)
             lower = np.where(conflict, clipped, lower)
             upper = np.where(conflict, clipped, upper)
-        names = wc.joint_names
-        upper_names = [f"{n} {kinds[k]} upper" for n, k in zip(names, which_up)]
-        lower_names = [f"{n} {kinds[k]} lower" for n, k in zip(names, which_down)]
+        upper_names = BoundNames(wc.joint_names, candidates_up, "upper")
+        lower_names = BoundNames(wc.joint_names, candidates_down, "lower")
         rows, bounds, row_names = [], [], []
         if hard.obstacles:
             for hit in obstacle_hits:

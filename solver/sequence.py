@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .jacobians import cross
+
 
 def pose_error(target: pin.SE3, current: pin.SE3) -> np.ndarray:
     """[p_t - p; log3(R_t R^T)]: the relative twist that closes the gap in unit time."""
@@ -122,7 +124,7 @@ class ScrewReference:
         self.lead = pitch / (2.0 * math.pi)  # advance per radian
         self.total_angle = 2.0 * math.pi * turns
         # Fastest rate keeping both the turning and the origin's speed within their caps.
-        radius = float(np.linalg.norm(np.cross(axis, start.translation - point)))
+        radius = float(np.linalg.norm(cross(axis, start.translation - point)))
         origin_speed_per_rad = math.hypot(radius, self.lead)
         rate = min(angular_speed, linear_speed / origin_speed_per_rad) if origin_speed_per_rad > 0 else angular_speed
         self.rate = math.copysign(rate, self.total_angle)  # the thread rate, kept between the ramps
@@ -145,7 +147,7 @@ class ScrewReference:
         theta, theta_dot = self.rate * u, self.rate * u_dot
         pose = self._pose(theta)
         w = theta_dot * self.axis
-        v = np.cross(w, pose.translation - self.point) + theta_dot * self.lead * self.axis
+        v = cross(w, pose.translation - self.point) + theta_dot * self.lead * self.axis
         return pose, np.concatenate([v, w])
 
     def advance(self, pose: pin.SE3) -> float:

@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from .clearance import Proximity
-from .jacobians import KinematicState
+from .jacobians import KinematicState, cross
 
 
 @dataclass(frozen=True)
@@ -142,15 +142,15 @@ class Pointing:
     def rows(self, state: KinematicState) -> list[Rows]:
         u = state.tool_poses[self.arm].rotation @ self.axis
         helper = np.eye(3)[int(np.argmin(np.abs(u)))]
-        b1 = np.cross(u, helper)
+        b1 = cross(u, helper)
         b1 /= np.linalg.norm(b1)
-        b2 = np.cross(u, b1)
+        b2 = cross(u, b1)
         basis = np.vstack([b1, b2])
-        cross = np.cross(u, self.world_axis)
-        sine = np.linalg.norm(cross)
+        normal = cross(u, self.world_axis)
+        sine = np.linalg.norm(normal)
         angle = math.atan2(sine, float(u @ self.world_axis))
         # At exactly opposite axes any perpendicular rotation works: pick b1.
-        omega = cross / sine * angle if sine > 1e-12 else (b1 * angle if angle > 1.0 else np.zeros(3))
+        omega = normal / sine * angle if sine > 1e-12 else (b1 * angle if angle > 1.0 else np.zeros(3))
         return [Rows(f"pointing/{self.arm}", basis @ state.absolute_jacobian(self.arm)[3:], self.gain * (basis @ omega))]
 
 

@@ -149,3 +149,13 @@ def test_limit_overrides_apply():
     _, _, v, a = samples(trajectory)
     assert np.abs(v[:, 0]).max() <= 0.05 + 1e-9 and np.abs(a[:, 0]).max() <= 0.5 + 1e-9
     assert trajectory.metrics.duration > run(example("square_two_ur5")).metrics.duration
+
+
+def test_a_path_that_cannot_be_timed_is_a_failed_trajectory(monkeypatch):
+    import solver.timing
+
+    monkeypatch.setattr(solver.timing, "_toppra_piece", lambda *args, **kwargs: None)  # TOPP-RA finds nothing
+    trajectory = run(example("square_two_ur5"))
+    assert trajectory.status == "failed"
+    assert trajectory.reason.startswith("task 0 (move): the path cannot be timed")
+    assert len(trajectory.points) > 1  # the untimed path stays visible
