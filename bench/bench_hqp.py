@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import copy
 import json
-import time
-from pathlib import Path
 
 import numpy as np
 import pink
@@ -15,21 +13,12 @@ from pink.limits import AccelerationLimit, ConfigurationLimit, VelocityLimit
 from pink.tasks import RelativeFrameTask
 
 import schemas
+from common import SQUARE, best
 from solver.convert import workcell_from_schema
 from solver.plan import plan
 from solver.resolve import hqp
 
-SQUARE = Path(__file__).resolve().parent.parent / "examples" / "square_two_ur5.json"
-REPEAT = 5
 
-
-def best(function, repeat: int = REPEAT) -> float:
-    times = []
-    for _ in range(repeat):
-        started = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - started)
-    return min(times)
 
 
 def three_level_request() -> schemas.PlanRequest:
@@ -60,7 +49,7 @@ def recorded_stacks(request: schemas.PlanRequest) -> list:
 
 
 def planner_loop(request: schemas.PlanRequest) -> float:
-    """The hqp planner's integration loop alone (no metrics, no timing), best of REPEAT."""
+    """The hqp planner's integration loop alone (no metrics, no timing), best of 3."""
     from solver.clearance import Clearance
     from solver.plan import HardLimits, PlannerSettings, _criteria, _task_spec
     from solver.planner import Planner

@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import copy
 import json
-import time
-from pathlib import Path
 
 import numpy as np
 import pink
@@ -16,6 +14,7 @@ import pinocchio as pin
 from pink.tasks import RelativeFrameTask
 
 import schemas
+from common import SQUARE, best
 from solver.clearance import Clearance
 from solver.convert import workcell_from_schema
 from solver.plan import _task_spec, plan
@@ -23,17 +22,8 @@ from solver.planner import Planner, PlannerSettings, SecondaryCriteria
 from solver.resolve import pinv
 from solver.sequence import error_norms
 
-SQUARE = Path(__file__).resolve().parent.parent / "examples" / "square_two_ur5.json"
 REPEAT = 5
 
-
-def best_seconds(function) -> float:
-    times = []
-    for _ in range(REPEAT):
-        started = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - started)
-    return min(times)
 
 
 def tandem_loop(request: schemas.PlanRequest, secondary: bool):
@@ -73,9 +63,9 @@ def main() -> None:
     request = schemas.PlanRequest.model_validate(body)
     bare = schemas.PlanRequest.model_validate({**copy.deepcopy(body), "secondary": {}})
 
-    full_plan = best_seconds(lambda: plan(request))
-    loop_secondary = best_seconds(lambda: tandem_loop(request, True))
-    loop_bare = best_seconds(lambda: tandem_loop(bare, False))
+    full_plan = best(lambda: plan(request))
+    loop_secondary = best(lambda: tandem_loop(request, True))
+    loop_bare = best(lambda: tandem_loop(bare, False))
     _, outcome = tandem_loop(bare, False)
     steps = len(outcome.path) - 1
     reference = outcome.segments[0].reference
@@ -83,7 +73,7 @@ def main() -> None:
             ("tandem pinv, + joint limits + arm clearance (the example)", loop_secondary / steps)]
     accuracy = {}
     for solver in ("daqp", "proxqp"):
-        seconds = best_seconds(lambda: pink_loop(bare, reference, steps, solver))
+        seconds = best(lambda: pink_loop(bare, reference, steps, solver))
         accuracy[solver] = pink_loop(bare, reference, steps, solver)
         rows.append((f"pink RelativeFrameTask, solve_ik {solver}", seconds / steps))
     baseline = rows[0][1]

@@ -5,30 +5,19 @@ Run: make bench (or python bench/bench_timing.py)."""
 from __future__ import annotations
 
 import json
-import time
 from functools import partial
-from pathlib import Path
 
 import numpy as np
 
 import schemas
+from common import EXAMPLES, best
 from solver.clearance import Clearance
 from solver.convert import workcell_from_schema
 from solver.plan import _criteria, _task_spec, _timed
 from solver.planner import Planner, PlannerSettings
 from solver.resolve import pinv
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-REPEAT = 5
 
-
-def best(function) -> float:
-    times = []
-    for _ in range(REPEAT):
-        started = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - started)
-    return min(times)
 
 
 def main() -> None:
