@@ -189,6 +189,13 @@ def _worst_ratios(piece: _Piece, velocity: np.ndarray, acceleration: np.ndarray,
     return float((np.abs(qd) / velocity).max()) * margin, float((np.abs(qdd) / acceleration).max()) * margin
 
 
+def _inset(segment: SegmentPath, lower: np.ndarray, upper: np.ndarray, inset: float) -> SegmentPath:
+    if inset == 0.0:
+        return segment
+    points = np.clip(segment.points, lower + inset, upper - inset)
+    return SegmentPath(points, segment.tau, segment.keep_speed)
+
+
 def _leaves_range(piece: _Piece, lower: np.ndarray, upper: np.ndarray, period: float) -> bool:
     t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 10)) + 1))
     q = piece.evaluate(t)[0]
@@ -205,17 +212,24 @@ def time_optimal(segments: list[SegmentPath], labels: list[str], velocity: np.nd
         deadline.check()
         lower = np.minimum(limits_lower, segment.points.min(axis=0))
         upper = np.maximum(limits_upper, segment.points.max(axis=0))
+        # The C2 spline first; where it would overshoot a limit the points sit on, the same
+        # spline through points drawn in from the limit by a hair (up to 1e-3 rad); the
+        # monotone interpolant last.
+        attempts = [(False, inset) for inset in (0.0, 1e-5, 1e-4, 1e-3)] + [(True, 0.0)]
         if segment.keep_speed:
-            piece, stretch = _keep_speed_piece(segment, velocity, acceleration)
-            if _leaves_range(piece, lower, upper, period):
-                piece, stretch = _keep_speed_piece(segment, velocity, acceleration, monotone=True)
+            for monotone, inset in attempts:
+                inner = _inset(segment, lower, upper, inset)
+                piece, stretch = _keep_speed_piece(inner, velocity, acceleration, monotone)
+                if not _leaves_range(piece, lower, upper, period):
+                    break
             if stretch > 1.0:
                 warnings.append(f"{label}: slowed by {stretch:.3g}x to stay within the joint limits")
             pieces.append(piece)
             continue
-        piece = _time_segment(segment, label, velocity, acceleration, period, monotone=False)
-        if piece is not None and _leaves_range(piece, lower, upper, period):
-            piece = _time_segment(segment, label, velocity, acceleration, period, monotone=True)
+        for monotone, inset in attempts:
+            piece = _time_segment(_inset(segment, lower, upper, inset), label, velocity, acceleration, period, monotone)
+            if piece is None or not _leaves_range(piece, lower, upper, period):
+                break
         if piece is None:
             return Timed(*(np.zeros((0,)),) * 5, segment_bounds=[], warnings=warnings,
                          failure=f"{label}: the path cannot be timed within the joint limits (TOPP-RA found no parameterisation)")
