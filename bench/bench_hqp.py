@@ -83,6 +83,38 @@ def pink_step_cost(request: schemas.PlanRequest, steps: int, solver: str) -> flo
     return best(loop) / steps
 
 
+def floor(request: schemas.PlanRequest) -> list[tuple[str, float]]:
+    """What any Python step of this design pays before building rows and bounds: the
+    kinematics, two reference samples, two pose errors, and one bare daqp call."""
+    import timeit
+
+    import daqp
+    import pinocchio as pin
+
+    from solver.jacobians import KinematicState
+    from solver.sequence import MoveReference, pose_error
+
+    workcell = workcell_from_schema(request.workcell)
+    q = np.array(request.start)
+    state = KinematicState(workcell, q)
+    T = state.relative_pose.copy()
+    reference = MoveReference(T, [pin.SE3(T.rotation, T.translation + np.array([0.1, 0.0, 0.0]))], 0.1, 0.5, 0.01)
+    J = np.ascontiguousarray(state.relative_jacobian())
+    upper = np.concatenate([np.ones(12), np.zeros(6)])
+    lower = np.concatenate([-np.ones(12), np.zeros(6)])
+    sense = np.array([0] * 12 + [5] * 6, dtype=np.int32)
+
+    def cost(function) -> float:
+        return min(timeit.repeat(function, number=2000, repeat=3)) / 2000
+
+    return [
+        ("floor: kinematics + J_R", cost(lambda: KinematicState(workcell, q).relative_jacobian())),
+        ("floor: two reference samples", cost(lambda: (reference.at(0.5), reference.at(0.51)))),
+        ("floor: two pose errors", cost(lambda: (pose_error(T, T), pose_error(T, T)))),
+        ("floor: one daqp QP (12 variables, 6 equalities, bounds)", cost(lambda: daqp.solve(np.eye(12), np.zeros(12), J, upper, lower, sense))),
+    ]
+
+
 def main() -> None:
     request = three_level_request()
     stacks = recorded_stacks(request)
@@ -103,6 +135,7 @@ def main() -> None:
     for solver in ("daqp", "proxqp"):
         rows.append((f"pink solve_ik + update, one QP, {solver}, same limits", pink_step_cost(request, 200, solver)))
     pink_daqp = rows[-2][1]
+    rows += floor(request)
     print(f"square, 3 levels (relative; pointing; joint limits + posture) + damping, {planner_steps} steps; "
           f"levels per step: {sorted(levels)}")
     print(f"{'per step':72s} {'us':>8s} {'x pink daqp':>12s}")
