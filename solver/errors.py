@@ -20,6 +20,10 @@ class InvalidInput(ValueError):
         return InvalidInput(tuple(prefix) + self.loc, self.msg)
 
 
+class InfeasibleStep(RuntimeError):
+    """No joint velocity satisfies the step's hard constraints (or the solver found none)."""
+
+
 class DeadlineExceeded(RuntimeError):
     """The request's time budget ran out; the work stopped where it was."""
 

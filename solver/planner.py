@@ -16,11 +16,10 @@ import numpy as np
 import pinocchio as pin
 
 from .clearance import Clearance
-from .errors import NO_DEADLINE, Deadline
+from .errors import NO_DEADLINE, Deadline, InfeasibleStep
 from .jacobians import KinematicState, relative_distance_jacobian
 from .sequence import MoveReference, ScrewReference, pose_error
-from .resolve.hqp import HardConstraints, InfeasibleStep
-from .stack import ApproachTask, MatingTask, StepStack
+from .stack import ApproachTask, HardConstraints, MatingTask, StepStack
 from .tasks import (
     AbsoluteOrientation,
     AbsolutePose,

@@ -7,7 +7,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .resolve.hqp import HardConstraints
 from .tasks import Rows
 
 
@@ -31,6 +30,19 @@ class ApproachTask:
     @property
     def J_RP(self) -> np.ndarray:
         return self.J_R[:3]
+
+
+@dataclass
+class HardConstraints:
+    """hqp mode's inequalities for one step: lower <= qdot <= upper and G qdot <= h."""
+
+    lower: np.ndarray  # N
+    upper: np.ndarray  # N
+    lower_names: list[str]  # what sets each bound (e.g. "left/elbow_joint position lower")
+    upper_names: list[str]
+    G: np.ndarray  # k x N, G x <= h
+    h: np.ndarray
+    row_names: list[str] = field(default_factory=list)
 
 
 @dataclass

@@ -11,7 +11,8 @@ from scipy.optimize import lsq_linear, minimize
 
 from conftest import UR5_DH, dh_description, pose
 from planning import example, positions, run, tool_poses
-from solver.resolve.hqp import HardConstraints, HierarchicalQP, Level
+from solver.resolve.hqp import HierarchicalQP, Level
+from solver.stack import HardConstraints
 
 BACKENDS = ["proxqp", "osqp", "daqp"]
 N = 12

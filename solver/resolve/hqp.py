@@ -16,11 +16,14 @@ lexicographic optimum that the sequential levels and the null-space hierarchy ag
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import qpsolvers
 import scipy.sparse as sparse
+
+from ..errors import InfeasibleStep
+from ..stack import ApproachTask, HardConstraints, StepStack
 
 # osqp 1.x announces a future default on every solve; the retry below handles failures.
 warnings.filterwarnings("ignore", category=PendingDeprecationWarning, module="osqp")
@@ -38,25 +41,10 @@ class Level:
 
 
 @dataclass
-class HardConstraints:
-    lower: np.ndarray  # N
-    upper: np.ndarray  # N
-    lower_names: list[str]  # what sets each bound (e.g. "left/elbow_joint position lower")
-    upper_names: list[str]
-    G: np.ndarray  # k x N, G x <= h
-    h: np.ndarray
-    row_names: list[str] = field(default_factory=list)
-
-
-@dataclass
 class Solution:
     x: np.ndarray
     residuals: list[tuple[str, float]]  # per level: ||A_k x - b_k||
     active: list[str]  # hard constraints at their bound
-
-
-class InfeasibleStep(RuntimeError):
-    pass
 
 
 def _active(hard: HardConstraints, x: np.ndarray, tolerance: float = 1e-7) -> list[str]:
@@ -192,9 +180,7 @@ SECONDARY_LEVELS: tuple[tuple[str, frozenset[str]], ...] = (
 )
 
 
-def levels_from_stack(stack) -> list[Level]:
-    from ..stack import ApproachTask
-
+def levels_from_stack(stack: StepStack) -> list[Level]:
     primary = stack.primary
     if isinstance(primary, ApproachTask):
         levels = [Level("relative_distance", primary.J_RD, primary.distance_and_rotation),
