@@ -3,7 +3,6 @@ cost in the same process. Run: make bench (or python bench/bench_jacobian.py).""
 
 from __future__ import annotations
 
-import math
 import timeit
 
 import numpy as np

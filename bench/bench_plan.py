@@ -10,7 +10,6 @@ import json
 
 import numpy as np
 import pink
-import pinocchio as pin
 from pink.tasks import RelativeFrameTask
 
 import schemas

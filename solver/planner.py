@@ -326,7 +326,6 @@ class Planner:
             q = np.where(inside & (np.abs(self.qdot) < a * h), np.clip(q, wc.lower, wc.upper), q)
             self.qdot = np.where(inside & (np.abs(self.qdot) < a * h), 0.0, self.qdot)
             self._append(q.copy(), 0.0, -1)
-        pose = KinematicState(wc, q).relative_pose
         outside = [n for n, x, lo, hi in zip(wc.joint_names, q, wc.lower, wc.upper) if x > hi or x < lo]
         failure = f"recovery: {', '.join(outside)} still outside their limits" if outside else None
         return SegmentOutcome(-1, "recovery", start_index, len(self._path) - 1, failure is None, 0.0, 0.0, None), failure

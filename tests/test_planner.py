@@ -3,7 +3,6 @@ by forward kinematics, and each secondary criterion against the same task withou
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np

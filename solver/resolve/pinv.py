@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..linalg import damped_pseudo_inverse
-from ..stack import ApproachTask, MatingTask, StepStack
+from ..stack import MatingTask, StepStack
 
 
 def resolve(stack: StepStack, self_motion: str = "constrained") -> tuple[np.ndarray, None]:
