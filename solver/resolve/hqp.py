@@ -7,8 +7,9 @@ When the unconstrained hierarchy (the null-space chain) already satisfies every 
 constraint it is the answer, and no QP is solved. Otherwise: one QP per level; a solved level's task values are frozen (to a 1e-9 band) as Q^T x = Q^T x* on an
 orthonormal basis Q of all rows so far (dependent rows across levels stay well posed). The
 last level is damping, min ||x||^2, which makes the optimum unique, so every backend lands on
-the same point: proxqp and osqp through qpsolvers, daqp through its own dense interface
-(cheaper than qpsolvers' conversions in this loop). DAQP's native hierarchical mode
+the same point: proxqp and osqp through qpsolvers on the null-space form; daqp through its
+own dense interface in joint space, the solved rows kept as equality constraints (DAQP keeps
+equalities active; cheaper than qpsolvers' conversions and the null-space bases). DAQP's native hierarchical mode
 (break_points) was tried and left out: on a 3-level test it stopped 0.12 away from the
 lexicographic optimum that the sequential levels and the null-space hierarchy agree on.
 """
@@ -74,9 +75,12 @@ class HierarchicalQP:
     def solve(self, levels: list[Level], hard: HardConstraints) -> Solution:
         levels = [lv for lv in levels if lv.A.shape[0]]
         self.failed_levels = []
-        x = self._unconstrained(levels, hard.lower.size) if self.shortcut else None
-        if x is None or not self._feasible(x, hard):
-            x = self._solve_sequential(levels, hard)
+        if self.solver == "daqp":
+            x = self._solve_daqp(levels, hard)  # cheaper than even the unconstrained chain
+        else:
+            x = self._unconstrained(levels, hard.lower.size) if self.shortcut else None
+            if x is None or not self._feasible(x, hard):
+                x = self._solve_sequential(levels, hard)
         # Solver noise within tolerance: keep the bounds exact.
         x = np.clip(x, hard.lower, hard.upper)
         residuals = [(lv.name, float(np.linalg.norm(lv.A @ x - lv.b))) for lv in levels]
@@ -113,6 +117,38 @@ class HierarchicalQP:
         return not hard.G.size or bool(np.all(hard.G @ x <= hard.h))
 
     # -- one QP per level ---------------------------------------------------------------
+    def _solve_daqp(self, levels: list[Level], hard: HardConstraints) -> np.ndarray:
+        """The same levels in joint space, one DAQP call each: the rows solved so far are
+        equality constraints at the values they reached (DAQP keeps equalities active), the
+        hard bounds are its simple bounds, and a level's damping mu ||x - x_prev||^2 is the
+        same as the null-space form's mu ||z||^2. Stops once the frozen rows fix every joint."""
+        n = hard.lower.size
+        x = np.zeros(n)
+        frozen = np.zeros((0, n))
+        no_lower = np.full(hard.h.size, -1e30)
+        for level in levels + [Level("damping", np.eye(n), np.zeros(n), damping=0.0)]:
+            A = level.A
+            if level.name == "damping":
+                H, f = np.eye(n), np.zeros(n)
+            else:
+                H = A.T @ A + level.damping * np.eye(n)
+                f = -(A.T @ level.b) - level.damping * x
+            values = frozen @ x
+            M = np.vstack([hard.G, frozen])
+            upper = np.concatenate([hard.upper, hard.h, values])
+            lower = np.concatenate([hard.lower, no_lower, values])
+            sense = np.zeros(upper.size, dtype=np.int32)
+            sense[n + hard.h.size:] = 5
+            solution, _, flag, _ = self._daqp_solve(H, f, M, upper, lower, sense, primal_tol=self.tolerance, eps_prox=0.0)
+            if flag >= 0:
+                x = np.asarray(solution)
+            else:  # the level gives way; x (feasible) stays
+                self.failed_levels.append(level.name)
+            frozen = np.vstack([frozen, A])
+            if frozen.shape[0] >= n:
+                break
+        return x
+
     def _qp(self, P, q, C, c_low, c_high) -> np.ndarray:
         """min 1/2 z'Pz + q'z s.t. c_low <= C z <= c_high."""
         if self.solver == "daqp":
