@@ -3,8 +3,8 @@
 `time_optimal`: each segment of the path (a task's share, which starts and ends at rest) is
 timed as one 2-arm path by TOPP-RA under every joint's velocity and acceleration limits, so
 the arms stay coordinated and the relative motion keeps exactly its planned shape. Screw
-segments keep their own time law (the thread rate), slowed uniformly only if a limit would
-be crossed. The result is sampled on one uniform grid (plus the exact end), and the limits
+segments keep their own time law (the thread rate): their path speed is capped at the planned
+rate, so they slow only where a joint limit requires it. The result is sampled on one uniform grid (plus the exact end), and the limits
 are verified on the samples themselves; where TOPP-RA's grid let them slip between grid
 points, the segment is timed again on a denser grid with tightened limits.
 
@@ -20,7 +20,7 @@ import numpy as np
 import toppra
 import toppra.algorithm as toppra_algorithm
 import toppra.constraint as toppra_constraint
-from scipy.interpolate import CubicSpline, PchipInterpolator
+from scipy.interpolate import PchipInterpolator
 from toppra.interpolator import AbstractGeometricPath
 
 from .errors import NO_DEADLINE, Deadline
@@ -117,14 +117,29 @@ def _rest_piece(q: np.ndarray, tau: float) -> _Piece:
 
 def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray, grid: int,
                   monotone: bool = False) -> _Piece | None:
-    arc = _arc_length(segment.points)
-    keep = _distinct(arc, MIN_SPACING)
+    """TOPP-RA over the segment's path. A keep-speed segment is parameterised by its own
+    reference time and carries a virtual joint s (ds/ds = 1) whose velocity limit caps the
+    path speed at the planned rate: the segment keeps its time law wherever the joints allow
+    and slows only where they do not."""
+    n = segment.points.shape[1]
+    if segment.keep_speed:
+        key = segment.tau - segment.tau[0]
+        keep = _distinct(key, 1e-9)
+    else:
+        key = _arc_length(segment.points)
+        keep = _distinct(key, MIN_SPACING)
     if keep.size < 2:
         return _rest_piece(segment.points[-1], segment.tau[-1])
-    s = arc[keep] / arc[keep][-1]
+    span = float(key[keep][-1] - key[keep][0])
+    s = (key[keep] - key[keep][0]) / span
+    points = segment.points[keep]
+    if segment.keep_speed:
+        points = np.column_stack([points, s])
+        velocity = np.append(velocity, (1.0 + 1e-9) / span)
+        acceleration = np.append(acceleration, 1e12)
     # A C2 cubic spline gives TOPP-RA smooth path accelerations; the monotone interpolant
     # is the fallback where the spline would overshoot a limit the points sit on.
-    path = MonotonePath(s, segment.points[keep]) if monotone else toppra.SplineInterpolator(s, segment.points[keep])
+    path = MonotonePath(s, points) if monotone else toppra.SplineInterpolator(s, points)
     constraints = [
         toppra_constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
         toppra_constraint.JointAccelerationConstraint(np.column_stack([-acceleration, acceleration])),
@@ -140,36 +155,9 @@ def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.n
         t = np.clip(t, 0.0, trajectory.duration)
         # The path parameter at each time, to map samples back to reference time.
         path_s, _, _ = trajectory._eval_params(t)
-        return trajectory(t, 0), trajectory(t, 1), trajectory(t, 2), np.interp(path_s, s, tau)
+        return trajectory(t, 0)[:, :n], trajectory(t, 1)[:, :n], trajectory(t, 2)[:, :n], np.interp(path_s, s, tau)
 
     return _Piece(float(trajectory.duration), evaluate)
-
-
-def _keep_speed_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray,
-                      monotone: bool = False) -> tuple[_Piece, float]:
-    """q(tau) on the monotone interpolant of the planner's points, stretched uniformly by
-    the factor (>= 1) the limits need. Returns the piece and the stretch."""
-    tau = segment.tau - segment.tau[0]
-    keep = _distinct(tau, 1e-9)
-    if keep.size < 2:
-        return _rest_piece(segment.points[-1], segment.tau[-1]), 1.0
-    spline = (MonotonePath(tau[keep], segment.points[keep]) if monotone
-              else CubicSpline(tau[keep], segment.points[keep], bc_type="clamped"))
-    knots = tau[keep]
-    # |q''| of either interpolant peaks at the knots (it is linear between them): probe
-    # them and densely between.
-    inner = np.clip(np.concatenate([knots - 1e-9, knots + 1e-9]), 0.0, knots[-1])
-    probe = np.unique(np.concatenate([knots, inner, np.linspace(0.0, knots[-1], 8 * keep.size)]))
-    stretch = max(1.0,
-                  float((np.abs(spline(probe, 1)) / velocity).max()),
-                  math.sqrt(float((np.abs(spline(probe, 2)) / acceleration).max())))
-    stretch *= 1.0 + VELOCITY_SLACK if stretch > 1.0 else 1.0
-
-    def evaluate(t: np.ndarray):
-        local = np.clip(t / stretch, 0.0, tau[keep][-1])
-        return spline(local), spline(local, 1) / stretch, spline(local, 2) / stretch**2, local + segment.tau[0]
-
-    return _Piece(float(tau[keep][-1] * stretch), evaluate), stretch
 
 
 def _stretched(piece: _Piece, factor: float) -> _Piece:
@@ -216,16 +204,6 @@ def time_optimal(segments: list[SegmentPath], labels: list[str], velocity: np.nd
         # spline through points drawn in from the limit by a hair (up to 1e-3 rad); the
         # monotone interpolant last.
         attempts = [(False, inset) for inset in (0.0, 1e-5, 1e-4, 1e-3)] + [(True, 0.0)]
-        if segment.keep_speed:
-            for monotone, inset in attempts:
-                inner = _inset(segment, lower, upper, inset)
-                piece, stretch = _keep_speed_piece(inner, velocity, acceleration, monotone)
-                if not _leaves_range(piece, lower, upper, period):
-                    break
-            if stretch > 1.0:
-                warnings.append(f"{label}: slowed by {stretch:.3g}x to stay within the joint limits")
-            pieces.append(piece)
-            continue
         for monotone, inset in attempts:
             piece = _time_segment(_inset(segment, lower, upper, inset), label, velocity, acceleration, period, monotone)
             if piece is None or not _leaves_range(piece, lower, upper, period):
@@ -233,6 +211,10 @@ def time_optimal(segments: list[SegmentPath], labels: list[str], velocity: np.nd
         if piece is None:
             return Timed(*(np.zeros((0,)),) * 5, segment_bounds=[], warnings=warnings,
                          failure=f"{label}: the path cannot be timed within the joint limits (TOPP-RA found no parameterisation)")
+        planned = float(segment.tau[-1] - segment.tau[0])
+        if segment.keep_speed and piece.duration > 1.01 * planned:
+            warnings.append(f"{label}: {piece.duration:.3g} s instead of the planned {planned:.3g} s, "
+                            "slowed where the joint limits require it")
         pieces.append(piece)
     return _sample(pieces, velocity.size, period, warnings)
 
