@@ -27,7 +27,7 @@ from .errors import NO_DEADLINE, Deadline
 
 toppra.setup_logging("CRITICAL")
 
-VELOCITY_SLACK = 1e-3  # verified bound: limits hold to 0.1% on the samples
+VELOCITY_SLACK = 1e-3  # extra tightening when a retry is needed (velocity, acceleration)
 ACCELERATION_SLACK = 1e-2
 RETRIES = 3
 MIN_SPACING = 1e-4  # rad (or m) of joint-space arc length between spline knots
