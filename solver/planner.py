@@ -438,9 +438,14 @@ class Planner:
             elif progress < best * (1.0 - 1e-3):
                 best, best_step = progress, step
             if step - best_step > stall_steps:
-                failure = (f"{label}: stalled {position_error:.3g} m / {orientation_error:.3g} rad from its "
-                           f"{'target' if reference is None else 'final waypoint'}"
-                           f"{_blocking(recent_active) or '; the target may be out of reach'}")
+                if tracking:  # the reference itself could not advance
+                    failure = (f"{label}: stopped at t = {tau:.2f} s of its {reference.duration:.2f} s relative path "
+                               f"({position_error:.3g} m / {orientation_error:.3g} rad from the final waypoint)"
+                               f"{_blocking(recent_active) or '; no joint motion could follow it further'}")
+                else:
+                    failure = (f"{label}: stalled {position_error:.3g} m / {orientation_error:.3g} rad from its "
+                               f"{'target' if reference is None else 'final waypoint'}"
+                               f"{_blocking(recent_active) or '; the target may be out of reach'}")
                 break
             if len(self._path) > s.max_steps:
                 failure = f"{label}: step limit ({s.max_steps}) reached {position_error:.3g} m from the target"
