@@ -330,18 +330,38 @@ class Planner:
         failure = f"recovery: {', '.join(outside)} still outside their limits" if outside else None
         return SegmentOutcome(-1, "recovery", start_index, len(self._path) - 1, failure is None, 0.0, 0.0, None), failure
 
+    def _reference(self, task: TaskSpec, start: pin.SE3) -> MoveReference | ScrewReference | None:
+        """The reference of a move or screw from where the last task ended (None: approach)."""
+        if isinstance(task, MoveSpec):
+            return MoveReference(start, list(task.waypoints), task.linear_speed, task.angular_speed, self.settings.step)
+        if isinstance(task, ScrewSpec):
+            return ScrewReference(start, task.axis, task.point, task.pitch, task.turns, task.angular_speed, task.linear_speed)
+        return None
+
+    def _approach_task(self, task: ApproachSpec, goal: pin.SE3, error: np.ndarray, T_R: pin.SE3, J_R: np.ndarray,
+                       last_rotation: np.ndarray | None) -> tuple[ApproachTask, np.ndarray]:
+        """Eq. 10's rates: distance, rotation and position errors closed at one common rate so
+        they finish together. A half turn has two directions: keep the one under way."""
+        s = self.settings
+        error = error.copy()
+        if last_rotation is not None and np.linalg.norm(error[3:]) > math.pi - 0.05 and error[3:] @ last_rotation < 0:
+            error[3:] = -error[3:]
+        distance, target_distance = np.linalg.norm(T_R.translation), np.linalg.norm(goal.translation)
+        d_dot = s.position_gain * (target_distance - distance)
+        omega = s.orientation_gain * error[3:]
+        linear = s.position_gain * error[:3]
+        demand = max(abs(d_dot) / task.linear_speed, np.linalg.norm(linear) / task.linear_speed,
+                     np.linalg.norm(omega) / task.angular_speed, 1.0)
+        rates = np.concatenate([[d_dot], omega]) / demand
+        return ApproachTask(J_R, relative_distance_jacobian(T_R, J_R), rates, linear / demand), error[3:]
+
     def _run_segment(self, index: int, task: TaskSpec) -> tuple[SegmentOutcome, str | None]:
         s = self.settings
         wc = self.workcell
         q = self._path[-1].copy()
         start_index = len(self._path) - 1
-        start_pose = KinematicState(wc, q).relative_pose.copy()
-        reference: MoveReference | ScrewReference | None = None
-        if isinstance(task, MoveSpec):
-            reference = MoveReference(start_pose, list(task.waypoints), task.linear_speed, task.angular_speed, s.step)
-        elif isinstance(task, ScrewSpec):
-            reference = ScrewReference(start_pose, task.axis, task.point, task.pitch, task.turns, task.angular_speed, task.linear_speed)
-        goal = task.target if isinstance(task, ApproachSpec) else reference.end
+        reference = self._reference(task, KinematicState(wc, q).relative_pose.copy())
+        goal = task.target if reference is None else reference.end
         label = f"task {index} ({task.type})"
         diagnostics = SegmentDiagnostics() if s.hard else None
 
@@ -376,19 +396,7 @@ class Planner:
             hard = self.hard_constraints(state, h, obstacle_hits, arm_hits) if s.hard else None
             time_scale = 1.0
             if reference is None:
-                error = goal_error
-                if last_rotation is not None and np.linalg.norm(error[3:]) > math.pi - 0.05 and error[3:] @ last_rotation < 0:
-                    error[3:] = -error[3:]  # a half turn has two directions: keep the one under way
-                last_rotation = error[3:]
-                distance, target_distance = np.linalg.norm(T_R.translation), np.linalg.norm(goal.translation)
-                # One scale for distance, rotation and position, so they finish together.
-                d_dot = s.position_gain * (target_distance - distance)
-                omega = s.orientation_gain * error[3:]
-                linear = s.position_gain * error[:3]
-                demand = max(abs(d_dot) / task.linear_speed, np.linalg.norm(linear) / task.linear_speed,
-                             np.linalg.norm(omega) / task.angular_speed, 1.0)
-                d_dot, omega, linear = d_dot / demand, omega / demand, linear / demand
-                primary = ApproachTask(J_R, relative_distance_jacobian(T_R, J_R), np.concatenate([[d_dot], omega]), linear)
+                primary, last_rotation = self._approach_task(task, goal, goal_error, T_R, J_R, last_rotation)
             else:
                 target, _ = reference.at(tau)
                 # Feed-forward: the reference's secant over the coming step (exact for the
