@@ -116,6 +116,7 @@ class Workcell:
         return q
 
     def tool_poses(self, q: np.ndarray) -> tuple[pin.SE3, pin.SE3]:
-        """World poses of tool 1 and tool 2."""
+        """World poses of tool 1 and tool 2 (forward kinematics only: data.oMi is left
+        filled for whoever needs the link placements next)."""
         pin.forwardKinematics(self.model, self.data, q)
         return tuple(pin.updateFramePlacement(self.model, self.data, f).copy() for f in self.tool_frame_ids)
