@@ -18,7 +18,7 @@ import pinocchio as pin
 from .clearance import Clearance
 from .errors import NO_DEADLINE, Deadline, InfeasibleStep
 from .jacobians import KinematicState, relative_distance_jacobian
-from .sequence import MoveReference, ScrewReference, pose_error
+from .sequence import MoveReference, ScrewReference, error_norms, pose_error
 from .stack import ApproachTask, HardConstraints, MatingTask, StepStack
 from .tasks import (
     AbsoluteOrientation,
@@ -256,21 +256,21 @@ class Planner:
                     bounds.append(hard.damper_speed * gap / hard.damper_influence)
                     row_names.append(f"arms {hit.a} / {hit.b}")
         G = np.vstack(rows) if rows else np.zeros((0, wc.dof))
-        constraints = HardConstraints(lower, upper, lower_names, upper_names, G, np.array(bounds), row_names)
-        # The speed-only bounds (velocity, acceleration) set how fast the reference may go;
-        # position limits are the redundancy's to get around, not a reason to slow down.
-        self._speed_bounds = (np.maximum(-v, self.qdot - a * h), np.minimum(v, self.qdot + a * h))
-        return constraints
+        return HardConstraints(lower, upper, lower_names, upper_names, G, np.array(bounds), row_names)
 
-    def _time_scale(self, J_R: np.ndarray, feedforward: np.ndarray, feedback: np.ndarray, hard: HardConstraints) -> float:
+    def _time_scale(self, J_R: np.ndarray, feedforward: np.ndarray, feedback: np.ndarray, hard: HardConstraints,
+                    h: float) -> float:
         """The largest s in [0, 1] keeping x = x_prev + J_R^+ (s ff + fb - J_R x_prev) (the
-        step closest to the last one that does the task) within the hard constraints: how
-        fast the reference may advance (the path keeps its shape)."""
+        step closest to the last one that does the task) within the speed bounds (velocity,
+        acceleration) and the distance dampers: how fast the reference may advance (the path
+        keeps its shape). Position limits are the redundancy's to get around, not a reason
+        to slow down."""
         JJt = J_R @ J_R.T + 1e-9 * np.eye(6)
         x_ff, x_fb = (J_R.T @ np.linalg.solve(JJt, np.column_stack([feedforward, feedback - J_R @ self.qdot]))).T
         x_fb = x_fb + self.qdot
         scale = 1.0
-        lower, upper = self._speed_bounds
+        v, a = self.velocity_limit, self.acceleration_limit
+        lower, upper = np.maximum(-v, self.qdot - a * h), np.minimum(v, self.qdot + a * h)
         with np.errstate(divide="ignore", invalid="ignore"):
             up = np.where(x_ff > 1e-12, (upper - x_fb) / x_ff, np.inf)
             down = np.where(x_ff < -1e-12, (lower - x_fb) / x_ff, np.inf)
@@ -378,11 +378,12 @@ class Planner:
             self.deadline.check()
             state = KinematicState(wc, q)
             T_R = state.relative_pose
-            goal_error = pose_error(goal, T_R)
-            position_error, orientation_error = float(np.linalg.norm(goal_error[:3])), float(np.linalg.norm(goal_error[3:]))
             tracking = reference is not None and tau < reference.duration
-            if not tracking and position_error <= s.position_tolerance and orientation_error <= s.orientation_tolerance:
-                break
+            if not tracking:  # converging on the goal: measure how far it is
+                goal_error = pose_error(goal, T_R)
+                position_error, orientation_error = float(np.linalg.norm(goal_error[:3])), float(np.linalg.norm(goal_error[3:]))
+                if position_error <= s.position_tolerance and orientation_error <= s.orientation_tolerance:
+                    break
             J_R = state.relative_jacobian()
             # pinv lands each step on the next waypoint (and the end) instead of cutting past
             # it; hqp keeps whole steps (its acceleration bounds scale with the step) and
@@ -411,7 +412,7 @@ class Planner:
                     break
                 feedback = np.repeat([s.position_gain, s.orientation_gain], 3) * error
                 if hard is not None and tracking:
-                    time_scale = self._time_scale(J_R, feedforward, feedback, hard)
+                    time_scale = self._time_scale(J_R, feedforward, feedback, hard, h)
                 primary = MatingTask(J_R, time_scale * feedforward + feedback)
             stack = StepStack(primary, self.secondary_rows(state, obstacle_hits, arm_hits), hard)
             try:
@@ -445,6 +446,8 @@ class Planner:
                     best_step = step
             elif progress < best * (1.0 - 1e-3):
                 best, best_step = progress, step
+            if tracking and (step - best_step > stall_steps or len(self._path) > s.max_steps):
+                position_error, orientation_error = error_norms(goal, T_R)  # for the reason below
             if step - best_step > stall_steps:
                 if tracking:  # the reference itself could not advance
                     failure = (f"{label}: stopped at t = {tau:.2f} s of its {reference.duration:.2f} s relative path "
@@ -458,6 +461,8 @@ class Planner:
             if len(self._path) > s.max_steps:
                 failure = f"{label}: step limit ({s.max_steps}) reached {position_error:.3g} m from the target"
                 break
+        if failure and tracking:  # stopped on the way: the distance left to the goal
+            position_error, orientation_error = error_norms(goal, KinematicState(wc, q).relative_pose)
         end_index = len(self._path) - 1
         outcome = SegmentOutcome(index, task.type, start_index, end_index, failure is None,
                                  position_error, orientation_error, reference, diagnostics)
