@@ -15,6 +15,7 @@ from typing import Callable, Sequence
 import numpy as np
 import pinocchio as pin
 
+from . import kernels
 from .clearance import Clearance
 from .errors import NO_DEADLINE, Deadline, InfeasibleStep
 from .jacobians import KinematicState, relative_distance_jacobian
@@ -152,14 +153,14 @@ class BoundNames:
     """What sets each joint's bound, named only when asked (diagnostics of active bounds):
     the smallest of the velocity, position, braking-distance and acceleration candidates."""
 
-    KINDS = ("velocity", "position", "position", "acceleration")
+    KINDS = {kernels.VELOCITY: "velocity", kernels.POSITION: "position", kernels.BRAKING: "position",
+             kernels.ACCELERATION: "acceleration"}
 
-    def __init__(self, joint_names: list[str], candidates: np.ndarray, side: str):
-        self.joint_names, self.candidates, self.side = joint_names, candidates, side
+    def __init__(self, joint_names: list[str], kinds: np.ndarray, side: str):
+        self.joint_names, self.kinds, self.side = joint_names, kinds, side
 
     def __getitem__(self, i: int) -> str:
-        kind = self.KINDS[int(np.argmin(self.candidates[:, i]))]
-        return f"{self.joint_names[i]} {kind} {self.side}"
+        return f"{self.joint_names[i]} {self.KINDS[int(self.kinds[i])]} {self.side}"
 
     def __len__(self) -> int:
         return len(self.joint_names)
@@ -198,6 +199,7 @@ class Planner:
         self.proximity_range = max(influences, default=0.0)
         self.qdot = np.zeros(workcell.dof)  # the last step's joint velocity
         self.deadline = NO_DEADLINE
+        self._no_rows, self._no_bounds = np.zeros((0, workcell.dof)), np.zeros(0)
 
     # -- the stack ----------------------------------------------------------------------
     def secondary_rows(self, state: KinematicState, obstacle_hits, arm_hits) -> list[Rows]:
@@ -218,25 +220,12 @@ class Planner:
     def hard_constraints(self, state: KinematicState, h: float, obstacle_hits, arm_hits) -> HardConstraints:
         """Bounds on qdot for a step of h seconds, and the distance dampers."""
         wc, hard = self.workcell, self.settings.hard
-        q, v, a = state.q, self.velocity_limit, self.acceleration_limit
-        with np.errstate(invalid="ignore"):
-            room_up, room_down = np.maximum(wc.upper - q, 0.0), np.maximum(q - wc.lower, 0.0)
-            # Fastest speed that can still brake before the limit: v h + v^2 / 2a <= room.
-            brake_up = a * (np.sqrt(h * h + 2 * room_up / a) - h)
-            brake_down = a * (np.sqrt(h * h + 2 * room_down / a) - h)
-        candidates_up = np.vstack([v, room_up / h, brake_up, self.qdot + a * h])
-        candidates_down = np.vstack([v, room_down / h, brake_down, a * h - self.qdot])
-        upper = candidates_up.min(axis=0)
-        lower = -candidates_down.min(axis=0)
-        conflict = lower > upper  # cannot brake within the acceleration limit: position wins
-        if np.any(conflict):
-            safe_up = np.minimum(v, room_up / h)
-            safe_down = -np.minimum(v, room_down / h)
-            clipped = np.clip(self.qdot, safe_down, safe_up)
-            lower = np.where(conflict, clipped, lower)
-            upper = np.where(conflict, clipped, upper)
-        upper_names = BoundNames(wc.joint_names, candidates_up, "upper")
-        lower_names = BoundNames(wc.joint_names, candidates_down, "lower")
+        lower, upper, lower_kind, upper_kind = kernels.velocity_bounds(
+            state.q, self.qdot, wc.lower, wc.upper, self.velocity_limit, self.acceleration_limit, h)
+        upper_names = BoundNames(wc.joint_names, upper_kind, "upper")
+        lower_names = BoundNames(wc.joint_names, lower_kind, "lower")
+        if not (obstacle_hits or arm_hits):
+            return HardConstraints(lower, upper, lower_names, upper_names, self._no_rows, self._no_bounds, [])
         rows, bounds, row_names = [], [], []
         if hard.obstacles:
             for hit in obstacle_hits:
@@ -265,21 +254,8 @@ class Planner:
         acceleration) and the distance dampers: how fast the reference may advance (the path
         keeps its shape). Position limits are the redundancy's to get around, not a reason
         to slow down."""
-        JJt = J_R @ J_R.T + 1e-9 * np.eye(6)
-        x_ff, x_fb = (J_R.T @ np.linalg.solve(JJt, np.column_stack([feedforward, feedback - J_R @ self.qdot]))).T
-        x_fb = x_fb + self.qdot
-        scale = 1.0
-        v, a = self.velocity_limit, self.acceleration_limit
-        lower, upper = np.maximum(-v, self.qdot - a * h), np.minimum(v, self.qdot + a * h)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            up = np.where(x_ff > 1e-12, (upper - x_fb) / x_ff, np.inf)
-            down = np.where(x_ff < -1e-12, (lower - x_fb) / x_ff, np.inf)
-            scale = min(scale, up.min(), down.min())
-            if hard.G.size:  # the distance dampers: G (s x_ff + x_fb) <= h
-                g_ff, g_fb = hard.G @ x_ff, hard.G @ x_fb
-                rows = np.where(g_ff > 1e-12, (hard.h - g_fb) / g_ff, np.inf)
-                scale = min(scale, rows.min())
-        return float(np.clip(scale, 0.0, 1.0))
+        return kernels.time_scale(J_R, feedforward, feedback, self.qdot, self.velocity_limit, self.acceleration_limit,
+                                  h, hard.G, hard.h)
 
     # -- planning -----------------------------------------------------------------------
     def plan(self, q0: np.ndarray, tasks: Sequence[TaskSpec], deadline: Deadline = NO_DEADLINE) -> PathOutcome:

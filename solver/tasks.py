@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
 
+from . import kernels
 from .clearance import Proximity
 from .jacobians import KinematicState, cross
 
@@ -82,19 +84,12 @@ class JointLimitAvoidance:
     cap: float = 0.3  # rad/s
 
     def rows(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> list[Rows]:
-        bounded = np.isfinite(lower) & np.isfinite(upper)
-        l, u, x = lower[bounded], upper[bounded], q[bounded]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gradient = (u - l) ** 2 * (2 * x - u - l) / (4 * (u - x) ** 2 * (x - l) ** 2)
-        z = np.clip(-self.gain * gradient, -self.cap, self.cap)
-        z = np.where(x >= u, -self.cap, np.where(x <= l, self.cap, z))
-        keep = np.abs(z) >= self.threshold
-        indices = np.flatnonzero(bounded)[keep]
+        indices, z = kernels.joint_limit_requests(q, lower, upper, self.gain, self.threshold, self.cap)
         if not indices.size:
             return []
         J = np.zeros((indices.size, q.size))
         J[np.arange(indices.size), indices] = 1.0
-        return [Rows("joint_limits", J, z[keep])]
+        return [Rows("joint_limits", J, z)]
 
 
 @dataclass(frozen=True)
@@ -140,18 +135,9 @@ class Pointing:
         return math.acos(float(np.clip(u @ self.world_axis, -1.0, 1.0)))
 
     def rows(self, state: KinematicState) -> list[Rows]:
-        u = state.tool_poses[self.arm].rotation @ self.axis
-        helper = np.eye(3)[int(np.argmin(np.abs(u)))]
-        b1 = cross(u, helper)
-        b1 /= np.linalg.norm(b1)
-        b2 = cross(u, b1)
-        basis = np.vstack([b1, b2])
-        normal = cross(u, self.world_axis)
-        sine = np.linalg.norm(normal)
-        angle = math.atan2(sine, float(u @ self.world_axis))
-        # At exactly opposite axes any perpendicular rotation works: pick b1.
-        omega = normal / sine * angle if sine > 1e-12 else (b1 * angle if angle > 1.0 else np.zeros(3))
-        return [Rows(f"pointing/{self.arm}", basis @ state.absolute_jacobian(self.arm)[3:], self.gain * (basis @ omega))]
+        J, z = kernels.pointing_rows(state.tool_poses[self.arm].rotation, self.axis, self.world_axis,
+                                     state.absolute_jacobian(self.arm)[3:], self.gain)
+        return [Rows(f"pointing/{self.arm}", J, z)]
 
 
 @dataclass(frozen=True)
@@ -161,5 +147,9 @@ class Posture:
     reference: np.ndarray
     gain: float = 0.5
 
+    @cached_property
+    def _identity(self) -> np.ndarray:
+        return np.eye(self.reference.size)
+
     def rows(self, q: np.ndarray) -> list[Rows]:
-        return [Rows("posture", np.eye(q.size), self.gain * (self.reference - q))]
+        return [Rows("posture", self._identity, self.gain * (self.reference - q))]

@@ -16,6 +16,7 @@ lexicographic optimum that the sequential levels and the null-space hierarchy ag
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 
@@ -23,6 +24,7 @@ import numpy as np
 import qpsolvers
 import scipy.sparse as sparse
 
+from .. import kernels
 from ..errors import InfeasibleStep
 from ..stack import ApproachTask, HardConstraints, StepStack
 
@@ -30,6 +32,7 @@ from ..stack import ApproachTask, HardConstraints, StepStack
 warnings.filterwarnings("ignore", category=PendingDeprecationWarning, module="osqp")
 
 FREEZE_RANK_TOLERANCE = 1e-9
+ACTIVE_TOLERANCE = 1e-7  # a hard constraint within this (relative) of its bound is active
 REGULARISATION = 1e-6  # mu: each level minimises ||A x - b||^2 + mu ||x||^2 (positive definite)
 
 
@@ -48,12 +51,13 @@ class Solution:
     active: list[str]  # hard constraints at their bound
 
 
-def _active(hard: HardConstraints, x: np.ndarray, tolerance: float = 1e-7) -> list[str]:
-    at_upper = np.flatnonzero(x >= hard.upper - tolerance * np.maximum(1.0, np.abs(hard.upper)))
-    at_lower = np.flatnonzero(x <= hard.lower + tolerance * np.maximum(1.0, np.abs(hard.lower)))
+def _active(hard: HardConstraints, x: np.ndarray, at_upper: np.ndarray, at_lower: np.ndarray,
+            tolerance: float) -> list[str]:
+    """The hard constraints x sits on: the bounds found by kernels.clip_to_bounds, and the
+    rows of G x <= h within tolerance."""
     names = [hard.upper_names[i] for i in at_upper] + [hard.lower_names[i] for i in at_lower]
-    if hard.G.size:
-        tight = np.flatnonzero(hard.h - hard.G @ x <= tolerance * np.maximum(1.0, np.abs(hard.h)))
+    if hard.h.size:
+        tight = np.flatnonzero(hard.h - hard.G @ x <= tolerance * (1.0 + np.abs(hard.h)))
         names += [hard.row_names[i] for i in tight]
     return names
 
@@ -67,6 +71,7 @@ class HierarchicalQP:
         self.shortcut = shortcut  # try the unconstrained hierarchy first
         self.tolerance = tolerance
         self.failed_levels: list[str] = []
+        self._damping: Level | None = None
         if solver == "daqp":
             import daqp
 
@@ -82,9 +87,10 @@ class HierarchicalQP:
             if x is None or not self._feasible(x, hard):
                 x = self._solve_sequential(levels, hard)
         # Solver noise within tolerance: keep the bounds exact.
-        x = np.clip(x, hard.lower, hard.upper)
-        residuals = [(lv.name, float(np.linalg.norm(lv.A @ x - lv.b))) for lv in levels]
-        return Solution(x, residuals, _active(hard, x) + [f"{name} (solver gave up)" for name in self.failed_levels])
+        x, at_upper, at_lower = kernels.clip_to_bounds(x, hard.lower, hard.upper, ACTIVE_TOLERANCE)
+        residuals = [(level.name, kernels.residual_norm(level.A, level.b, x)) for level in levels]
+        active = _active(hard, x, at_upper, at_lower, ACTIVE_TOLERANCE)
+        return Solution(x, residuals, active + [f"{name} (solver gave up)" for name in self.failed_levels])
 
     # -- the unconstrained hierarchy: exact when no hard constraint binds ---------------
     @staticmethod
@@ -118,36 +124,54 @@ class HierarchicalQP:
 
     # -- one QP per level ---------------------------------------------------------------
     def _solve_daqp(self, levels: list[Level], hard: HardConstraints) -> np.ndarray:
-        """The same levels in joint space, one DAQP call each: the rows solved so far are
-        equality constraints at the values they reached (DAQP keeps equalities active), the
-        hard bounds are its simple bounds, and a level's damping mu ||x - x_prev||^2 is the
-        same as the null-space form's mu ||z||^2. Stops once the frozen rows fix every joint."""
+        """The same levels in joint space, one DAQP call per level: the rows solved so far are
+        equality constraints at the values they reached (DAQP keeps equalities active) and the
+        hard bounds are its simple bounds. Level 1 is first tried exactly, as equalities of
+        level 2's QP: when the primary is feasible within the hard constraints (most steps),
+        that is its lexicographic optimum and one QP is saved; otherwise level 1 is solved as
+        a least squares of its own. Stops once the frozen rows fix every joint."""
         n = hard.lower.size
+        pending = levels + [self._damping_level(n)]
         x = np.zeros(n)
-        frozen = np.zeros((0, n))
-        no_lower = np.full(hard.h.size, -1e30)
-        for level in levels + [Level("damping", np.eye(n), np.zeros(n), damping=0.0)]:
-            A = level.A
-            if level.name == "damping":
-                H, f = np.eye(n), np.zeros(n)
-            else:
-                H = A.T @ A + level.damping * np.eye(n)
-                f = -(A.T @ level.b) - level.damping * x
-            values = frozen @ x
-            M = np.vstack([hard.G, frozen])
-            upper = np.concatenate([hard.upper, hard.h, values])
-            lower = np.concatenate([hard.lower, no_lower, values])
-            sense = np.zeros(upper.size, dtype=np.int32)
-            sense[n + hard.h.size:] = 5
-            solution, _, flag, _ = self._daqp_solve(H, f, M, upper, lower, sense, primal_tol=self.tolerance, eps_prox=0.0)
-            if flag >= 0:
-                x = np.asarray(solution)
+        frozen_A, frozen_b = np.zeros((0, n)), np.zeros(0)
+        if len(pending) > 1:
+            primary, following = pending[0], pending[1]
+            solution = self._daqp_level(following, primary.A, primary.b, hard)
+            if solution is not None:
+                x = solution
+                pending = pending[2:]
+                if not pending or primary.A.shape[0] + following.A.shape[0] >= n:
+                    return x
+                frozen_A = np.vstack([primary.A, following.A])
+                frozen_b = np.concatenate([primary.b, following.A @ x])
+        for k, level in enumerate(pending):
+            if frozen_A.shape[0] >= n:
+                break
+            solution = self._daqp_level(level, frozen_A, frozen_b, hard)
+            if solution is not None:
+                x = solution
             else:  # the level gives way; x (feasible) stays
                 self.failed_levels.append(level.name)
-            frozen = np.vstack([frozen, A])
-            if frozen.shape[0] >= n:
+            if k + 1 < len(pending) and frozen_A.shape[0] + level.A.shape[0] < n:
+                frozen_A = np.vstack([frozen_A, level.A])
+                frozen_b = np.concatenate([frozen_b, level.A @ x])
+            else:  # nothing below can move: the rows fix every joint, or no level is left
                 break
         return x
+
+    def _damping_level(self, n: int) -> Level:
+        if self._damping is None or self._damping.A.shape[0] != n:
+            self._damping = Level("damping", np.eye(n), np.zeros(n), damping=0.0)
+        return self._damping
+
+    def _daqp_level(self, level: Level, equal_A: np.ndarray, equal_b: np.ndarray,
+                    hard: HardConstraints) -> np.ndarray | None:
+        """min ||A x - b||^2 + mu ||x||^2 s.t. equal_A x = equal_b and the hard constraints
+        (the damping level: min ||x||^2); None when DAQP finds it infeasible."""
+        H, f, M, upper, lower, sense = kernels.level_qp(level.A, level.b, level.damping, equal_A, equal_b,
+                                                        hard.lower, hard.upper, hard.G, hard.h)
+        solution, _, flag, _ = self._daqp_solve(H, f, M, upper, lower, sense, primal_tol=self.tolerance, eps_prox=0.0)
+        return np.asarray(solution) if flag >= 0 else None
 
     def _qp(self, P, q, C, c_low, c_high) -> np.ndarray:
         """min 1/2 z'Pz + q'z s.t. c_low <= C z <= c_high."""
@@ -183,7 +207,7 @@ class HierarchicalQP:
         for level in levels + [Level("damping", np.eye(n), np.zeros(n), damping=0.0)]:
             AZ = level.A @ Z
             P = AZ.T @ AZ + level.damping * np.eye(Z.shape[1])
-            q = -AZ.T @ (level.b - level.A @ x)
+            q = -AZ.T @ (level.b - level.A @ x) + level.damping * (Z.T @ x)
             C = np.vstack([Z, hard.G @ Z]) if hard.G.size else Z
             c_high = np.concatenate([hard.upper - x, hard.h - hard.G @ x]) if hard.G.size else hard.upper - x
             c_low = np.concatenate([hard.lower - x, np.full(hard.h.size, -np.inf)]) if hard.G.size else hard.lower - x
@@ -216,6 +240,9 @@ SECONDARY_LEVELS: tuple[tuple[str, frozenset[str]], ...] = (
 )
 
 
+_LEVEL_OF_CRITERION = {criterion: i for i, (_, criteria) in enumerate(SECONDARY_LEVELS) for criterion in criteria}
+
+
 def levels_from_stack(stack: StepStack) -> list[Level]:
     primary = stack.primary
     if isinstance(primary, ApproachTask):
@@ -223,10 +250,14 @@ def levels_from_stack(stack: StepStack) -> list[Level]:
                   Level("relative_position", primary.J_RP, primary.linear)]
     else:
         levels = [Level("relative", primary.J_R, primary.twist)]
-    for name, criteria in SECONDARY_LEVELS:
-        rows = [r for r in stack.secondary if r.name.split("/", 1)[0] in criteria]
-        if rows:
-            levels.append(Level(name, np.vstack([r.J for r in rows]), np.concatenate([r.z for r in rows]), SECONDARY_DAMPING))
+    groups: list[list] = [[] for _ in SECONDARY_LEVELS]
+    for rows in stack.secondary:
+        groups[_LEVEL_OF_CRITERION[rows.name.partition("/")[0]]].append(rows)
+    for (name, _), group in zip(SECONDARY_LEVELS, groups):
+        if len(group) == 1:
+            levels.append(Level(name, group[0].J, group[0].z, SECONDARY_DAMPING))
+        elif group:
+            levels.append(Level(name, np.vstack([r.J for r in group]), np.concatenate([r.z for r in group]), SECONDARY_DAMPING))
     return levels
 
 

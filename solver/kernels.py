@@ -1,0 +1,186 @@
+"""Compiled (numba) kernels of the hqp step: the small per-joint loops that numpy would
+spend tens of calls on. Each runs once or twice per integration step, thousands of times
+per request; kinematics stay with pinocchio and the QPs with the solvers.
+
+Compiled on first use and cached on disk (NUMBA_CACHE_DIR, or __pycache__ beside this file).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# Which candidate sets a joint's speed bound (HardLimits in the planner).
+VELOCITY, POSITION, BRAKING, ACCELERATION = 0, 1, 2, 3
+EQUALITY = 5  # DAQP's sense for an equality row
+
+
+@njit(cache=True)
+def velocity_bounds(q, qdot, lower, upper, velocity, acceleration, h):
+    """Per joint, bounds on qdot over a step of h: the velocity limit; the room left to the
+    position limits (room / h, and the braking speed a (sqrt(h^2 + 2 room / a) - h) that
+    still stops in time); the acceleration limit from the last step's qdot. Where braking
+    within the acceleration limit is impossible, position wins. Returns (lower, upper,
+    lower_kind, upper_kind), kinds among VELOCITY, POSITION, BRAKING, ACCELERATION."""
+    n = q.size
+    lo, up = np.empty(n), np.empty(n)
+    lo_kind, up_kind = np.empty(n, np.int8), np.empty(n, np.int8)
+    for i in range(n):
+        v, a = velocity[i], acceleration[i]
+        room_up, room_down = max(upper[i] - q[i], 0.0), max(q[i] - lower[i], 0.0)
+        candidates_up = (v, room_up / h, a * (math.sqrt(h * h + 2.0 * room_up / a) - h), qdot[i] + a * h)
+        candidates_down = (v, room_down / h, a * (math.sqrt(h * h + 2.0 * room_down / a) - h), a * h - qdot[i])
+        best_up, best_down = 0, 0
+        for k in range(1, 4):
+            if candidates_up[k] < candidates_up[best_up]:
+                best_up = k
+            if candidates_down[k] < candidates_down[best_down]:
+                best_down = k
+        up[i], lo[i] = candidates_up[best_up], -candidates_down[best_down]
+        up_kind[i], lo_kind[i] = best_up, best_down
+        if lo[i] > up[i]:  # cannot brake within the acceleration limit
+            safe = min(max(qdot[i], -min(v, room_down / h)), min(v, room_up / h))
+            lo[i] = up[i] = safe
+            lo_kind[i] = up_kind[i] = POSITION
+    return lo, up, lo_kind, up_kind
+
+
+@njit(cache=True)
+def joint_limit_requests(q, lower, upper, gain, threshold, cap):
+    """Eq. 15 per bounded joint: z_i = -gain dH/dq_i with H_i = (u - l)^2 / (4 (u - q)(q - l)),
+    capped at `cap`, and `cap` back inwards outside the limits. Returns the joints whose
+    |z_i| >= threshold (the paper's dropping rule) and their z."""
+    n = q.size
+    indices, z = np.empty(n, np.int64), np.empty(n)
+    count = 0
+    for i in range(n):
+        l, u, x = lower[i], upper[i], q[i]
+        if not (math.isfinite(l) and math.isfinite(u)):
+            continue
+        if x >= u:
+            value = -cap
+        elif x <= l:
+            value = cap
+        else:
+            to_upper, to_lower = u - x, x - l
+            gradient = (u - l) ** 2 * (to_lower - to_upper) / (4.0 * to_upper * to_upper * to_lower * to_lower)
+            value = min(max(-gain * gradient, -cap), cap)
+        if abs(value) >= threshold:
+            indices[count], z[count] = i, value
+            count += 1
+    return indices[:count], z[:count]
+
+
+@njit(cache=True)
+def pointing_rows(R, axis, world_axis, angular_jacobian, gain):
+    """Section 5's pointing constraint: rows b_k^T J_w for an orthonormal pair b_1, b_2
+    perpendicular to the tool axis u = R a, and z_k = gain angle b_k . (u x w) / |u x w|.
+    At exactly opposite axes any perpendicular turn works: b_1 is used."""
+    u = R @ axis
+    k = 0
+    for i in range(1, 3):
+        if abs(u[i]) < abs(u[k]):
+            k = i
+    helper = np.zeros(3)
+    helper[k] = 1.0
+    b1 = np.cross(u, helper)
+    b1 /= math.sqrt(b1 @ b1)
+    b2 = np.cross(u, b1)
+    normal = np.cross(u, world_axis)
+    sine = math.sqrt(normal @ normal)
+    angle = math.atan2(sine, u @ world_axis)
+    if sine > 1e-12:
+        omega = normal * (angle / sine)
+    elif angle > 1.0:
+        omega = b1 * angle
+    else:
+        omega = np.zeros(3)
+    rows = np.empty((2, angular_jacobian.shape[1]))
+    rows[0] = b1 @ angular_jacobian
+    rows[1] = b2 @ angular_jacobian
+    z = np.empty(2)
+    z[0], z[1] = gain * (b1 @ omega), gain * (b2 @ omega)
+    return rows, z
+
+
+@njit(cache=True)
+def level_qp(A, b, damping, equal_A, equal_b, lower, upper, G, g):
+    """One level of the hierarchy as DAQP's dense QP: min 1/2 x'Hx + f'x with
+    H = A'A + mu I, f = -A'b, subject to lower <= x <= upper (its simple bounds),
+    G x <= g and equal_A x = equal_b. Returns (H, f, M, bupper, blower, sense)."""
+    n = lower.size
+    H = A.T @ A
+    for i in range(n):
+        H[i, i] += damping
+    f = -(A.T @ b)
+    m_G, m_E = G.shape[0], equal_A.shape[0]
+    M = np.empty((m_G + m_E, n))
+    M[:m_G] = G
+    M[m_G:] = equal_A
+    total = n + m_G + m_E
+    bupper, blower = np.empty(total), np.empty(total)
+    bupper[:n], blower[:n] = upper, lower
+    bupper[n:n + m_G], blower[n:n + m_G] = g, -1e30
+    bupper[n + m_G:], blower[n + m_G:] = equal_b, equal_b
+    sense = np.zeros(total, np.int32)
+    sense[n + m_G:] = EQUALITY
+    return H, f, M, bupper, blower, sense
+
+
+@njit(cache=True)
+def time_scale(J, feedforward, feedback, qdot, velocity, acceleration, h, G, g):
+    """The largest s in [0, 1] keeping x = x_prev + J^+ (s ff + fb - J x_prev) within the
+    speed bounds (velocity, acceleration from x_prev) and G x <= g (J^+ = J' (J J' + 1e-9 I)^-1)."""
+    JJt = J @ J.T
+    for i in range(JJt.shape[0]):
+        JJt[i, i] += 1e-9
+    rhs = np.empty((J.shape[0], 2))
+    rhs[:, 0] = feedforward
+    rhs[:, 1] = feedback - J @ qdot
+    x = J.T @ np.linalg.solve(JJt, rhs)
+    x_ff = x[:, 0].copy()
+    x_fb = x[:, 1] + qdot
+    scale = 1.0
+    for i in range(qdot.size):
+        v, a = velocity[i], acceleration[i]
+        if x_ff[i] > 1e-12:
+            scale = min(scale, (min(v, qdot[i] + a * h) - x_fb[i]) / x_ff[i])
+        elif x_ff[i] < -1e-12:
+            scale = min(scale, (max(-v, qdot[i] - a * h) - x_fb[i]) / x_ff[i])
+    if G.shape[0]:
+        g_ff, g_fb = G @ x_ff, G @ x_fb
+        for k in range(g.size):
+            if g_ff[k] > 1e-12:
+                scale = min(scale, (g[k] - g_fb[k]) / g_ff[k])
+    return min(max(scale, 0.0), 1.0)
+
+
+@njit(cache=True)
+def clip_to_bounds(x, lower, upper, tolerance):
+    """x clipped to [lower, upper] (solver noise within tolerance), and the joints at their
+    upper and at their lower bound (within tolerance (1 + |bound|))."""
+    n = x.size
+    clipped = np.empty(n)
+    at_upper, at_lower = np.empty(n, np.int64), np.empty(n, np.int64)
+    n_upper = n_lower = 0
+    for i in range(n):
+        clipped[i] = min(max(x[i], lower[i]), upper[i])
+        if upper[i] - clipped[i] <= tolerance * (1.0 + abs(upper[i])):
+            at_upper[n_upper] = i
+            n_upper += 1
+        if clipped[i] - lower[i] <= tolerance * (1.0 + abs(lower[i])):
+            at_lower[n_lower] = i
+            n_lower += 1
+    return clipped, at_upper[:n_upper], at_lower[:n_lower]
+
+
+@njit(cache=True)
+def residual_norm(A, b, x):
+    """||A x - b||."""
+    total = 0.0
+    for i in range(b.size):
+        r = A[i] @ x - b[i]
+        total += r * r
+    return math.sqrt(total)
