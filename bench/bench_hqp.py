@@ -48,6 +48,46 @@ def recorded_stacks(request: schemas.PlanRequest) -> list:
     return stacks
 
 
+def hqp_step_cost(request: schemas.PlanRequest) -> tuple[float, int]:
+    """Per step, what Pink's solve_ik + update does for its one QP, done for the HQP: the
+    kinematics (J_R), the relative task's rates from a target pose and feed-forward, the
+    secondary rows, the hard bounds and the hierarchy's resolve. Replayed over the steps of
+    a real hqp plan of the square (configurations, previous joint velocities, targets)."""
+    from solver.clearance import Clearance
+    from solver.jacobians import KinematicState
+    from solver.plan import HardLimits, PlannerSettings, _criteria, _task_spec
+    from solver.planner import Planner
+    from solver.sequence import pose_error
+    from solver.stack import MatingTask, StepStack
+
+    workcell = workcell_from_schema(request.workcell)
+    q0 = np.array(request.start)
+    settings = PlannerSettings(step=request.timing.sample_period, hard=HardLimits())
+    resolver = hqp.HQPResolver(request.solver)
+    planner = Planner(workcell, Clearance(workcell, []), _criteria(request, workcell, q0), resolver, settings)
+    outcome = planner.plan(q0, [_task_spec(t) for t in request.tasks])
+    h = settings.step
+    gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
+    steps = []
+    for k in range(1, len(outcome.path) - 1):
+        segment = outcome.segments[outcome.segment_of_point[k + 1]]
+        if segment.reference is None:
+            continue
+        target, twist = segment.reference.at(outcome.tau[k])
+        steps.append((outcome.path[k], (outcome.path[k] - outcome.path[k - 1]) / h, target, twist))
+
+    def loop():
+        for q, qdot, target, twist in steps:
+            planner.qdot = qdot
+            state = KinematicState(workcell, q)
+            J_R = state.relative_jacobian()
+            primary = MatingTask(J_R, twist + gains * pose_error(target, state.relative_pose))
+            stack = StepStack(primary, planner.secondary_rows(state, [], []), planner.hard_constraints(state, h, [], []))
+            resolver(stack)
+
+    return best(loop) / len(steps), len(steps)
+
+
 def planner_loop(request: schemas.PlanRequest) -> float:
     """The hqp planner's integration loop alone (no metrics, no timing), best of 3."""
     from solver.clearance import Clearance
@@ -118,7 +158,7 @@ def floor(request: schemas.PlanRequest) -> list[tuple[str, float]]:
 def main() -> None:
     request = three_level_request()
     stacks = recorded_stacks(request)
-    levels = {len(hqp.levels_from_stack(s)) for s in stacks}
+    levels = {len(hqp.levels_from_stack(s).levels) for s in stacks}
     resolver = hqp.HQPResolver("daqp")
     forced = hqp.HQPResolver("daqp")
     forced.qp.shortcut = False
@@ -131,6 +171,8 @@ def main() -> None:
         r.qp.shortcut = False
         rows.append((f"tandem HQP resolve, {backend}, every level a QP", best(lambda: [r(s) for s in stacks[:100]], 2) / 100))
     planner_steps = len(stacks)
+    step, replayed = hqp_step_cost(request)
+    rows.insert(0, (f"tandem HQP step: kinematics, task rows, hard bounds, resolve ({replayed} steps)", step))
     rows.append(("tandem hqp whole integration step (kinematics, stack, resolve)", planner_loop(request) / planner_steps))
     for solver in ("daqp", "proxqp"):
         rows.append((f"pink solve_ik + update, one QP, {solver}, same limits", pink_step_cost(request, 200, solver)))

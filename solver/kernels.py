@@ -106,15 +106,29 @@ def pointing_rows(R, axis, world_axis, angular_jacobian, gain):
 
 
 @njit(cache=True)
+def _normal_equations(A, b, damping):
+    """H = A'A + damping I and f = -A'b, by loops (the matrices are a few rows of N)."""
+    m, n = A.shape
+    H, f = np.zeros((n, n)), np.zeros(n)
+    for r in range(m):
+        for i in range(n):
+            a_ri = A[r, i]
+            if a_ri != 0.0:
+                f[i] -= a_ri * b[r]
+                for j in range(n):
+                    H[i, j] += a_ri * A[r, j]
+    for i in range(n):
+        H[i, i] += damping
+    return H, f
+
+
+@njit(cache=True)
 def level_qp(A, b, damping, equal_A, equal_b, lower, upper, G, g):
     """One level of the hierarchy as DAQP's dense QP: min 1/2 x'Hx + f'x with
     H = A'A + mu I, f = -A'b, subject to lower <= x <= upper (its simple bounds),
     G x <= g and equal_A x = equal_b. Returns (H, f, M, bupper, blower, sense)."""
     n = lower.size
-    H = A.T @ A
-    for i in range(n):
-        H[i, i] += damping
-    f = -(A.T @ b)
+    H, f = _normal_equations(A, b, damping)
     m_G, m_E = G.shape[0], equal_A.shape[0]
     M = np.empty((m_G + m_E, n))
     M[:m_G] = G
@@ -177,10 +191,71 @@ def clip_to_bounds(x, lower, upper, tolerance):
 
 
 @njit(cache=True)
-def residual_norm(A, b, x):
-    """||A x - b||."""
-    total = 0.0
-    for i in range(b.size):
-        r = A[i] @ x - b[i]
-        total += r * r
-    return math.sqrt(total)
+def level_residuals(A, b, starts, x):
+    """||A_k x - b_k|| of each level k (rows starts[k]:starts[k + 1])."""
+    norms = np.empty(starts.size - 1)
+    for k in range(starts.size - 1):
+        total = 0.0
+        for i in range(starts[k], starts[k + 1]):
+            r = A[i] @ x - b[i]
+            total += r * r
+        norms[k] = math.sqrt(total)
+    return norms
+
+
+@njit(cache=True)
+def equality_hierarchy(A, b, starts, damping, lower, upper, G, g, tolerance):
+    """The hierarchy with no hard constraint active, in closed form: level 1 (rows
+    starts[0]:starts[1] of A, b) exactly, as equality constraints; each next level k the
+    equality-constrained least squares min ||A_k x - b_k||^2 + mu_k ||x||^2 with every row
+    above held at the value it reached (one KKT solve); then min ||x||^2 if freedom is
+    left. Returns (x, True) when that point satisfies every hard constraint (within
+    tolerance) and is well posed: then it is the lexicographic QPs' optimum too. Otherwise
+    (x, False), and the QPs decide."""
+    n = lower.size
+    levels = damping.size
+    x = np.zeros(n)
+    frozen = starts[1]
+    values = b[:frozen].copy()
+    k = 1
+    while True:
+        if k < levels:
+            H, f = _normal_equations(A[starts[k]:starts[k + 1]], b[starts[k]:starts[k + 1]], damping[k])
+        else:
+            H, f = np.eye(n), np.zeros(n)
+        size = n + frozen
+        K = np.zeros((size, size))
+        rhs = np.empty(size)
+        K[:n, :n] = H
+        K[:n, n:] = A[:frozen].T
+        K[n:, :n] = A[:frozen]
+        rhs[:n] = -f
+        rhs[n:] = values
+        x = np.linalg.solve(K, rhs)[:n]
+        for i in range(n):
+            if not math.isfinite(x[i]):
+                return x, False
+        scale = 1.0
+        for r in range(frozen):
+            scale = max(scale, abs(values[r]))
+        for r in range(frozen):
+            if abs(A[r] @ x - values[r]) > 1e-9 * scale:
+                return x, False  # a dependent or singular set of rows: leave it to the QPs
+        if k >= levels:
+            break
+        rows = starts[k + 1] - starts[k]
+        if frozen + rows >= n:
+            break
+        grown = np.empty(frozen + rows)
+        grown[:frozen] = values
+        grown[frozen:] = A[starts[k]:starts[k + 1]] @ x
+        values, frozen, k = grown, frozen + rows, k + 1
+    for i in range(n):
+        if x[i] > upper[i] + tolerance * (1.0 + abs(upper[i])) or x[i] < lower[i] - tolerance * (1.0 + abs(lower[i])):
+            return x, False
+    if G.shape[0]:
+        Gx = G @ x
+        for r in range(g.size):
+            if Gx[r] > g[r] + tolerance * (1.0 + abs(g[r])):
+                return x, False
+    return x, True

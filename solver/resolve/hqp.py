@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import qpsolvers
@@ -42,6 +43,31 @@ class Level:
     A: np.ndarray  # m x N
     b: np.ndarray  # m
     damping: float = REGULARISATION  # mu of this level: min ||A x - b||^2 + mu ||x||^2
+
+
+@dataclass
+class Hierarchy:
+    """The levels, highest priority first, their rows stacked in one matrix: level k is
+    rows starts[k]:starts[k + 1] of A and b, damped by damping[k]."""
+
+    names: list[str]
+    A: np.ndarray
+    b: np.ndarray
+    starts: np.ndarray
+    damping: np.ndarray
+
+    @cached_property
+    def levels(self) -> list[Level]:
+        s = self.starts
+        return [Level(name, self.A[s[k]:s[k + 1]], self.b[s[k]:s[k + 1]], float(self.damping[k]))
+                for k, name in enumerate(self.names)]
+
+    @classmethod
+    def of(cls, levels: list[Level]) -> "Hierarchy":
+        levels = [lv for lv in levels if lv.A.shape[0]]
+        starts = np.cumsum([0] + [lv.A.shape[0] for lv in levels])
+        return cls([lv.name for lv in levels], np.concatenate([lv.A for lv in levels]),
+                   np.concatenate([lv.b for lv in levels]), starts, np.array([lv.damping for lv in levels]))
 
 
 @dataclass
@@ -77,50 +103,31 @@ class HierarchicalQP:
 
             self._daqp_solve = daqp.solve
 
-    def solve(self, levels: list[Level], hard: HardConstraints) -> Solution:
-        levels = [lv for lv in levels if lv.A.shape[0]]
+    def solve(self, hierarchy: Hierarchy | list[Level], hard: HardConstraints) -> Solution:
+        if not isinstance(hierarchy, Hierarchy):
+            hierarchy = Hierarchy.of(hierarchy)
         self.failed_levels = []
-        if self.solver == "daqp":
-            x = self._solve_daqp(levels, hard)  # cheaper than even the unconstrained chain
-        else:
-            x = self._unconstrained(levels, hard.lower.size) if self.shortcut else None
-            if x is None or not self._feasible(x, hard):
-                x = self._solve_sequential(levels, hard)
+        x = self._equality_hierarchy(hierarchy, hard) if self.shortcut and hierarchy.names else None
+        if x is None:
+            levels = hierarchy.levels
+            x = self._solve_daqp(levels, hard) if self.solver == "daqp" else self._solve_sequential(levels, hard)
         # Solver noise within tolerance: keep the bounds exact.
         x, at_upper, at_lower = kernels.clip_to_bounds(x, hard.lower, hard.upper, ACTIVE_TOLERANCE)
-        residuals = [(level.name, kernels.residual_norm(level.A, level.b, x)) for level in levels]
+        residuals = list(zip(hierarchy.names, kernels.level_residuals(hierarchy.A, hierarchy.b, hierarchy.starts, x).tolist()))
         active = _active(hard, x, at_upper, at_lower, ACTIVE_TOLERANCE)
         return Solution(x, residuals, active + [f"{name} (solver gave up)" for name in self.failed_levels])
 
-    # -- the unconstrained hierarchy: exact when no hard constraint binds ---------------
-    @staticmethod
-    def _unconstrained(levels: list[Level], n: int) -> np.ndarray:
-        """The null-space chain without inequalities, each level regularised as the QPs are:
-        x_k = x_{k-1} + M^T (M M^T + mu I)^-1 (b_k - A_k x_{k-1}) with M = A_k P_{k-1}, then
-        P_k removes M's row space (rank by FREEZE_RANK_TOLERANCE, as the QPs freeze). One
-        eigendecomposition of the m x m Gram matrix M M^T per level (m <= n rows)."""
-        x = np.zeros(n)
-        P = None  # identity until the first level
-        for level in levels:
-            M = level.A if P is None else level.A @ P
-            residual = level.b - level.A @ x
-            if M.shape[0] > n:  # more rows than joints: work in the n x n Gram matrix
-                eigenvalues, V = np.linalg.eigh(M.T @ M)
-                x = x + V @ ((V.T @ (M.T @ residual)) / (eigenvalues + level.damping))
-                row_space = V[:, eigenvalues > FREEZE_RANK_TOLERANCE**2 * max(eigenvalues[-1], 1.0)].T
-            else:
-                eigenvalues, U = np.linalg.eigh(M @ M.T)
-                x = x + M.T @ (U @ ((U.T @ residual) / (eigenvalues + level.damping)))
-                kept = eigenvalues > FREEZE_RANK_TOLERANCE**2 * max(eigenvalues[-1], 1.0)
-                row_space = (U[:, kept].T @ M) / np.sqrt(eigenvalues[kept])[:, None]
-            P = (np.eye(n) if P is None else P) - row_space.T @ row_space
-        return x
-
-    @staticmethod
-    def _feasible(x: np.ndarray, hard: HardConstraints) -> bool:
-        if np.any(x > hard.upper) or np.any(x < hard.lower):
-            return False
-        return not hard.G.size or bool(np.all(hard.G @ x <= hard.h))
+    # -- no hard constraint active: the closed form ------------------------------------
+    def _equality_hierarchy(self, hierarchy: Hierarchy, hard: HardConstraints) -> np.ndarray | None:
+        """The levels as equality-constrained least squares, one KKT solve each
+        (kernels.equality_hierarchy); the answer when it keeps every hard constraint, since
+        an active-set QP with nothing active lands on that very point. None otherwise."""
+        try:
+            x, ok = kernels.equality_hierarchy(hierarchy.A, hierarchy.b, hierarchy.starts, hierarchy.damping,
+                                               hard.lower, hard.upper, hard.G, hard.h, self.tolerance)
+        except np.linalg.LinAlgError:  # singular rows: the QPs handle them
+            return None
+        return x if ok else None
 
     # -- one QP per level ---------------------------------------------------------------
     def _solve_daqp(self, levels: list[Level], hard: HardConstraints) -> np.ndarray:
@@ -243,22 +250,30 @@ SECONDARY_LEVELS: tuple[tuple[str, frozenset[str]], ...] = (
 _LEVEL_OF_CRITERION = {criterion: i for i, (_, criteria) in enumerate(SECONDARY_LEVELS) for criterion in criteria}
 
 
-def levels_from_stack(stack: StepStack) -> list[Level]:
+def levels_from_stack(stack: StepStack) -> Hierarchy:
     primary = stack.primary
     if isinstance(primary, ApproachTask):
-        levels = [Level("relative_distance", primary.J_RD, primary.distance_and_rotation),
-                  Level("relative_position", primary.J_RP, primary.linear)]
+        names = ["relative_distance", "relative_position"]
+        blocks, rates = [primary.J_RD, primary.J_RP], [primary.distance_and_rotation, primary.linear]
     else:
-        levels = [Level("relative", primary.J_R, primary.twist)]
-    groups: list[list] = [[] for _ in SECONDARY_LEVELS]
+        names, blocks, rates = ["relative"], [primary.J_R], [primary.twist]
+    starts = [0]
+    for J in blocks:
+        starts.append(starts[-1] + J.shape[0])
+    damping = [REGULARISATION] * len(names)
+    grouped: dict[int, list] = {}
     for rows in stack.secondary:
-        groups[_LEVEL_OF_CRITERION[rows.name.partition("/")[0]]].append(rows)
-    for (name, _), group in zip(SECONDARY_LEVELS, groups):
-        if len(group) == 1:
-            levels.append(Level(name, group[0].J, group[0].z, SECONDARY_DAMPING))
-        elif group:
-            levels.append(Level(name, np.vstack([r.J for r in group]), np.concatenate([r.z for r in group]), SECONDARY_DAMPING))
-    return levels
+        grouped.setdefault(_LEVEL_OF_CRITERION[rows.name.partition("/")[0]], []).append(rows)
+    for k in sorted(grouped):
+        end = starts[-1]
+        for rows in grouped[k]:
+            blocks.append(rows.J)
+            rates.append(rows.z)
+            end += rows.J.shape[0]
+        names.append(SECONDARY_LEVELS[k][0])
+        starts.append(end)
+        damping.append(SECONDARY_DAMPING)
+    return Hierarchy(names, np.concatenate(blocks), np.concatenate(rates), np.array(starts), np.array(damping))
 
 
 class HQPResolver:
