@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from . import kernels
 from .chain import ChainJoint
 from .workcell import Workcell
 
@@ -54,12 +55,9 @@ class KinematicState:
         wc = self.workcell
         model, data = wc.model, wc.data
         T_R = self.relative_pose
-        rotate, shift = wc._relative_buffers
-        rotate[:3, :3] = rotate[3:, 3:] = T_R.rotation
-        shift[:3, 3:] = pin.skew(-T_R.translation)
-        J = rotate @ pin.getFrameJacobian(model, data, wc.tool_frame_ids[1], _LOCAL)
-        J -= shift @ pin.getFrameJacobian(model, data, wc.tool_frame_ids[0], _LOCAL)
-        return J
+        return kernels.relative_jacobian(T_R.rotation, T_R.translation,
+                                         pin.getFrameJacobian(model, data, wc.tool_frame_ids[0], _LOCAL),
+                                         pin.getFrameJacobian(model, data, wc.tool_frame_ids[1], _LOCAL))
 
     def point_jacobian(self, joint_id: int, point: np.ndarray) -> np.ndarray:
         """Eq. 13: the 3xN world linear-velocity Jacobian of a point (world coordinates)

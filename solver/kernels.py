@@ -18,6 +18,24 @@ EQUALITY = 5  # DAQP's sense for an equality row
 
 
 @njit(cache=True)
+def relative_jacobian(R, p, J1, J2):
+    """J_R = diag(R, R) J2 - [I -[p]x; 0 I] J1 for T_R = (R, p) and the tools' local
+    Jacobians J1, J2 (see jacobians.KinematicState.relative_jacobian)."""
+    n = J1.shape[1]
+    J = np.empty((6, n))
+    for c in range(n):
+        v1, w1 = J1[:3, c], J1[3:, c]
+        for i in range(3):
+            J[i, c] = R[i, 0] * J2[0, c] + R[i, 1] * J2[1, c] + R[i, 2] * J2[2, c] - v1[i]
+            J[3 + i, c] = R[i, 0] * J2[3, c] + R[i, 1] * J2[4, c] + R[i, 2] * J2[5, c] - w1[i]
+        # - (-[p]x w1) = p x w1
+        J[0, c] += p[1] * w1[2] - p[2] * w1[1]
+        J[1, c] += p[2] * w1[0] - p[0] * w1[2]
+        J[2, c] += p[0] * w1[1] - p[1] * w1[0]
+    return J
+
+
+@njit(cache=True)
 def velocity_bounds(q, qdot, lower, upper, velocity, acceleration, h):
     """Per joint, bounds on qdot over a step of h: the velocity limit; the room left to the
     position limits (room / h, and the braking speed a (sqrt(h^2 + 2 room / a) - h) that
@@ -51,7 +69,7 @@ def velocity_bounds(q, qdot, lower, upper, velocity, acceleration, h):
 def joint_limit_requests(q, lower, upper, gain, threshold, cap):
     """Eq. 15 per bounded joint: z_i = -gain dH/dq_i with H_i = (u - l)^2 / (4 (u - q)(q - l)),
     capped at `cap`, and `cap` back inwards outside the limits. Returns the joints whose
-    |z_i| >= threshold (the paper's dropping rule) and their z."""
+    |z_i| >= threshold (the paper's dropping rule) as rows e_i^T, and their z."""
     n = q.size
     indices, z = np.empty(n, np.int64), np.empty(n)
     count = 0
@@ -70,7 +88,10 @@ def joint_limit_requests(q, lower, upper, gain, threshold, cap):
         if abs(value) >= threshold:
             indices[count], z[count] = i, value
             count += 1
-    return indices[:count], z[:count]
+    J = np.zeros((count, n))
+    for r in range(count):
+        J[r, indices[r]] = 1.0
+    return J, z[:count]
 
 
 @njit(cache=True)
@@ -204,6 +225,63 @@ def level_residuals(A, b, starts, x):
 
 
 @njit(cache=True)
+def _forward_substitution(L, B):
+    """L^-1 B for lower-triangular L (B: n x k)."""
+    n, k = B.shape
+    Y = np.empty((n, k))
+    for c in range(k):
+        for i in range(n):
+            total = B[i, c]
+            for j in range(i):
+                total -= L[i, j] * Y[j, c]
+            Y[i, c] = total / L[i, i]
+    return Y
+
+
+@njit(cache=True)
+def _backward_substitution(L, y):
+    """L^-T y for lower-triangular L."""
+    n = y.size
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        total = y[i]
+        for j in range(i + 1, n):
+            total -= L[j, i] * x[j]
+        x[i] = total / L[i, i]
+    return x
+
+
+@njit(cache=True)
+def _equality_constrained_minimum(H, f, E, e):
+    """argmin 1/2 x'Hx + f'x s.t. E x = e, H positive definite, E of full row rank, by the
+    Schur complement: with H = L L', W = L^-1 E', w = L^-1 f, (W'W) lambda = e + W'w and
+    x = L^-T (W lambda - w). Raises LinAlgError when E's rows are dependent."""
+    n, m = f.size, e.size
+    L = np.linalg.cholesky(H)
+    B = np.empty((n, m + 1))
+    B[:, :m] = E.T
+    B[:, m] = f
+    Y = _forward_substitution(L, B)  # [W w]
+    u = -Y[:, m]
+    if m:
+        S, r = np.empty((m, m)), e.copy()
+        for i in range(m):
+            for j in range(i + 1):
+                total = 0.0
+                for k in range(n):
+                    total += Y[k, i] * Y[k, j]
+                S[i, j] = S[j, i] = total
+            for k in range(n):
+                r[i] += Y[k, i] * Y[k, m]
+        C = np.linalg.cholesky(S)
+        multipliers = _backward_substitution(C, _forward_substitution(C, r.reshape(m, 1))[:, 0])
+        for k in range(n):
+            for i in range(m):
+                u[k] += Y[k, i] * multipliers[i]
+    return _backward_substitution(L, u)
+
+
+@njit(cache=True)
 def equality_hierarchy(A, b, starts, damping, lower, upper, G, g, tolerance):
     """The hierarchy with no hard constraint active, in closed form: level 1 (rows
     starts[0]:starts[1] of A, b) exactly, as equality constraints; each next level k the
@@ -223,15 +301,7 @@ def equality_hierarchy(A, b, starts, damping, lower, upper, G, g, tolerance):
             H, f = _normal_equations(A[starts[k]:starts[k + 1]], b[starts[k]:starts[k + 1]], damping[k])
         else:
             H, f = np.eye(n), np.zeros(n)
-        size = n + frozen
-        K = np.zeros((size, size))
-        rhs = np.empty(size)
-        K[:n, :n] = H
-        K[:n, n:] = A[:frozen].T
-        K[n:, :n] = A[:frozen]
-        rhs[:n] = -f
-        rhs[n:] = values
-        x = np.linalg.solve(K, rhs)[:n]
+        x = _equality_constrained_minimum(H, f, A[:frozen], values)
         for i in range(n):
             if not math.isfinite(x[i]):
                 return x, False

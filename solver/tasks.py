@@ -84,12 +84,8 @@ class JointLimitAvoidance:
     cap: float = 0.3  # rad/s
 
     def rows(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> list[Rows]:
-        indices, z = kernels.joint_limit_requests(q, lower, upper, self.gain, self.threshold, self.cap)
-        if not indices.size:
-            return []
-        J = np.zeros((indices.size, q.size))
-        J[np.arange(indices.size), indices] = 1.0
-        return [Rows("joint_limits", J, z)]
+        J, z = kernels.joint_limit_requests(q, lower, upper, self.gain, self.threshold, self.cap)
+        return [Rows("joint_limits", J, z)] if z.size else []
 
 
 @dataclass(frozen=True)

@@ -100,8 +100,6 @@ class Workcell:
         self.acceleration_limit = np.array([j.acceleration for j in joints])
         n1 = self.arms[0].chain.dof
         self.arm_slices = (slice(0, n1), slice(n1, model.nv))
-        # Scratch 6x6 blocks for the relative Jacobian (see jacobians.KinematicState).
-        self._relative_buffers = (np.zeros((6, 6)), np.eye(6))
 
     @property
     def dof(self) -> int:
