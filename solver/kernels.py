@@ -193,9 +193,10 @@ def time_scale(J, feedforward, feedback, qdot, velocity, acceleration, h, G, g):
 
 
 @njit(cache=True)
-def clip_to_bounds(x, lower, upper, tolerance):
-    """x clipped to [lower, upper] (solver noise within tolerance), and the joints at their
-    upper and at their lower bound (within tolerance (1 + |bound|))."""
+def finish(x, lower, upper, A, b, starts, tolerance):
+    """x clipped to [lower, upper] (solver noise within tolerance); the joints at their
+    upper and at their lower bound (within tolerance (1 + |bound|)); and each level's
+    residual ||A_k x - b_k|| (rows starts[k]:starts[k + 1])."""
     n = x.size
     clipped = np.empty(n)
     at_upper, at_lower = np.empty(n, np.int64), np.empty(n, np.int64)
@@ -208,20 +209,16 @@ def clip_to_bounds(x, lower, upper, tolerance):
         if clipped[i] - lower[i] <= tolerance * (1.0 + abs(lower[i])):
             at_lower[n_lower] = i
             n_lower += 1
-    return clipped, at_upper[:n_upper], at_lower[:n_lower]
-
-
-@njit(cache=True)
-def level_residuals(A, b, starts, x):
-    """||A_k x - b_k|| of each level k (rows starts[k]:starts[k + 1])."""
-    norms = np.empty(starts.size - 1)
+    residuals = np.empty(starts.size - 1)
     for k in range(starts.size - 1):
         total = 0.0
-        for i in range(starts[k], starts[k + 1]):
-            r = A[i] @ x - b[i]
-            total += r * r
-        norms[k] = math.sqrt(total)
-    return norms
+        for r in range(starts[k], starts[k + 1]):
+            value = -b[r]
+            for j in range(n):
+                value += A[r, j] * clipped[j]
+            total += value * value
+        residuals[k] = math.sqrt(total)
+    return clipped, at_upper[:n_upper], at_lower[:n_lower], residuals
 
 
 @njit(cache=True)

@@ -166,6 +166,11 @@ class BoundNames:
         return len(self.joint_names)
 
 
+def _norm3(v: np.ndarray) -> float:
+    """|v| of a 3-vector (np.linalg.norm costs more than the arithmetic in the step loop)."""
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
 def _blocking(active: list[str]) -> str:
     """'; blocked by ...' naming the joints held at their position limits, or ''."""
     joints = sorted({name.rsplit(" ", 2)[0] for name in active if " position " in name})
@@ -342,6 +347,8 @@ class Planner:
         diagnostics = SegmentDiagnostics() if s.hard else None
 
         tau = 0.0
+        tau_ahead, ahead = -1.0, None  # the last reference sample ahead
+        gains = np.repeat([s.position_gain, s.orientation_gain], 3)
         last_rotation = None
         best = math.inf
         best_step = 0
@@ -357,7 +364,7 @@ class Planner:
             tracking = reference is not None and tau < reference.duration
             if not tracking:  # converging on the goal: measure how far it is
                 goal_error = pose_error(goal, T_R)
-                position_error, orientation_error = float(np.linalg.norm(goal_error[:3])), float(np.linalg.norm(goal_error[3:]))
+                position_error, orientation_error = _norm3(goal_error[:3]), _norm3(goal_error[3:])
                 if position_error <= s.position_tolerance and orientation_error <= s.orientation_tolerance:
                     break
             J_R = state.relative_jacobian()
@@ -375,18 +382,21 @@ class Planner:
             if reference is None:
                 primary, last_rotation = self._approach_task(task, goal, goal_error, T_R, J_R, last_rotation)
             else:
-                target, _ = reference.at(tau)
+                # The sample ahead of the last step is this step's target when the step
+                # advanced the reference by a whole h (most steps).
+                target = ahead if tau == tau_ahead else reference.at(tau)[0]
                 # Feed-forward: the reference's secant over the coming step (exact for the
                 # step actually integrated, ramps and turns included).
-                ahead, _ = reference.at(min(tau + h, next_break))
+                tau_ahead = min(tau + h, next_break)
+                ahead = reference.at(tau_ahead)[0]
                 feedforward = pose_error(ahead, target) / h
                 error = pose_error(target, T_R)
-                if tracking and max(np.linalg.norm(error[:3]), np.linalg.norm(error[3:])) > s.max_tracking_error:
-                    failure = (f"{label}: could not follow the relative path (error {np.linalg.norm(error[:3]):.3g} m, "
-                               f"{np.linalg.norm(error[3:]):.3g} rad at t = {tau:.2f} s of {reference.duration:.2f} s)"
+                if tracking and max(_norm3(error[:3]), _norm3(error[3:])) > s.max_tracking_error:
+                    failure = (f"{label}: could not follow the relative path (error {_norm3(error[:3]):.3g} m, "
+                               f"{_norm3(error[3:]):.3g} rad at t = {tau:.2f} s of {reference.duration:.2f} s)"
                                f"{_blocking(recent_active)}")
                     break
-                feedback = np.repeat([s.position_gain, s.orientation_gain], 3) * error
+                feedback = gains * error
                 if hard is not None and tracking:
                     time_scale = self._time_scale(J_R, feedforward, feedback, hard, h)
                 primary = MatingTask(J_R, time_scale * feedforward + feedback)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -35,11 +36,11 @@ class TimeLaw:
     length: float
     acceleration: float
 
-    @property
+    @cached_property
     def ramp(self) -> float:
         return min(1.0 / self.acceleration, math.sqrt(self.length / self.acceleration))
 
-    @property
+    @cached_property
     def duration(self) -> float:
         peak = self.acceleration * self.ramp
         return 2 * self.ramp + (self.length - peak * self.ramp) / peak if peak > 0 else 0.0

@@ -10,7 +10,7 @@ import numpy as np
 from .tasks import Rows
 
 
-@dataclass
+@dataclass(slots=True)
 class MatingTask:
     """Eq. 9's primary: J_R qdot = [v_R; w_R]."""
 
@@ -18,7 +18,7 @@ class MatingTask:
     twist: np.ndarray  # (6,)
 
 
-@dataclass
+@dataclass(slots=True)
 class ApproachTask:
     """Eq. 10's primary: J_RD qdot = [d_dot; w] first, then J_RP qdot = v_R."""
 
@@ -32,7 +32,7 @@ class ApproachTask:
         return self.J_R[:3]
 
 
-@dataclass
+@dataclass(slots=True)
 class HardConstraints:
     """hqp mode's inequalities for one step: lower <= qdot <= upper and G qdot <= h."""
 
@@ -45,7 +45,7 @@ class HardConstraints:
     row_names: list[str] = field(default_factory=list)
 
 
-@dataclass
+@dataclass(slots=True)
 class StepStack:
     primary: MatingTask | ApproachTask
     secondary: list[Rows] = field(default_factory=list)

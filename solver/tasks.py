@@ -15,7 +15,7 @@ from .clearance import Proximity
 from .jacobians import KinematicState, cross
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Rows:
     name: str
     J: np.ndarray  # m x N

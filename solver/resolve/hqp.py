@@ -37,7 +37,7 @@ ACTIVE_TOLERANCE = 1e-7  # a hard constraint within this (relative) of its bound
 REGULARISATION = 1e-6  # mu: each level minimises ||A x - b||^2 + mu ||x||^2 (positive definite)
 
 
-@dataclass
+@dataclass(slots=True)
 class Level:
     name: str
     A: np.ndarray  # m x N
@@ -70,7 +70,7 @@ class Hierarchy:
                    np.concatenate([lv.b for lv in levels]), starts, np.array([lv.damping for lv in levels]))
 
 
-@dataclass
+@dataclass(slots=True)
 class Solution:
     x: np.ndarray
     residuals: list[tuple[str, float]]  # per level: ||A_k x - b_k||
@@ -79,7 +79,7 @@ class Solution:
 
 def _active(hard: HardConstraints, x: np.ndarray, at_upper: np.ndarray, at_lower: np.ndarray,
             tolerance: float) -> list[str]:
-    """The hard constraints x sits on: the bounds found by kernels.clip_to_bounds, and the
+    """The hard constraints x sits on: the bounds found by kernels.finish, and the
     rows of G x <= h within tolerance."""
     names = [hard.upper_names[i] for i in at_upper] + [hard.lower_names[i] for i in at_lower]
     if hard.h.size:
@@ -89,8 +89,7 @@ def _active(hard: HardConstraints, x: np.ndarray, at_upper: np.ndarray, at_lower
 
 
 class HierarchicalQP:
-    """Solve a list of levels under hard constraints. `solver` is proxqp, osqp or daqp;
-    daqp uses its native hierarchical mode."""
+    """Solve a hierarchy of levels under hard constraints. `solver` is proxqp, osqp or daqp."""
 
     def __init__(self, solver: str = "proxqp", tolerance: float = 1e-7, shortcut: bool = True):
         self.solver = solver
@@ -112,8 +111,9 @@ class HierarchicalQP:
             levels = hierarchy.levels
             x = self._solve_daqp(levels, hard) if self.solver == "daqp" else self._solve_sequential(levels, hard)
         # Solver noise within tolerance: keep the bounds exact.
-        x, at_upper, at_lower = kernels.clip_to_bounds(x, hard.lower, hard.upper, ACTIVE_TOLERANCE)
-        residuals = list(zip(hierarchy.names, kernels.level_residuals(hierarchy.A, hierarchy.b, hierarchy.starts, x).tolist()))
+        x, at_upper, at_lower, norms = kernels.finish(x, hard.lower, hard.upper, hierarchy.A, hierarchy.b,
+                                                      hierarchy.starts, ACTIVE_TOLERANCE)
+        residuals = list(zip(hierarchy.names, norms.tolist()))
         active = _active(hard, x, at_upper, at_lower, ACTIVE_TOLERANCE)
         return Solution(x, residuals, active + [f"{name} (solver gave up)" for name in self.failed_levels])
 
@@ -250,6 +250,10 @@ SECONDARY_LEVELS: tuple[tuple[str, frozenset[str]], ...] = (
 _LEVEL_OF_CRITERION = {criterion: i for i, (_, criteria) in enumerate(SECONDARY_LEVELS) for criterion in criteria}
 
 
+def _first(pair: tuple) -> int:
+    return pair[0]
+
+
 def levels_from_stack(stack: StepStack) -> Hierarchy:
     primary = stack.primary
     if isinstance(primary, ApproachTask):
@@ -261,18 +265,17 @@ def levels_from_stack(stack: StepStack) -> Hierarchy:
     for J in blocks:
         starts.append(starts[-1] + J.shape[0])
     damping = [REGULARISATION] * len(names)
-    grouped: dict[int, list] = {}
-    for rows in stack.secondary:
-        grouped.setdefault(_LEVEL_OF_CRITERION[rows.name.partition("/")[0]], []).append(rows)
-    for k in sorted(grouped):
-        end = starts[-1]
-        for rows in grouped[k]:
-            blocks.append(rows.J)
-            rates.append(rows.z)
-            end += rows.J.shape[0]
-        names.append(SECONDARY_LEVELS[k][0])
-        starts.append(end)
-        damping.append(SECONDARY_DAMPING)
+    current = -1
+    for level, rows in sorted(((_LEVEL_OF_CRITERION[r.name.partition("/")[0]], r) for r in stack.secondary),
+                              key=_first):
+        if level != current:
+            names.append(SECONDARY_LEVELS[level][0])
+            starts.append(starts[-1])
+            damping.append(SECONDARY_DAMPING)
+            current = level
+        blocks.append(rows.J)
+        rates.append(rows.z)
+        starts[-1] += rows.J.shape[0]
     return Hierarchy(names, np.concatenate(blocks), np.concatenate(rates), np.array(starts), np.array(damping))
 
 
