@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 
 import numpy as np
 import pink
@@ -17,7 +18,6 @@ from common import SQUARE, best
 from solver.convert import workcell_from_schema
 from solver.plan import plan
 from solver.resolve import hqp
-
 
 
 
@@ -48,11 +48,12 @@ def recorded_stacks(request: schemas.PlanRequest) -> list:
     return stacks
 
 
-def hqp_step_cost(request: schemas.PlanRequest) -> tuple[float, int]:
-    """Per step, what Pink's solve_ik + update does for its one QP, done for the HQP: the
-    kinematics (J_R), the relative task's rates from a target pose and feed-forward, the
-    secondary rows, the hard bounds and the hierarchy's resolve. Replayed over the steps of
-    a real hqp plan of the square (configurations, previous joint velocities, targets)."""
+def hqp_step_replay(request: schemas.PlanRequest, shortcut: bool = True):
+    """A loop over the steps of a real hqp plan of `request` (configurations, previous
+    joint velocities, reference targets) doing, per step, what Pink's solve_ik + update does
+    for its one QP: the kinematics (J_R), the relative task's rates from the target pose
+    and feed-forward, the secondary rows, the hard bounds and the hierarchy's resolve.
+    Returns (loop, steps, resolver)."""
     from solver.clearance import Clearance
     from solver.jacobians import KinematicState
     from solver.plan import HardLimits, PlannerSettings, _criteria, _task_spec
@@ -64,6 +65,7 @@ def hqp_step_cost(request: schemas.PlanRequest) -> tuple[float, int]:
     q0 = np.array(request.start)
     settings = PlannerSettings(step=request.timing.sample_period, hard=HardLimits())
     resolver = hqp.HQPResolver(request.solver)
+    resolver.qp.shortcut = shortcut
     planner = Planner(workcell, Clearance(workcell, []), _criteria(request, workcell, q0), resolver, settings)
     outcome = planner.plan(q0, [_task_spec(t) for t in request.tasks])
     h = settings.step
@@ -85,7 +87,28 @@ def hqp_step_cost(request: schemas.PlanRequest) -> tuple[float, int]:
             stack = StepStack(primary, planner.secondary_rows(state, [], []), planner.hard_constraints(state, h, [], []))
             resolver(stack)
 
-    return best(loop) / len(steps), len(steps)
+    return loop, len(steps), resolver
+
+
+def pink_step_replay(request: schemas.PlanRequest, steps: int, solver: str):
+    """Pink's configuration update plus solve_ik on one RelativeFrameTask with
+    configuration, velocity and acceleration limits (one QP), `steps` times."""
+    workcell = workcell_from_schema(request.workcell)
+    model = workcell.model
+    model.lowerPositionLimit, model.upperPositionLimit = workcell.lower.copy(), workcell.upper.copy()
+    model.velocityLimit = workcell.velocity_limit.copy()
+    configuration = pink.Configuration(model, model.createData(), np.array(request.start))
+    task = RelativeFrameTask("right/tool", "left/tool", position_cost=1.0, orientation_cost=1.0)
+    task.set_target(configuration.get_transform("right/tool", "left/tool"))
+    limits = [ConfigurationLimit(model), VelocityLimit(model), AccelerationLimit(model, workcell.acceleration_limit)]
+    q = np.array(request.start)
+
+    def loop():
+        for _ in range(steps):
+            configuration.update(q)
+            pink.solve_ik(configuration, [task], 0.01, solver=solver, limits=limits)
+
+    return loop
 
 
 def planner_loop(request: schemas.PlanRequest) -> float:
@@ -102,87 +125,61 @@ def planner_loop(request: schemas.PlanRequest) -> float:
     return best(lambda: planner.plan(q0, tasks), 3)
 
 
-def pink_step_cost(request: schemas.PlanRequest, steps: int, solver: str) -> float:
-    """Per step: Pink's configuration update plus solve_ik on one RelativeFrameTask with
-    configuration, velocity and acceleration limits: one QP."""
-    workcell = workcell_from_schema(request.workcell)
-    model = workcell.model
-    model.lowerPositionLimit, model.upperPositionLimit = workcell.lower.copy(), workcell.upper.copy()
-    model.velocityLimit = workcell.velocity_limit.copy()
-    configuration = pink.Configuration(model, model.createData(), np.array(request.start))
-    task = RelativeFrameTask("right/tool", "left/tool", position_cost=1.0, orientation_cost=1.0)
-    task.set_target(configuration.get_transform("right/tool", "left/tool"))
-    limits = [ConfigurationLimit(model), VelocityLimit(model), AccelerationLimit(model, workcell.acceleration_limit)]
-    q = np.array(request.start)
-
-    def loop():
-        for _ in range(steps):
-            configuration.update(q)
-            pink.solve_ik(configuration, [task], 0.01, solver=solver, limits=limits)
-
-    return best(loop) / steps
+def limit_hitting_screw() -> schemas.PlanRequest:
+    """The nut-on-bolt screw with the right wrist started at +pi/2, where pinv crosses the
+    wrist's limit and hqp holds it there (tests/test_hqp.py)."""
+    body = json.loads((SQUARE.parent / "screw_nut_bolt.json").read_text())
+    body["start"][11] = math.pi / 2
+    body.update(mode="hqp", solver="daqp", secondary={})
+    return schemas.PlanRequest.model_validate(body)
 
 
-def floor(request: schemas.PlanRequest) -> list[tuple[str, float]]:
-    """What any Python step of this design pays before building rows and bounds: the
-    kinematics, two reference samples, two pose errors, and one bare daqp call."""
-    import timeit
-
-    import daqp
-    import pinocchio as pin
-
-    from solver.jacobians import KinematicState
-    from solver.sequence import MoveReference, pose_error
-
-    workcell = workcell_from_schema(request.workcell)
-    q = np.array(request.start)
-    state = KinematicState(workcell, q)
-    T = state.relative_pose.copy()
-    reference = MoveReference(T, [pin.SE3(T.rotation, T.translation + np.array([0.1, 0.0, 0.0]))], 0.1, 0.5, 0.01)
-    J = np.ascontiguousarray(state.relative_jacobian())
-    upper = np.concatenate([np.ones(12), np.zeros(6)])
-    lower = np.concatenate([-np.ones(12), np.zeros(6)])
-    sense = np.array([0] * 12 + [5] * 6, dtype=np.int32)
-
-    def cost(function) -> float:
-        return min(timeit.repeat(function, number=2000, repeat=3)) / 2000
-
-    return [
-        ("floor: kinematics + J_R", cost(lambda: KinematicState(workcell, q).relative_jacobian())),
-        ("floor: two reference samples", cost(lambda: (reference.at(0.5), reference.at(0.51)))),
-        ("floor: two pose errors", cost(lambda: (pose_error(T, T), pose_error(T, T)))),
-        ("floor: one daqp QP (12 variables, 6 equalities, bounds)", cost(lambda: daqp.solve(np.eye(12), np.zeros(12), J, upper, lower, sense))),
-    ]
+def interleaved(loops: dict[str, tuple], rounds: int = 3) -> dict[str, float]:
+    """Per-step seconds of each (loop, steps), best over `rounds` rounds taken in turn (the
+    machine's drift hits every row alike)."""
+    times = {name: math.inf for name in loops}
+    for _ in range(rounds):
+        for name, (loop, steps) in loops.items():
+            times[name] = min(times[name], best(loop, 3) / steps)
+    return times
 
 
 def main() -> None:
     request = three_level_request()
     stacks = recorded_stacks(request)
     levels = {len(hqp.levels_from_stack(s).levels) for s in stacks}
-    resolver = hqp.HQPResolver("daqp")
-    forced = hqp.HQPResolver("daqp")
-    forced.qp.shortcut = False
-    rows = []
-    for name, r in (("tandem HQP resolve, daqp (unconstrained hierarchy when it is feasible)", resolver),
-                    ("tandem HQP resolve, daqp, every level a QP", forced)):
-        rows.append((name, best(lambda: [r(s) for s in stacks]) / len(stacks)))
+    step, steps, resolver = hqp_step_replay(request)
+    forced_step, _, forced = hqp_step_replay(request, shortcut=False)
+    pink_steps = 200
+    loops = {
+        f"tandem HQP step ({steps} steps), daqp: closed form, QPs where a bound binds": (step, steps),
+        "tandem HQP step, daqp, every level a QP": (forced_step, steps),
+        "pink solve_ik + update, one QP, daqp, same limits": (pink_step_replay(request, pink_steps, "daqp"), pink_steps),
+        "pink solve_ik + update, one QP, proxqp, same limits": (pink_step_replay(request, pink_steps, "proxqp"), pink_steps),
+    }
+    times = interleaved(loops)
+    resolver.qp.counts.clear()
+    step()
+    closed_form_share = resolver.qp.counts["closed form"] / max(sum(resolver.qp.counts.values()), 1)
     for backend in ("proxqp", "osqp"):
         r = hqp.HQPResolver(backend)
         r.qp.shortcut = False
-        rows.append((f"tandem HQP resolve, {backend}, every level a QP", best(lambda: [r(s) for s in stacks[:100]], 2) / 100))
-    planner_steps = len(stacks)
-    step, replayed = hqp_step_cost(request)
-    rows.insert(0, (f"tandem HQP step: kinematics, task rows, hard bounds, resolve ({replayed} steps)", step))
-    rows.append(("tandem hqp whole integration step (kinematics, stack, resolve)", planner_loop(request) / planner_steps))
-    for solver in ("daqp", "proxqp"):
-        rows.append((f"pink solve_ik + update, one QP, {solver}, same limits", pink_step_cost(request, 200, solver)))
-    pink_daqp = rows[-2][1]
-    rows += floor(request)
-    print(f"square, 3 levels (relative; pointing; joint limits + posture) + damping, {planner_steps} steps; "
-          f"levels per step: {sorted(levels)}")
-    print(f"{'per step':72s} {'us':>8s} {'x pink daqp':>12s}")
-    for name, seconds in rows:
-        print(f"{name:72s} {seconds * 1e6:8.1f} {seconds / pink_daqp:12.2f}")
+        times[f"tandem HQP resolve alone, {backend}, every level a QP (null-space form)"] = (
+            best(lambda: [r(s) for s in stacks[:100]], 2) / 100)
+    times["tandem hqp whole integration step (reference, time scaling, diagnostics too)"] = planner_loop(request) / len(stacks)
+    screw_step, screw_steps, screw_resolver = hqp_step_replay(limit_hitting_screw())
+    times[f"tandem HQP step, daqp, limit-hitting screw ({screw_steps} steps)"] = best(screw_step, 3) / screw_steps
+    screw_resolver.qp.counts.clear()
+    screw_step()
+    screw_counts = dict(screw_resolver.qp.counts)
+
+    pink_daqp = times["pink solve_ik + update, one QP, daqp, same limits"]
+    print(f"square, 3 levels (relative; pointing; joint limits + posture) + damping, hard position / velocity / "
+          f"acceleration bounds; levels per step: {sorted(levels)}; closed form on {closed_form_share:.0%} of steps")
+    print(f"limit-hitting screw: {screw_counts}")
+    print(f"{'per step':80s} {'us':>8s} {'x pink daqp':>12s}")
+    for name, seconds in times.items():
+        print(f"{name:80s} {seconds * 1e6:8.1f} {seconds / pink_daqp:12.2f}")
     body = json.loads(SQUARE.read_text())
     for mode in ("pinv", "hqp"):
         body["mode"] = mode

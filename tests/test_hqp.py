@@ -168,3 +168,92 @@ def test_velocity_dampers_keep_the_obstacle_distance():
     trajectory = run(body)
     assert trajectory.status == "succeeded" and trajectory.metrics.max_position_error <= 1e-3
     assert trajectory.metrics.min_obstacle_distance >= 0.005 - 1e-6
+
+
+def test_closed_form_is_the_qp_optimum_when_no_bound_binds_and_steps_aside_when_one_does(rng):
+    # Closed form (KKT of each level, level 1 exact) against the QPs, a second formulation.
+    damped = [Level(lv.name, lv.A, lv.b, 0.05 if k else 1e-6) for k, lv in enumerate(random_levels(rng))]
+    for backend in BACKENDS:
+        qp = HierarchicalQP(backend)
+        loose = qp.solve(damped, box(100.0))
+        assert qp.counts == {"closed form": 1}
+        assert np.abs(loose.x - HierarchicalQP(backend, shortcut=False).solve(damped, box(100.0)).x).max() <= 1e-5
+        tight = qp.solve(damped, box(0.3))
+        assert qp.counts["QPs"] == 1  # the closed form leaves the box: the QPs decide
+        assert np.all(np.abs(tight.x) <= 0.3) and tight.active
+    # Dependent rows in one level (J_RD and J_RP share the distance direction in eq. 10).
+    A = rng.normal(size=(3, N))
+    dependent = [Level("l1", np.vstack([A, A[0] + A[1]]), rng.normal(size=4)), Level("l2", rng.normal(size=(2, N)), rng.normal(size=2))]
+    qp = HierarchicalQP("daqp")
+    x = qp.solve(dependent, box(100.0)).x
+    assert qp.counts["QPs"] == 1 and np.all(np.isfinite(x))
+    best_1 = lsq_linear(dependent[0].A, dependent[0].b, tol=1e-12).cost
+    assert 0.5 * np.sum((dependent[0].A @ x - dependent[0].b) ** 2) <= best_1 + 1e-6
+
+
+def test_speed_bounds_kernel_against_the_braking_formula(rng):
+    from solver import kernels
+
+    h = 0.01
+    lower, upper = -rng.uniform(1, 3, N), rng.uniform(1, 3, N)
+    velocity, acceleration = rng.uniform(0.5, 3, N), rng.uniform(2, 20, N)
+    for _ in range(50):
+        q = rng.uniform(lower - 0.01, upper + 0.01)  # a few just outside
+        qdot = rng.uniform(-velocity, velocity)
+        lo, up, lo_kind, up_kind = kernels.velocity_bounds(q, qdot, lower, upper, velocity, acceleration, h)
+        for i in range(N):
+            room_up, room_down = max(upper[i] - q[i], 0.0), max(q[i] - lower[i], 0.0)
+            # Braking speed: the largest v with v h + v^2 / (2 a) <= room (the step, then braking).
+            brake_up = max(np.roots([1 / (2 * acceleration[i]), h, -room_up]))
+            brake_down = max(np.roots([1 / (2 * acceleration[i]), h, -room_down]))
+            expect_up = min(velocity[i], room_up / h, brake_up, qdot[i] + acceleration[i] * h)
+            expect_down = -min(velocity[i], room_down / h, brake_down, acceleration[i] * h - qdot[i])
+            if expect_down > expect_up:  # braking impossible: held where position allows
+                expect_up = expect_down = np.clip(qdot[i], -min(velocity[i], room_down / h), min(velocity[i], room_up / h))
+            assert up[i] == pytest.approx(expect_up, abs=1e-9) and lo[i] == pytest.approx(expect_down, abs=1e-9)
+            assert up[i] >= lo[i]
+
+
+def test_joint_limit_rows_are_minus_the_gain_times_the_gradient_of_eq_15(rng):
+    from solver.tasks import JointLimitAvoidance
+
+    criterion = JointLimitAvoidance(gain=0.02, threshold=0.0, cap=1e9)
+    lower, upper = -rng.uniform(1, 3, N), rng.uniform(1, 3, N)
+    q = rng.uniform(lower * 0.95, upper * 0.95)
+    [rows] = criterion.rows(q, lower, upper)
+
+    def H(x, i):
+        return (upper[i] - lower[i]) ** 2 / (4 * (upper[i] - x) * (x - lower[i]))
+
+    eps = 1e-6
+    gradient = [(H(q[i] + eps, i) - H(q[i] - eps, i)) / (2 * eps) for i in range(N)]
+    np.testing.assert_allclose(rows.z, -0.02 * np.array(gradient), rtol=1e-5, atol=1e-9)
+    np.testing.assert_array_equal(rows.J, np.eye(N))
+
+
+def test_time_scale_kernel_is_the_largest_feasible_scale(rng):
+    from solver import kernels
+
+    n, h = N, 0.01
+    velocity, acceleration = rng.uniform(0.5, 2, n), rng.uniform(5, 20, n)
+    checked = scaled = 0
+    for _ in range(20):
+        J = rng.normal(size=(6, n))
+        feedforward, feedback = rng.normal(size=6) * 2.0, rng.normal(size=6) * 1e-3
+        qdot = rng.uniform(-0.01, 0.01, n)
+        G, g = rng.normal(size=(2, n)), rng.uniform(0.1, 1.0, 2)
+        s = kernels.time_scale(J, feedforward, feedback, qdot, velocity, acceleration, h, G, g)
+        J_pinv = np.linalg.pinv(J)
+
+        def feasible(scale):
+            x = qdot + J_pinv @ (scale * feedforward + feedback - J @ qdot)
+            return (np.all(np.abs(x) <= velocity + 1e-9) and np.all(np.abs(x - qdot) <= acceleration * h + 1e-9)
+                    and np.all(G @ x <= g + 1e-9))
+
+        if not feasible(0.0):
+            continue  # nothing to scale: the feedback alone breaks a bound
+        assert feasible(s)
+        assert s == 1.0 or not feasible(min(s + 1e-6, 1.0))
+        checked += 1
+        scaled += s < 1.0
+    assert checked >= 10 and scaled >= 5  # the bounds really cut the feed-forward

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import Counter
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -96,6 +97,7 @@ class HierarchicalQP:
         self.shortcut = shortcut  # try the unconstrained hierarchy first
         self.tolerance = tolerance
         self.failed_levels: list[str] = []
+        self.counts: Counter[str] = Counter()  # steps answered by the closed form and by the QPs
         self._damping: Level | None = None
         if solver == "daqp":
             import daqp
@@ -108,8 +110,11 @@ class HierarchicalQP:
         self.failed_levels = []
         x = self._equality_hierarchy(hierarchy, hard) if self.shortcut and hierarchy.names else None
         if x is None:
+            self.counts["QPs"] += 1
             levels = hierarchy.levels
             x = self._solve_daqp(levels, hard) if self.solver == "daqp" else self._solve_sequential(levels, hard)
+        else:
+            self.counts["closed form"] += 1
         # Solver noise within tolerance: keep the bounds exact.
         x, at_upper, at_lower, norms = kernels.finish(x, hard.lower, hard.upper, hierarchy.A, hierarchy.b,
                                                       hierarchy.starts, ACTIVE_TOLERANCE)
