@@ -7,7 +7,7 @@ ARG BASE_IMAGE=python:3.11-slim
 FROM ${BASE_IMAGE}
 
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    PATH=/opt/venv/bin:$PATH TANDEM_HOST=0.0.0.0 TANDEM_PORT=8000
+    PATH=/opt/venv/bin:$PATH TANDEM_HOST=0.0.0.0 TANDEM_PORT=8000 NUMBA_CACHE_DIR=/opt/numba-cache
 WORKDIR /app
 
 # pinocchio's wheels need the OpenMP runtime.
@@ -26,8 +26,12 @@ RUN if [ -f /tmp/ca/host.crt ]; then export PIP_CERT=/tmp/ca/host.crt; fi \
 COPY schemas ./schemas
 COPY solver ./solver
 COPY service ./service
+# The step kernels (solver/kernels.py) are compiled here, once, into NUMBA_CACHE_DIR: the
+# service's start-up warm-up then only loads them.
 RUN pip install --no-deps --no-build-isolation . \
- && useradd --create-home --uid 10001 tandem
+ && useradd --create-home --uid 10001 tandem \
+ && python3 -c "from service.warmup import warm_up; warm_up()" \
+ && chown -R tandem /opt/numba-cache
 
 USER tandem
 EXPOSE 8000
