@@ -144,6 +144,47 @@ def interleaved(loops: dict[str, tuple], rounds: int = 3) -> dict[str, float]:
     return times
 
 
+def daqp_native_mode(problems: int = 5, seed: int = 3) -> tuple[float, float]:
+    """DAQP's own hierarchical mode (break_points) on random 3-level problems (6, 4 and 5 rows
+    on 12 unknowns, so level 3 is overdetermined): how much worse its level-3 residual is
+    than the lexicographic optimum (Siciliano & Slotine's null-space recursion), with the
+    rows as drawn and with every row scaled to unit length. Returns the two worst gaps."""
+    import daqp
+
+    rng = np.random.default_rng(seed)
+    n = 12
+
+    def null_space_hierarchy(levels):
+        x, P = np.zeros(n), np.eye(n)
+        for A, b in levels:
+            M = A @ P
+            M_pinv = np.linalg.pinv(M, rcond=1e-10)
+            x = x + M_pinv @ (b - A @ x)
+            P = P - M_pinv @ M
+        return x
+
+    def native(levels):
+        A = np.vstack([A for A, _ in levels])
+        b = np.concatenate([b for _, b in levels])
+        upper, lower = np.concatenate([np.full(n, 100.0), b]), np.concatenate([np.full(n, -100.0), b])
+        breaks = np.cumsum([n] + [A.shape[0] for A, _ in levels]).astype(np.int32)
+        x, _, _, _ = daqp.solve(np.eye(n), np.zeros(n), A, upper, lower, np.zeros(upper.size, dtype=np.int32),
+                                break_points=breaks)
+        return np.asarray(x)
+
+    gaps = {False: 0.0, True: 0.0}
+    for _ in range(problems):
+        drawn = [(rng.normal(size=(m, n)), rng.normal(size=m)) for m in (6, 4, 5)]
+        for unit in (False, True):
+            levels = drawn
+            if unit:
+                levels = [(A / np.linalg.norm(A, axis=1)[:, None], b / np.linalg.norm(A, axis=1)) for A, b in drawn]
+            A3, b3 = levels[2]
+            best_x = null_space_hierarchy(levels)
+            gaps[unit] = max(gaps[unit], np.linalg.norm(A3 @ native(levels) - b3) - np.linalg.norm(A3 @ best_x - b3))
+    return gaps[False], gaps[True]
+
+
 def main() -> None:
     request = three_level_request()
     stacks = recorded_stacks(request)
@@ -180,6 +221,9 @@ def main() -> None:
     print(f"{'per step':80s} {'us':>8s} {'x pink daqp':>12s}")
     for name, seconds in times.items():
         print(f"{name:80s} {seconds * 1e6:8.1f} {seconds / pink_daqp:12.2f}")
+    drawn, unit = daqp_native_mode()
+    print(f"daqp native hierarchical mode, level 3 residual above the lexicographic optimum (worst of 5): "
+          f"{drawn:.3g} (rows as drawn), {unit:.2g} (unit rows)")
     body = json.loads(SQUARE.read_text())
     for mode in ("pinv", "hqp"):
         body["mode"] = mode

@@ -1,17 +1,19 @@
 """Hierarchical (lexicographic) QP with hard inequalities, after Kanoun, Lamiraux & Wieber
-(2011): level k minimises its residual ||A_k x - b_k||^2 while every higher level keeps the
-optimum it reached, and every level obeys the same hard constraints
-lb <= x <= ub, G x <= h.
+(2011): level k minimises ||A_k x - b_k||^2 + mu_k ||x||^2 while every higher level keeps the
+value it reached, and every level obeys the same hard constraints lb <= x <= ub, G x <= h.
+A last level, min ||x||^2, uses any freedom left, so the optimum is unique and every backend
+lands on the same point.
 
-When the unconstrained hierarchy (the null-space chain) already satisfies every hard
-constraint it is the answer, and no QP is solved. Otherwise: one QP per level; a solved level's task values are frozen (to a 1e-9 band) as Q^T x = Q^T x* on an
-orthonormal basis Q of all rows so far (dependent rows across levels stay well posed). The
-last level is damping, min ||x||^2, which makes the optimum unique, so every backend lands on
-the same point: proxqp and osqp through qpsolvers on the null-space form; daqp through its
-own dense interface in joint space, the solved rows kept as equality constraints (DAQP keeps
-equalities active; cheaper than qpsolvers' conversions and the null-space bases). DAQP's native hierarchical mode
-(break_points) was tried and left out: on a 3-level test it stopped 0.12 away from the
-lexicographic optimum that the sequential levels and the null-space hierarchy agree on.
+First the closed form: the levels as equality-constrained least squares (level 1 exactly,
+then each level with the rows above held), one small KKT solve each (kernels). When that
+point keeps every hard constraint it is the answer, since an active-set QP with nothing
+active stops there. Otherwise one QP per level: proxqp and osqp through qpsolvers on the
+null-space form (x = x* + Z z, Z an orthonormal basis of what the solved rows leave free);
+daqp through its own dense interface in joint space, the solved rows kept as equality
+constraints and level 1 tried exactly inside level 2's QP. DAQP's native hierarchical mode
+(break_points) is not used: it normalises each row, so an overdetermined level minimises a
+row-weighted residual (bench/bench_hqp.py: up to 0.81 above the unweighted optimum on
+random 3-level problems, 3e-11 once the rows are unit length), and it has no per-level damping.
 """
 
 from __future__ import annotations
