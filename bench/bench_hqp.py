@@ -127,10 +127,10 @@ def planner_loop(request: schemas.PlanRequest) -> float:
 
 def limit_hitting_screw() -> schemas.PlanRequest:
     """The nut-on-bolt screw with the right wrist started at +pi/2, where pinv crosses the
-    wrist's limit and hqp holds it there (tests/test_hqp.py)."""
+    wrist's limit and hqp holds it there (tests/test_hqp.py), with the square's 3 levels."""
     body = json.loads((SQUARE.parent / "screw_nut_bolt.json").read_text())
     body["start"][11] = math.pi / 2
-    body.update(mode="hqp", solver="daqp", secondary={})
+    body.update(mode="hqp", solver="daqp", secondary=three_level_request().secondary.model_dump())
     return schemas.PlanRequest.model_validate(body)
 
 
@@ -209,15 +209,17 @@ def main() -> None:
             best(lambda: [r(s) for s in stacks[:100]], 2) / 100)
     times["tandem hqp whole integration step (reference, time scaling, diagnostics too)"] = planner_loop(request) / len(stacks)
     screw_step, screw_steps, screw_resolver = hqp_step_replay(limit_hitting_screw())
-    times[f"tandem HQP step, daqp, limit-hitting screw ({screw_steps} steps)"] = best(screw_step, 3) / screw_steps
+    screw_row = f"tandem HQP step, daqp, limit-hitting screw, same 3 levels ({screw_steps} steps)"
+    times.update(interleaved({screw_row: (screw_step, screw_steps),
+                              "pink solve_ik + update, one QP, daqp, same limits": loops["pink solve_ik + update, one QP, daqp, same limits"]}))
     screw_resolver.qp.counts.clear()
     screw_step()
-    screw_counts = dict(screw_resolver.qp.counts)
+    screw_share = screw_resolver.qp.counts["QPs"] / max(sum(screw_resolver.qp.counts.values()), 1)
 
     pink_daqp = times["pink solve_ik + update, one QP, daqp, same limits"]
     print(f"square, 3 levels (relative; pointing; joint limits + posture) + damping, hard position / velocity / "
           f"acceleration bounds; levels per step: {sorted(levels)}; closed form on {closed_form_share:.0%} of steps")
-    print(f"limit-hitting screw: {screw_counts}")
+    print(f"limit-hitting screw: a bound binds (the QPs decide) on {screw_share:.0%} of steps")
     print(f"{'per step':80s} {'us':>8s} {'x pink daqp':>12s}")
     for name, seconds in times.items():
         print(f"{name:80s} {seconds * 1e6:8.1f} {seconds / pink_daqp:12.2f}")
