@@ -12,7 +12,7 @@ import pinocchio as pin
 
 from . import kernels
 from .clearance import Proximity
-from .jacobians import KinematicState, cross
+from .jacobians import KinematicState
 
 
 @dataclass(slots=True)

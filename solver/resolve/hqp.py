@@ -18,7 +18,6 @@ random 3-level problems, 3e-11 once the rows are unit length), and it has no per
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections import Counter
 from dataclasses import dataclass
