@@ -1,6 +1,8 @@
-"""Compiled (numba) kernels of the hqp step: the small per-joint loops that numpy would
-spend tens of calls on. Each runs once or twice per integration step, thousands of times
-per request; kinematics stay with pinocchio and the QPs with the solvers.
+"""Compiled (numba) kernels of the integration step: the small per-joint loops that numpy
+would spend tens of calls on (J_R's assembly and the criterion rows in both modes; the
+speed bounds, the closed-form hierarchy, the level QPs' matrices and the time scale in
+hqp mode). Each runs once or twice per step, thousands of times per request; kinematics
+stay with pinocchio and the QPs with the solvers.
 
 Compiled on first use and cached on disk (NUMBA_CACHE_DIR, or __pycache__ beside this file).
 """
@@ -283,7 +285,7 @@ def equality_hierarchy(A, b, starts, damping, lower, upper, G, g, tolerance):
     """The hierarchy with no hard constraint active, in closed form: level 1 (rows
     starts[0]:starts[1] of A, b) exactly, as equality constraints; each next level k the
     equality-constrained least squares min ||A_k x - b_k||^2 + mu_k ||x||^2 with every row
-    above held at the value it reached (one KKT solve); then min ||x||^2 if freedom is
+    above held at the value it reached (one Schur-complement solve); then min ||x||^2 if freedom is
     left. Returns (x, True) when that point satisfies every hard constraint (within
     tolerance) and is well posed: then it is the lexicographic QPs' optimum too. Otherwise
     (x, False), and the QPs decide."""
