@@ -95,7 +95,7 @@ class HierarchicalQP:
 
     def __init__(self, solver: str = "proxqp", tolerance: float = 1e-7, shortcut: bool = True):
         self.solver = solver
-        self.shortcut = shortcut  # try the unconstrained hierarchy first
+        self.shortcut = shortcut  # try the closed form first
         self.tolerance = tolerance
         self.failed_levels: list[str] = []
         self.counts: Counter[str] = Counter()  # steps answered by the closed form and by the QPs
@@ -187,13 +187,7 @@ class HierarchicalQP:
         return np.asarray(solution) if flag >= 0 else None
 
     def _qp(self, P, q, C, c_low, c_high) -> np.ndarray:
-        """min 1/2 z'Pz + q'z s.t. c_low <= C z <= c_high."""
-        if self.solver == "daqp":
-            z, _, flag, _ = self._daqp_solve(P, q, np.ascontiguousarray(C), c_high, c_low,
-                                             np.zeros(c_high.size, dtype=np.int32), primal_tol=self.tolerance, eps_prox=0.0)
-            if flag < 0:
-                raise InfeasibleStep(f"daqp exit flag {flag}")
-            return np.asarray(z)
+        """min 1/2 z'Pz + q'z s.t. c_low <= C z <= c_high, through qpsolvers (proxqp, osqp)."""
         finite = np.isfinite(c_low)
         G = np.vstack([C, -C[finite]])
         h = np.concatenate([c_high, -c_low[finite]])
