@@ -19,7 +19,7 @@ from . import kernels
 from .clearance import Clearance
 from .errors import NO_DEADLINE, Deadline, InfeasibleStep
 from .jacobians import KinematicState, relative_distance_jacobian
-from .sequence import MoveReference, ScrewReference, error_norms, pose_error
+from .sequence import MoveReference, ScrewReference, error_norms, norm3, pose_error
 from .stack import ApproachTask, HardConstraints, MatingTask, StepStack
 from .tasks import (
     AbsoluteOrientation,
@@ -164,11 +164,6 @@ class BoundNames:
 
     def __len__(self) -> int:
         return len(self.joint_names)
-
-
-def _norm3(v: np.ndarray) -> float:
-    """|v| of a 3-vector (np.linalg.norm costs more than the arithmetic in the step loop)."""
-    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
 def _blocking(active: list[str]) -> str:
@@ -364,7 +359,7 @@ class Planner:
             tracking = reference is not None and tau < reference.duration
             if not tracking:  # converging on the goal: measure how far it is
                 goal_error = pose_error(goal, T_R)
-                position_error, orientation_error = _norm3(goal_error[:3]), _norm3(goal_error[3:])
+                position_error, orientation_error = norm3(goal_error[:3]), norm3(goal_error[3:])
                 if position_error <= s.position_tolerance and orientation_error <= s.orientation_tolerance:
                     break
             J_R = state.relative_jacobian()
@@ -391,9 +386,9 @@ class Planner:
                 ahead = reference.at(tau_ahead)[0]
                 feedforward = pose_error(ahead, target) / h
                 error = pose_error(target, T_R)
-                if tracking and max(_norm3(error[:3]), _norm3(error[3:])) > s.max_tracking_error:
-                    failure = (f"{label}: could not follow the relative path (error {_norm3(error[:3]):.3g} m, "
-                               f"{_norm3(error[3:]):.3g} rad at t = {tau:.2f} s of {reference.duration:.2f} s)"
+                if tracking and max(norm3(error[:3]), norm3(error[3:])) > s.max_tracking_error:
+                    failure = (f"{label}: could not follow the relative path (error {norm3(error[:3]):.3g} m, "
+                               f"{norm3(error[3:]):.3g} rad at t = {tau:.2f} s of {reference.duration:.2f} s)"
                                f"{_blocking(recent_active)}")
                     break
                 feedback = gains * error

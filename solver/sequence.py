@@ -22,9 +22,14 @@ def pose_error(target: pin.SE3, current: pin.SE3) -> np.ndarray:
     return np.concatenate([target.translation - current.translation, pin.log3(target.rotation @ current.rotation.T)])
 
 
+def norm3(v: np.ndarray) -> float:
+    """|v| of a 3-vector (np.linalg.norm costs more than the arithmetic in the step loop)."""
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
 def error_norms(target: pin.SE3, current: pin.SE3) -> tuple[float, float]:
     e = pose_error(target, current)
-    return float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+    return norm3(e[:3]), norm3(e[3:])
 
 
 @dataclass(frozen=True)

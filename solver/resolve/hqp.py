@@ -211,7 +211,7 @@ class HierarchicalQP:
         x = np.zeros(n)
         Z = np.eye(n)
         solved_rows = np.zeros((0, n))
-        for level in levels + [Level("damping", np.eye(n), np.zeros(n), damping=0.0)]:
+        for level in levels + [self._damping_level(n)]:
             AZ = level.A @ Z
             P = AZ.T @ AZ + level.damping * np.eye(Z.shape[1])
             q = -AZ.T @ (level.b - level.A @ x) + level.damping * (Z.T @ x)
