@@ -48,26 +48,33 @@ def recorded_stacks(request: schemas.PlanRequest) -> list:
     return stacks
 
 
+def hqp_planner(request: schemas.PlanRequest, resolver: hqp.HQPResolver):
+    """The planner solver.plan builds for an hqp request (no obstacles), with `resolver`."""
+    from solver.clearance import Clearance
+    from solver.plan import HardLimits, PlannerSettings, _criteria
+    from solver.planner import Planner
+
+    workcell = workcell_from_schema(request.workcell)
+    settings = PlannerSettings(step=request.timing.sample_period, hard=HardLimits())
+    return Planner(workcell, Clearance(workcell, []), _criteria(request, workcell, np.array(request.start)), resolver, settings)
+
+
 def hqp_step_replay(request: schemas.PlanRequest, shortcut: bool = True):
     """A loop over the steps of a real hqp plan of `request` (configurations, previous
     joint velocities, reference targets) doing, per step, what Pink's solve_ik + update does
     for its one QP: the kinematics (J_R), the relative task's rates from the target pose
     and feed-forward, the secondary rows, the hard bounds and the hierarchy's resolve.
     Returns (loop, steps, resolver)."""
-    from solver.clearance import Clearance
     from solver.jacobians import KinematicState
-    from solver.plan import HardLimits, PlannerSettings, _criteria, _task_spec
-    from solver.planner import Planner
+    from solver.plan import _task_spec
     from solver.sequence import pose_error
     from solver.stack import MatingTask, StepStack
 
-    workcell = workcell_from_schema(request.workcell)
-    q0 = np.array(request.start)
-    settings = PlannerSettings(step=request.timing.sample_period, hard=HardLimits())
     resolver = hqp.HQPResolver(request.solver)
     resolver.qp.shortcut = shortcut
-    planner = Planner(workcell, Clearance(workcell, []), _criteria(request, workcell, q0), resolver, settings)
-    outcome = planner.plan(q0, [_task_spec(t) for t in request.tasks])
+    planner = hqp_planner(request, resolver)
+    workcell, settings = planner.workcell, planner.settings
+    outcome = planner.plan(np.array(request.start), [_task_spec(t) for t in request.tasks])
     h = settings.step
     gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
     steps = []
@@ -113,14 +120,10 @@ def pink_step_replay(request: schemas.PlanRequest, steps: int, solver: str):
 
 def planner_loop(request: schemas.PlanRequest) -> float:
     """The hqp planner's integration loop alone (no metrics, no timing), best of 3."""
-    from solver.clearance import Clearance
-    from solver.plan import HardLimits, PlannerSettings, _criteria, _task_spec
-    from solver.planner import Planner
+    from solver.plan import _task_spec
 
-    workcell = workcell_from_schema(request.workcell)
+    planner = hqp_planner(request, hqp.HQPResolver(request.solver))
     q0 = np.array(request.start)
-    settings = PlannerSettings(step=request.timing.sample_period, hard=HardLimits())
-    planner = Planner(workcell, Clearance(workcell, []), _criteria(request, workcell, q0), hqp.HQPResolver(request.solver), settings)
     tasks = [_task_spec(t) for t in request.tasks]
     return best(lambda: planner.plan(q0, tasks), 3)
 
