@@ -121,9 +121,19 @@ class Timing(Strict):
     ros2: bool = Field(default=False, description="Also return the trajectory as a ROS 2 trajectory_msgs/JointTrajectory.")
 
 
+class PathTolerance(Strict):
+    position: PositiveFloat = Field(default=5e-4, description="Largest distance of the relative position from the commanded path, m.")
+    orientation: PositiveFloat = Field(default=1e-3, description="Largest angle of the relative orientation from the commanded path, rad.")
+
+
 class Tolerances(Strict):
     position: PositiveFloat = Field(default=1e-4, description="Convergence threshold on the relative position, m.")
     orientation: PositiveFloat = Field(default=1e-3, description="Convergence threshold on the relative orientation, rad.")
+    path: PathTolerance = Field(
+        default_factory=PathTolerance,
+        description="What 'succeeded' promises: every returned sample and a probe 10x denser between them stay this "
+        "close to the commanded relative path (move polylines and slerps, screw helices).",
+    )
 
 
 class PlanRequest(Strict):
@@ -177,6 +187,11 @@ class Segment(BaseModel):
     diagnostics: SegmentDiagnostics | None = None
 
 
+class PathDeviation(BaseModel):
+    position: float
+    orientation: float
+
+
 class Metrics(BaseModel):
     duration: float
     max_position_error: float | None = Field(description="Max tracking error of move/screw segments against their reference, m.")
@@ -185,6 +200,11 @@ class Metrics(BaseModel):
     min_arm_distance: float | None = Field(description="Min distance between the arms' bodies (links and grippers), except hand against hand (the bodies moving with the held parts, which meet by design), m.")
     max_joint_limit_violation: float
     compute_time: float
+    max_path_deviation: PathDeviation | None = Field(
+        default=None,
+        description="Largest distance of T_R from the commanded relative path over the samples and a probe 10x denser "
+        "between them (the quintic a controller interpolates); null when no task commands a path (approach only).",
+    )
 
 
 class Ros2Duration(BaseModel):
@@ -213,9 +233,23 @@ class Ros2JointTrajectory(BaseModel):
     points: list[Ros2TrajectoryPoint]
 
 
+FailureKind = Literal["unreachable", "stalled", "tracking", "joint_limits", "collision", "infeasible", "timing",
+                      "numerical", "step_limit", "deadline"]
+
+
+class Failure(BaseModel):
+    """Why a plan failed, as a record: the returned points are the checked prefix, at rest."""
+
+    kind: FailureKind
+    task: int | None = Field(description="Index into tasks (-1: the recovery motion); null when no task is to blame.")
+    time: float = Field(description="time_from_start where the returned trajectory stops because of it, s.")
+    detail: str
+
+
 class Trajectory(BaseModel):
     status: Literal["succeeded", "failed"]
     reason: str | None = None
+    failure: Failure | None = None
     mode: Literal["pinv", "hqp"]
     joint_names: list[str]
     points: list[TrajectoryPoint]
