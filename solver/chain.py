@@ -10,14 +10,16 @@ Continuous URDF joints become plain angles (one coordinate, unbounded), not pino
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from typing import Literal, Sequence
 
 import numpy as np
 import pinocchio as pin
 
+from schemas.bounds import MAX_JOINT_VELOCITY, MIN_JOINT_VELOCITY
+
 from .errors import InvalidInput
+from .urdf import URDFLimits, chain_urdf
 
 DEFAULT_URDF_ACCELERATION = 10.0  # rad/s^2 or m/s^2: URDF has no acceleration limits
 
@@ -102,37 +104,19 @@ def chain_from_dh(rows: Sequence[DHRow], convention: Literal["standard", "modifi
     return Chain(tuple(joints), tip)
 
 
-def _check_urdf_xml(xml: str) -> set[str]:
-    """Parse the XML for errors urdfdom only reports on stderr; return the link names."""
-    try:
-        root = ET.fromstring(xml)
-    except ET.ParseError as error:
-        raise InvalidInput(("xml",), f"malformed XML: {error}") from None
-    if root.tag != "robot":
-        raise InvalidInput(("xml",), f"root element is <{root.tag}>, a URDF's is <robot>")
-    for joint in root.iter("joint"):
-        kind = joint.get("type")
-        if kind in ("revolute", "prismatic") and joint.find("limit") is None:
-            raise InvalidInput(("xml",), f"joint '{joint.get('name')}' is {kind} but has no <limit>")
-    return {link.get("name") for link in root.iter("link")}
-
-
-def _unknown_link(field: str, name: str, links: set[str]) -> InvalidInput:
-    known = ", ".join(sorted(n for n in links if n)[:40])
-    return InvalidInput((field,), f"unknown link '{name}'; the URDF's links are: {known}")
-
-
 def chain_from_urdf(
-    xml: str, base_link: str, tip_link: str, acceleration: float | Sequence[float] | None = None
+    xml: str,
+    base_link: str,
+    tip_link: str,
+    acceleration: float | Sequence[float] | None = None,
+    limits: URDFLimits = URDFLimits(),
 ) -> Chain:
-    """The chain from base_link to tip_link; joints off it are ignored. Errors name the field
-    (xml, base_link, tip_link, acceleration) relative to the URDF description."""
-    links = _check_urdf_xml(xml)
-    for field, name in (("base_link", base_link), ("tip_link", tip_link)):
-        if name not in links:
-            raise _unknown_link(field, name, links)
+    """The chain from base_link to tip_link; joints off it are ignored (pinocchio only sees the
+    chain, after solver.urdf's checks). Errors name the field (xml, base_link, tip_link,
+    acceleration) relative to the URDF description."""
+    chain_xml = chain_urdf(xml, base_link, tip_link, limits)
     try:
-        model = pin.buildModelFromXML(xml)
+        model = pin.buildModelFromXML(chain_xml)
     except (ValueError, RuntimeError) as error:
         raise InvalidInput(("xml",), f"not a valid URDF model: {error}") from None
     base_frame = model.frames[model.getFrameId(base_link, pin.BODY)]
@@ -178,8 +162,9 @@ def chain_from_urdf(
         velocity = float(model.velocityLimit[joint_model.idx_v])
         if not lower < upper:
             raise InvalidInput(("xml",), f"joint '{name}' has an empty position range [{lower}, {upper}]")
-        if not velocity > 0.0:
-            raise InvalidInput(("xml",), f"joint '{name}' has velocity limit {velocity}; it must be positive")
+        if not MIN_JOINT_VELOCITY <= velocity <= MAX_JOINT_VELOCITY:
+            raise InvalidInput(("xml",), f"joint '{name}' has velocity limit {velocity:g}; it must be within "
+                               f"[{MIN_JOINT_VELOCITY:g}, {MAX_JOINT_VELOCITY:g}]")
         placement = model.jointPlacements[joint_id]
         if k == 0:
             placement = base_frame.placement.actInv(placement)

@@ -11,6 +11,7 @@ import schemas
 from .catalog import CATALOG, catalog_chain
 from .chain import Chain, DHRow, chain_from_dh, chain_from_urdf
 from .errors import InvalidInput
+from .urdf import URDFLimits
 from .workcell import Arm, Workcell, link_radii
 
 
@@ -29,7 +30,7 @@ def pose_from_se3(placement: pin.SE3) -> schemas.Pose:
     )
 
 
-def chain_from_description(description: schemas.RobotDescription) -> Chain:
+def chain_from_description(description: schemas.RobotDescription, urdf_limits: URDFLimits = URDFLimits()) -> Chain:
     """Errors are located relative to the description."""
     if description.dh is not None:
         rows = [DHRow(**link.model_dump()) for link in description.dh.links]
@@ -37,7 +38,7 @@ def chain_from_description(description: schemas.RobotDescription) -> Chain:
     if description.urdf is not None:
         urdf = description.urdf
         try:
-            return chain_from_urdf(urdf.xml, urdf.base_link, urdf.tip_link, urdf.acceleration)
+            return chain_from_urdf(urdf.xml, urdf.base_link, urdf.tip_link, urdf.acceleration, urdf_limits)
         except InvalidInput as error:
             raise error.under("urdf") from None
     if description.catalog not in CATALOG:
@@ -45,9 +46,9 @@ def chain_from_description(description: schemas.RobotDescription) -> Chain:
     return catalog_chain(description.catalog)
 
 
-def arm_from_robot(robot: schemas.Robot, index: int) -> Arm:
+def arm_from_robot(robot: schemas.Robot, index: int, urdf_limits: URDFLimits = URDFLimits()) -> Arm:
     try:
-        chain = chain_from_description(robot.description)
+        chain = chain_from_description(robot.description, urdf_limits)
     except InvalidInput as error:
         raise error.under("description") from None
     return Arm(
@@ -59,12 +60,12 @@ def arm_from_robot(robot: schemas.Robot, index: int) -> Arm:
     )
 
 
-def workcell_from_schema(workcell: schemas.Workcell) -> Workcell:
-    """Errors are located relative to the workcell."""
+def workcell_from_schema(workcell: schemas.Workcell, urdf_limits: URDFLimits = URDFLimits()) -> Workcell:
+    """Errors are located relative to the workcell; urdf_limits caps each URDF (solver.urdf)."""
     arms = []
     for index, robot in enumerate(workcell.robots):
         try:
-            arms.append(arm_from_robot(robot, index))
+            arms.append(arm_from_robot(robot, index, urdf_limits))
         except InvalidInput as error:
             raise error.under("robots", index) from None
     return Workcell(tuple(arms))

@@ -9,12 +9,15 @@ import schemas
 from .convert import pose_from_se3, workcell_from_schema
 from .errors import NO_DEADLINE, Deadline, InvalidInput
 from .jacobians import KinematicState, relative_distance_jacobian, relative_position_jacobian
+from .urdf import URDFLimits
 
 
-def evaluate_kinematics(request: schemas.KinematicsRequest, deadline: Deadline = NO_DEADLINE) -> schemas.KinematicsResponse:
+def evaluate_kinematics(
+    request: schemas.KinematicsRequest, deadline: Deadline = NO_DEADLINE, urdf_limits: URDFLimits = URDFLimits()
+) -> schemas.KinematicsResponse:
     deadline.check()
     try:
-        workcell = workcell_from_schema(request.workcell)
+        workcell = workcell_from_schema(request.workcell, urdf_limits)
     except InvalidInput as error:
         raise error.under("workcell") from None
     q = workcell.check_positions(request.positions)

@@ -15,4 +15,5 @@ router = APIRouter(prefix="/v1", tags=["kinematics"])
 @router.post("/kinematics", responses=problem_responses(400, 413, 422, 503, 504))
 async def kinematics(body: KinematicsRequest, request: Request) -> KinematicsResponse:
     """Tool poses, T_R, J_R / J_RD / J_RP and J_R's singular values at one configuration."""
-    return await request.app.state.runner.run(lambda deadline: evaluate_kinematics(body, deadline))
+    urdf_limits = request.app.state.settings.urdf_limits()
+    return await request.app.state.runner.run(lambda deadline: evaluate_kinematics(body, deadline, urdf_limits))
