@@ -6,14 +6,18 @@ from .problem import FieldError, Problem
 from .robot import (
     Box,
     Capsule,
+    CatalogDescription,
     CatalogEntry,
     DHChain,
+    DHDescription,
     DHLink,
     JointLimits,
     Robot,
     RobotDescription,
+    Size,
     Sphere,
     URDFChain,
+    URDFDescription,
     Workcell,
 )
 

@@ -1,10 +1,14 @@
-"""Geometric wire types: Point, Vector3, Quaternion (ROS order), Pose."""
+"""Geometric wire types: Point, Vector3, Quaternion (ROS order), Pose. Coordinates are held
+within 1 km (schemas.bounds); directions and quaternions must be non-zero."""
 
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from .bounds import MAX_DISTANCE
 
 
 class Strict(BaseModel):
@@ -13,10 +17,32 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+Coordinate = Annotated[float, Field(ge=-MAX_DISTANCE, le=MAX_DISTANCE, description="m, within 1 km")]
+
+
+def _all_zero(*names: str, required: tuple[str, ...] = ()) -> dict:
+    """JSON Schema for "these fields are all 0 (or absent)", to be ruled out with `not`."""
+    schema: dict = {"properties": {name: {"const": 0} for name in names}}
+    if required:
+        schema["required"] = list(required)
+    return schema
+
+
+def _unit(values: tuple[float, ...]) -> tuple[float, ...] | None:
+    """The values scaled to unit length, or None when they are all zero. Dividing by the
+    largest magnitude first keeps subnormal input exact (then hypot cannot underflow)."""
+    largest = max(abs(v) for v in values)
+    if largest == 0.0:
+        return None
+    scaled = [v / largest for v in values]
+    norm = math.hypot(*scaled)
+    return tuple(v / norm for v in scaled)
+
+
 class Vector3(Strict):
-    x: float = 0.0
-    y: float = 0.0
-    z: float = 0.0
+    x: Coordinate = 0.0
+    y: Coordinate = 0.0
+    z: Coordinate = 0.0
 
     def as_list(self) -> list[float]:
         return [self.x, self.y, self.z]
@@ -29,17 +55,22 @@ class Point(Vector3):
 class UnitVector3(Vector3):
     """A direction; must be non-zero and is normalised on input."""
 
+    model_config = ConfigDict(json_schema_extra={"not": _all_zero("x", "y", "z")})
+
     @model_validator(mode="after")
     def _normalise(self) -> "UnitVector3":
-        norm = math.hypot(self.x, self.y, self.z)  # no overflow for huge components
-        if not norm > 1e-12 or not math.isfinite(norm):
-            raise ValueError("direction must be a non-zero finite vector")
-        self.x, self.y, self.z = self.x / norm, self.y / norm, self.z / norm
+        unit = _unit((self.x, self.y, self.z))
+        if unit is None:
+            raise ValueError("direction must be a non-zero vector")
+        self.x, self.y, self.z = unit
         return self
 
 
 class Quaternion(Strict):
-    """Orientation as a quaternion in ROS order; non-unit input is normalised."""
+    """Orientation as a quaternion in ROS order; non-unit input is normalised (any non-zero
+    scale works)."""
+
+    model_config = ConfigDict(json_schema_extra={"not": _all_zero("x", "y", "z", "w", required=("w",))})
 
     x: float = 0.0
     y: float = 0.0
@@ -48,10 +79,10 @@ class Quaternion(Strict):
 
     @model_validator(mode="after")
     def _normalise(self) -> "Quaternion":
-        norm = math.hypot(self.x, self.y, self.z, self.w)  # no overflow for huge components
-        if not norm > 1e-12 or not math.isfinite(norm):
+        unit = _unit((self.x, self.y, self.z, self.w))
+        if unit is None:
             raise ValueError("quaternion must be non-zero (it is normalised, so any non-zero scale works)")
-        self.x, self.y, self.z, self.w = (c / norm for c in (self.x, self.y, self.z, self.w))
+        self.x, self.y, self.z, self.w = unit
         return self
 
 

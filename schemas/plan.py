@@ -6,16 +6,17 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, Field, NonNegativeFloat, PositiveFloat, model_validator
 
+from .bounds import MAX_DISTANCE, MIN_ANGULAR_SPEED, MIN_LINEAR_SPEED, MIN_SCALE, MIN_TOLERANCE
 from .geometry import Point, Pose, Quaternion, Strict, UnitVector3
-from .robot import Workcell
+from .robot import JointAcceleration, JointPosition, JointVelocity, Workcell
 
 DEFAULT_LINEAR_SPEED = 0.1  # m/s of the relative motion
 DEFAULT_ANGULAR_SPEED = 0.5  # rad/s of the relative motion
 
 
 class SpeedFields(Strict):
-    linear_speed: PositiveFloat = Field(default=DEFAULT_LINEAR_SPEED, le=5.0, description="Relative linear speed, m/s.")
-    angular_speed: PositiveFloat = Field(default=DEFAULT_ANGULAR_SPEED, le=10.0, description="Relative angular speed, rad/s.")
+    linear_speed: float = Field(default=DEFAULT_LINEAR_SPEED, ge=MIN_LINEAR_SPEED, le=5.0, description="Relative linear speed, m/s.")
+    angular_speed: float = Field(default=DEFAULT_ANGULAR_SPEED, ge=MIN_ANGULAR_SPEED, le=10.0, description="Relative angular speed, rad/s.")
     keep_speed: bool = Field(
         default=False,
         description="Keep these speeds in the timed trajectory (an insertion at a set rate) instead of "
@@ -46,8 +47,8 @@ class ScrewTask(Strict):
     point: Point = Field(default_factory=Point)
     pitch: float = Field(ge=-1.0, le=1.0, description="Metres per turn; negative for a left-hand thread.")
     turns: float = Field(ge=-100.0, le=100.0)
-    angular_speed: PositiveFloat = Field(default=1.0, le=10.0, description="Rotation rate about the axis, rad/s.")
-    linear_speed: PositiveFloat = Field(default=DEFAULT_LINEAR_SPEED, le=5.0, description="Cap on the relative linear speed, m/s.")
+    angular_speed: float = Field(default=1.0, ge=MIN_ANGULAR_SPEED, le=10.0, description="Rotation rate about the axis, rad/s.")
+    linear_speed: float = Field(default=DEFAULT_LINEAR_SPEED, ge=MIN_LINEAR_SPEED, le=5.0, description="Cap on the relative linear speed, m/s.")
     keep_speed: bool = Field(default=True, description="Keep the thread rate in the timed trajectory (default for a screw).")
 
     @model_validator(mode="after")
@@ -88,7 +89,7 @@ class Secondary(Strict):
 
     joint_limit_avoidance: bool = False
     obstacle_avoidance: bool = False
-    arm_clearance: Union[bool, NonNegativeFloat] = Field(
+    arm_clearance: Union[bool, Annotated[NonNegativeFloat, Field(le=MAX_DISTANCE)]] = Field(
         default=False, description="Keep the arms apart: true, or the clearance to keep in metres."
     )
     absolute: list[AbsoluteConstraint] = Field(default_factory=list, max_length=8)
@@ -102,15 +103,15 @@ class Secondary(Strict):
 
 class JointLimitOverride(Strict):
     joint: str = Field(description="A name from joint_names, e.g. 'left/elbow_joint'.")
-    velocity: PositiveFloat | None = None
-    acceleration: PositiveFloat | None = None
+    velocity: JointVelocity | None = None
+    acceleration: JointAcceleration | None = None
 
 
 class Timing(Strict):
     sample_period: PositiveFloat = Field(default=0.01, ge=0.001, le=1.0,
                                          description="Output sampling period, s; also the planner's integration step.")
-    velocity_scale: PositiveFloat = Field(default=1.0, le=1.0)
-    acceleration_scale: PositiveFloat = Field(default=1.0, le=1.0)
+    velocity_scale: float = Field(default=1.0, ge=MIN_SCALE, le=1.0)
+    acceleration_scale: float = Field(default=1.0, ge=MIN_SCALE, le=1.0)
     parameterization: Literal["time_optimal", "integration"] = Field(
         default="time_optimal",
         description="'time_optimal': TOPP-RA over the whole 2-arm path under the limits (screws keep their "
@@ -127,8 +128,8 @@ class PathTolerance(Strict):
 
 
 class Tolerances(Strict):
-    position: PositiveFloat = Field(default=1e-4, description="Convergence threshold on the relative position, m.")
-    orientation: PositiveFloat = Field(default=1e-3, description="Convergence threshold on the relative orientation, rad.")
+    position: float = Field(default=1e-4, ge=MIN_TOLERANCE, description="Convergence threshold on the relative position, m.")
+    orientation: float = Field(default=1e-3, ge=MIN_TOLERANCE, description="Convergence threshold on the relative orientation, rad.")
     path: PathTolerance = Field(
         default_factory=PathTolerance,
         description="What 'succeeded' promises: every returned sample and a probe 10x denser between them stay this "
@@ -138,7 +139,10 @@ class Tolerances(Strict):
 
 class PlanRequest(Strict):
     workcell: Workcell
-    start: list[float] = Field(max_length=128, description="N joint positions, robot 1's joints first.")
+    start: list[JointPosition] | None = Field(
+        default=None, max_length=128,
+        description="N joint positions, robot 1's joints first. Default: the home configuration (each joint at 0, "
+        "or at the middle of its range where 0 is outside it).")
     tasks: list[Task] = Field(min_length=1, max_length=100)
     secondary: Secondary = Field(default_factory=Secondary)
     mode: Literal["pinv", "hqp"] = "pinv"

@@ -2,11 +2,28 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field, PositiveFloat, model_validator
+from pydantic import Discriminator, Field, Tag, model_validator
 
-from .geometry import Point, Pose, Strict, Vector3
+from .bounds import (
+    MAX_DH_ANGLE,
+    MAX_DISTANCE,
+    MAX_JOINT_ACCELERATION,
+    MAX_JOINT_POSITION,
+    MAX_JOINT_VELOCITY,
+    MIN_JOINT_ACCELERATION,
+    MIN_JOINT_VELOCITY,
+)
+from .geometry import Coordinate, Point, Pose, Strict
+
+CATALOG_NAMES = ("ur5", "panda", "puma560")  # solver.catalog.CATALOG's keys (a test keeps them equal)
+
+Length = Annotated[float, Field(gt=0.0, le=MAX_DISTANCE, description="m, positive, at most 1 km")]
+DHAngle = Annotated[float, Field(ge=-MAX_DH_ANGLE, le=MAX_DH_ANGLE, description="rad, within two turns")]
+JointPosition = Annotated[float, Field(ge=-MAX_JOINT_POSITION, le=MAX_JOINT_POSITION, description="rad or m")]
+JointVelocity = Annotated[float, Field(ge=MIN_JOINT_VELOCITY, le=MAX_JOINT_VELOCITY, description="rad/s or m/s")]
+JointAcceleration = Annotated[float, Field(ge=MIN_JOINT_ACCELERATION, le=MAX_JOINT_ACCELERATION, description="rad/s^2 or m/s^2")]
 
 
 class DHLink(Strict):
@@ -14,15 +31,15 @@ class DHLink(Strict):
     Modified (Craig): A = Rx(alpha) Tx(a) Rz(theta) Tz(d), with a and alpha of the previous link.
     theta = theta_offset + q for a revolute joint; d = d + q for a prismatic one."""
 
-    a: float
-    alpha: float
-    d: float
-    theta_offset: float = 0.0
+    a: Coordinate
+    alpha: DHAngle
+    d: Coordinate
+    theta_offset: DHAngle = 0.0
     joint_type: Literal["revolute", "prismatic"] = "revolute"
-    lower: float
-    upper: float
-    velocity: PositiveFloat
-    acceleration: PositiveFloat
+    lower: JointPosition
+    upper: JointPosition
+    velocity: JointVelocity
+    acceleration: JointAcceleration
 
     @model_validator(mode="after")
     def _ordered_limits(self) -> "DHLink":
@@ -40,26 +57,46 @@ class URDFChain(Strict):
     xml: str = Field(min_length=1, max_length=2_000_000)
     base_link: str = Field(min_length=1)
     tip_link: str = Field(min_length=1)
-    acceleration: PositiveFloat | list[PositiveFloat] | None = Field(
+    acceleration: JointAcceleration | list[JointAcceleration] | None = Field(
         default=None,
         description="Acceleration limit(s), which URDF cannot express: one value for every "
         "joint or one per chain joint. Default 10 rad/s^2 (m/s^2).",
     )
 
 
-class RobotDescription(Strict):
-    """Exactly one of dh, urdf or catalog."""
+class DHDescription(Strict):
+    dh: DHChain
 
-    dh: DHChain | None = None
-    urdf: URDFChain | None = None
-    catalog: str | None = Field(default=None, min_length=1, description="A name listed by GET /v1/robots.")
 
-    @model_validator(mode="after")
-    def _exactly_one(self) -> "RobotDescription":
-        given = [k for k in ("dh", "urdf", "catalog") if getattr(self, k) is not None]
-        if len(given) != 1:
-            raise ValueError("description must have exactly one of the keys 'dh', 'urdf', 'catalog'")
-        return self
+class URDFDescription(Strict):
+    urdf: URDFChain
+
+
+class CatalogDescription(Strict):
+    catalog: Literal[CATALOG_NAMES] = Field(description="A name listed by GET /v1/robots.")
+
+
+DESCRIPTION_KEYS = ("dh", "urdf", "catalog")
+
+
+def _description_key(value: Any) -> str | None:
+    """The one key of a description; None (an error) for none or several."""
+    if isinstance(value, dict):
+        return next(iter(value)) if len(value) == 1 and next(iter(value)) in DESCRIPTION_KEYS else None
+    for key, model in zip(DESCRIPTION_KEYS, (DHDescription, URDFDescription, CatalogDescription)):
+        if isinstance(value, model):
+            return key
+    return None
+
+
+RobotDescription = Annotated[
+    Union[Annotated[DHDescription, Tag("dh")], Annotated[URDFDescription, Tag("urdf")], Annotated[CatalogDescription, Tag("catalog")]],
+    Discriminator(
+        _description_key,
+        custom_error_type="description_keys",
+        custom_error_message="description must have exactly one of the keys 'dh', 'urdf', 'catalog'",
+    ),
+]
 
 
 class Robot(Strict):
@@ -72,7 +109,7 @@ class Robot(Strict):
     description: RobotDescription
     base: Pose = Field(default_factory=Pose, description="Base pose in the world (B1, B2).")
     tool: Pose = Field(default_factory=Pose, description="Held part's frame in the arm's last frame (Tl1, Tl2).")
-    link_radius: PositiveFloat | list[PositiveFloat] = Field(
+    link_radius: Length | list[Length] = Field(
         default=0.05, description="Capsule radius of every link, or one per link."
     )
 
@@ -80,26 +117,28 @@ class Robot(Strict):
 class Sphere(Strict):
     type: Literal["sphere"]
     center: Point
-    radius: PositiveFloat
+    radius: Length
 
 
 class Capsule(Strict):
     type: Literal["capsule"]
     a: Point
     b: Point
-    radius: PositiveFloat
+    radius: Length
+
+
+class Size(Strict):
+    """Extents along x, y and z, each positive."""
+
+    x: Length
+    y: Length
+    z: Length
 
 
 class Box(Strict):
     type: Literal["box"]
     pose: Pose = Field(default_factory=Pose)
-    size: Vector3
-
-    @model_validator(mode="after")
-    def _positive_size(self) -> "Box":
-        if min(self.size.x, self.size.y, self.size.z) <= 0.0:
-            raise ValueError("box size must be positive along x, y and z")
-        return self
+    size: Size
 
 
 Obstacle = Annotated[Union[Sphere, Capsule, Box], Field(discriminator="type")]

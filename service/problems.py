@@ -11,6 +11,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from schemas import FieldError, Problem
+from schemas.robot import DESCRIPTION_KEYS
 from solver.errors import DeadlineExceeded, InvalidInput
 
 from .observability import REJECTIONS
@@ -36,6 +37,8 @@ def _field_path(loc) -> list[str | int]:
     for part in loc:
         if part in TASK_TYPES and len(path) >= 2 and path[-2] == "tasks" and isinstance(path[-1], int):
             continue
+        if part in DESCRIPTION_KEYS and len(path) >= 2 and path[-2] == "description" and path[-1] == part:
+            continue  # a description's union tag repeats its one key
         path.append(part if isinstance(part, int) else str(part))
     return path
 

@@ -32,16 +32,16 @@ def pose_from_se3(placement: pin.SE3) -> schemas.Pose:
 
 def chain_from_description(description: schemas.RobotDescription, urdf_limits: URDFLimits = URDFLimits()) -> Chain:
     """Errors are located relative to the description."""
-    if description.dh is not None:
+    if isinstance(description, schemas.DHDescription):
         rows = [DHRow(**link.model_dump()) for link in description.dh.links]
         return chain_from_dh(rows, description.dh.convention)
-    if description.urdf is not None:
+    if isinstance(description, schemas.URDFDescription):
         urdf = description.urdf
         try:
             return chain_from_urdf(urdf.xml, urdf.base_link, urdf.tip_link, urdf.acceleration, urdf_limits)
         except InvalidInput as error:
             raise error.under("urdf") from None
-    if description.catalog not in CATALOG:
+    if description.catalog not in CATALOG:  # the schema's enum and the catalog agree (a test checks)
         raise InvalidInput(("catalog",), f"unknown catalog robot '{description.catalog}'; known: {', '.join(CATALOG)}")
     return catalog_chain(description.catalog)
 

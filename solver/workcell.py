@@ -105,7 +105,16 @@ class Workcell:
     def dof(self) -> int:
         return self.model.nv
 
-    def check_positions(self, positions: Sequence[float], field: tuple = ("positions",)) -> np.ndarray:
+    def home(self) -> np.ndarray:
+        """Where a request without start / positions begins: each joint at 0, or at the middle
+        of its range where 0 is outside it."""
+        inside = (self.lower <= 0.0) & (0.0 <= self.upper)
+        return np.where(inside, 0.0, (self.lower + self.upper) / 2)
+
+    def check_positions(self, positions: Sequence[float] | None, field: tuple = ("positions",)) -> np.ndarray:
+        """The joint vector; None is the home configuration."""
+        if positions is None:
+            return self.home()
         q = np.asarray(positions, dtype=float)
         if q.shape != (self.dof,):
             raise InvalidInput(field, f"expected {self.dof} joint positions ({self.joint_names[0]} .. {self.joint_names[-1]}), got {q.size}")

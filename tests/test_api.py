@@ -100,7 +100,7 @@ INVALID = {
         lambda b: robot2(b).update(description={"dh": {"convention": "craig", "links": []}}),
         ["body", "workcell", "robots", 1, "description", "dh", "convention"], "standard"),
     "two descriptions": (lambda b: robot2(b)["description"].update(catalog="ur5"), ["body", "workcell", "robots", 1, "description"], "exactly one"),
-    "unknown catalog robot": (lambda b: robot2(b).update(description={"catalog": "ur55"}), ["body", "workcell", "robots", 1, "description", "catalog"], "unknown catalog robot 'ur55'"),
+    "unknown catalog robot": (lambda b: robot2(b).update(description={"catalog": "ur55"}), ["body", "workcell", "robots", 1, "description", "catalog"], "'ur5', 'panda' or 'puma560'"),
     "unknown field": (lambda b: robot2(b).update(base_pose={}), ["body", "workcell", "robots", 1, "base_pose"], "Extra inputs"),
     "same robot names": (lambda b: robot2(b).update(name="left"), ["body", "workcell", "robots", 1, "name"], "names must differ"),
     "one robot": (lambda b: b["workcell"]["robots"].pop(), ["body", "workcell", "robots"], "at least 2"),
