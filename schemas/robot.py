@@ -15,7 +15,7 @@ from .bounds import (
     MIN_JOINT_ACCELERATION,
     MIN_JOINT_VELOCITY,
 )
-from .geometry import Coordinate, Point, Pose, Strict
+from .geometry import Coordinate, Point, Pose, Strict, Vector3
 
 CATALOG_NAMES = ("ur5", "panda", "puma560")  # solver.catalog.CATALOG's keys (a test keeps them equal)
 
@@ -127,7 +127,7 @@ class Capsule(Strict):
     radius: Length
 
 
-class Size(Strict):
+class Size(Vector3):
     """Extents along x, y and z, each positive."""
 
     x: Length
