@@ -44,3 +44,18 @@ class Deadline:
 
 
 NO_DEADLINE = Deadline(None)
+
+
+class Failure:
+    """Why a plan failed, as a record (turned into text only at the wire). `kind` is one of
+    API.md's: unreachable, stalled, tracking, joint_limits, collision, infeasible, timing,
+    numerical, step_limit. `task` indexes the request's tasks (-1: the recovery motion);
+    `time` is where the returned trajectory stops because of it (set after timing)."""
+
+    __slots__ = ("kind", "task", "time", "detail")
+
+    def __init__(self, kind: str, task: int | None, detail: str, time: float | None = None):
+        self.kind, self.task, self.detail, self.time = kind, task, detail, time
+
+    def __repr__(self) -> str:
+        return f"Failure({self.kind!r}, {self.task!r}, {self.detail!r}, {self.time!r})"

@@ -1,5 +1,6 @@
-"""Metrics computed on the final (timed, resampled) trajectory (API.md), by forward
-kinematics of its samples."""
+"""Metrics of the returned trajectory (API.md): the verifier's measurements (forward
+kinematics of the samples and the probe between them) and the tracking errors against the
+planner's references."""
 
 from __future__ import annotations
 
@@ -10,34 +11,10 @@ import pinocchio as pin
 
 import schemas
 
-from .clearance import Clearance
-from .errors import NO_DEADLINE, Deadline
 from .planner import SegmentOutcome
 from .sequence import error_norms
-from .workcell import Workcell
-
-
-def joint_limit_violation(workcell: Workcell, positions: np.ndarray) -> float:
-    over = np.maximum(positions - workcell.upper, workcell.lower - positions)
-    return float(max(over.max(initial=0.0), 0.0))
-
-
-def sample_kinematics(workcell: Workcell, clearance: Clearance, positions: np.ndarray, deadline: Deadline = NO_DEADLINE
-                      ) -> tuple[list[pin.SE3], float | None, float]:
-    """One forward-kinematics pass over the samples: T_R at each, and the minimum
-    link-to-obstacle (None without obstacles) and arm-to-arm distances."""
-    relative_poses = []
-    min_obstacle, min_arm = None, np.inf
-    for k, q in enumerate(positions):
-        if k % 64 == 0:
-            deadline.check()
-        T1, T2 = workcell.tool_poses(q)
-        relative_poses.append(T1.actInv(T2))
-        obstacle, arm = clearance.minimum_distances()  # reads the link placements just computed
-        if obstacle is not None:
-            min_obstacle = obstacle if min_obstacle is None else min(min_obstacle, obstacle)
-        min_arm = min(min_arm, arm)
-    return relative_poses, min_obstacle, float(min_arm)
+from .timing import Timed
+from .verify import Verdict
 
 
 def tracking_errors(relative_poses: list[pin.SE3], tau: np.ndarray, segments: list[SegmentOutcome],
@@ -59,17 +36,18 @@ def tracking_errors(relative_poses: list[pin.SE3], tau: np.ndarray, segments: li
     return worst_position, worst_orientation
 
 
-def trajectory_metrics(workcell: Workcell, clearance: Clearance, times: np.ndarray, positions: np.ndarray, tau: np.ndarray,
-                       segments: list[SegmentOutcome], bounds: list[tuple[int, int]], compute_started: float,
-                       deadline: Deadline = NO_DEADLINE) -> schemas.Metrics:
-    relative_poses, min_obstacle, min_arm = sample_kinematics(workcell, clearance, positions, deadline)
-    max_position, max_orientation = tracking_errors(relative_poses, tau, segments, bounds)
+def trajectory_metrics(timed: Timed, verdict: Verdict, segments: list[SegmentOutcome], compute_started: float) -> schemas.Metrics:
+    """The verifier's measurements of the returned trajectory, and the tracking errors."""
+    bounds = [(s.start_index, s.end_index) for s in segments]
+    max_position, max_orientation = tracking_errors(verdict.sample_relative_poses, timed.tau, segments, bounds)
+    deviation = verdict.max_path_deviation
     return schemas.Metrics(
-        duration=float(times[-1]),
+        duration=float(timed.times[-1]),
         max_position_error=max_position,
         max_orientation_error=max_orientation,
-        min_obstacle_distance=min_obstacle,
-        min_arm_distance=min_arm,
-        max_joint_limit_violation=joint_limit_violation(workcell, positions),
+        min_obstacle_distance=verdict.min_obstacle_distance,
+        min_arm_distance=verdict.min_arm_distance,
+        max_joint_limit_violation=verdict.max_joint_limit_violation,
         compute_time=time.perf_counter() - compute_started,
+        max_path_deviation=None if deviation is None else schemas.PathDeviation(position=deviation[0], orientation=deviation[1]),
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -13,14 +14,16 @@ import schemas
 
 from .clearance import Clearance, obstacle_body
 from .convert import se3_from_pose, workcell_from_schema
-from .errors import NO_DEADLINE, Deadline, InvalidInput
+from .errors import NO_DEADLINE, Deadline, Failure, InvalidInput
 from .jacobians import KinematicState
 from .metrics import trajectory_metrics
+from .timing import Timed
+from .deliver import deliver
 from .planner import ApproachSpec, HardLimits, MoveSpec, Planner, PlannerSettings, ScrewSpec, SecondaryCriteria, TaskSpec
 from .resolve import pinv
 from .resolve.hqp import HQPResolver
 from .tasks import AbsoluteOrientation, AbsolutePose, ArmClearance, JointLimitAvoidance, ObstacleAvoidance, Pointing, Posture
-from .timing import SegmentPath, Timed, integration_timing, time_optimal
+from .verify import LIMIT_ROUNDING
 from .workcell import Workcell
 
 
@@ -129,25 +132,6 @@ def _apply_limit_overrides(workcell: Workcell, overrides: list[schemas.JointLimi
             workcell.acceleration_limit[k] = override.acceleration
 
 
-def _timed(request: schemas.PlanRequest, workcell: Workcell, outcome, step: float, deadline: Deadline = NO_DEADLINE) -> Timed:
-    """The final samples: time-optimal (TOPP-RA) or the planner's own steps."""
-    timing = request.timing
-    bounds = [(s.start_index, s.end_index) for s in outcome.segments]
-    if timing.parameterization == "integration" or len(outcome.path) < 2:
-        times, velocities, accelerations = integration_timing(outcome.path, step)
-        return Timed(times, outcome.path, velocities, accelerations, outcome.tau, bounds)
-    pieces, labels = [], []
-    for segment, (first, last) in zip(outcome.segments, bounds):
-        tau = outcome.tau[first : last + 1].copy()
-        tau[0] = 0.0  # the first point closes the previous segment
-        keep_speed = segment.task >= 0 and request.tasks[segment.task].keep_speed and segment.type != "approach"
-        pieces.append(SegmentPath(outcome.path[first : last + 1], tau, keep_speed=keep_speed))
-        labels.append(f"task {segment.task} ({segment.type})" if segment.task >= 0 else "recovery")
-    return time_optimal(pieces, labels, workcell.velocity_limit * timing.velocity_scale,
-                        workcell.acceleration_limit * timing.acceleration_scale, timing.sample_period,
-                        workcell.lower, workcell.upper, deadline)
-
-
 def _ros2(joint_names: list[str], timed: Timed) -> schemas.Ros2JointTrajectory:
     points = []
     for t, q, v, a in zip(timed.times, timed.positions, timed.velocities, timed.accelerations):
@@ -163,9 +147,11 @@ class PlanLimits:
 
     max_steps: int = 60_000
     max_path_length: float = 20.0  # m of relative path per move
+    max_step_joints: int = 1_000_000  # integration steps x joints (the planner's work)
+    max_points: int = 100_000  # samples of the timed trajectory
 
 
-def _check_size(request: schemas.PlanRequest, start_pose: pin.SE3, limits: PlanLimits) -> None:
+def _check_size(request: schemas.PlanRequest, start_pose: pin.SE3, dof: int, limits: PlanLimits) -> None:
     """Refuse (422, naming the field) what would run past the limits, before running it."""
     step = request.timing.sample_period
     seconds = 0.0
@@ -184,10 +170,13 @@ def _check_size(request: schemas.PlanRequest, start_pose: pin.SE3, limits: PlanL
             target = _vector(task.target.position)
             seconds += np.linalg.norm(target - previous) / task.linear_speed + np.pi / task.angular_speed
             previous = target
-    steps = int(seconds / step)
-    if steps > limits.max_steps:
-        raise InvalidInput(("timing", "sample_period"), f"the tasks need about {steps} integration steps of {step:g} s; "
+    steps = seconds / step
+    if not math.isfinite(steps) or steps > limits.max_steps:
+        raise InvalidInput(("timing", "sample_period"), f"the tasks need about {steps:.3g} integration steps of {step:g} s; "
                            f"the limit is {limits.max_steps}: use a longer sample_period or fewer, shorter tasks")
+    if steps * dof > limits.max_step_joints:
+        raise InvalidInput(("timing", "sample_period"), f"the tasks need about {steps:.3g} integration steps of {dof} joints; "
+                           f"the limit is {limits.max_step_joints} steps x joints")
 
 
 def plan(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None) -> schemas.Trajectory:
@@ -199,7 +188,7 @@ def plan(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits:
         raise error.under("workcell") from None
     q0 = workcell.check_positions(request.start, ("start",))
     _apply_limit_overrides(workcell, request.timing.limits)
-    _check_size(request, KinematicState(workcell, q0).relative_pose, limits)
+    _check_size(request, KinematicState(workcell, q0).relative_pose, workcell.dof, limits)
     clearance = Clearance(workcell, _obstacles(request.workcell))
     hard = None
     if request.mode == "hqp":
@@ -213,40 +202,37 @@ def plan(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits:
         resolve = HQPResolver(request.solver)
     else:
         resolve = partial(pinv.resolve, self_motion=request.secondary.self_motion)
+    path_tolerance = request.tolerances.path
     settings = PlannerSettings(
         step=request.timing.sample_period,
         position_tolerance=request.tolerances.position,
         orientation_tolerance=request.tolerances.orientation,
+        max_position_tracking=path_tolerance.position,
+        max_orientation_tracking=path_tolerance.orientation,
         velocity_scale=request.timing.velocity_scale,
         max_steps=limits.max_steps,
         hard=hard,
     )
+    specs = [_task_spec(t) for t in request.tasks]
     planner = Planner(workcell, clearance, _criteria(request, workcell, q0), resolve, settings)
-    outcome = planner.plan(q0, [_task_spec(t) for t in request.tasks], deadline)
-    timed = _timed(request, workcell, outcome, settings.step, deadline)
-    failure = outcome.failure
-    if timed.failure:  # keep the untimed path visible, and say why it cannot run
-        failure = failure or timed.failure
-        times, velocities, accelerations = integration_timing(outcome.path, settings.step)
-        timed = Timed(times, outcome.path, velocities, accelerations, outcome.tau,
-                      [(s.start_index, s.end_index) for s in outcome.segments])
-    metrics = trajectory_metrics(workcell, clearance, timed.times, timed.positions, timed.tau, outcome.segments,
-                                 timed.segment_bounds, compute_started=started, deadline=deadline)
-    warnings = list(timed.warnings)
-    if metrics.max_joint_limit_violation > 0.0:
+    outcome = planner.plan(q0, specs, deadline)
+    delivered = deliver(request, workcell, clearance, specs, outcome, limits.max_points, deadline)
+    timed, verdict, failure = delivered.timed, delivered.verdict, delivered.failure
+    metrics = trajectory_metrics(timed, verdict, delivered.segments, compute_started=started)
+    warnings = list(delivered.warnings)
+    if request.mode == "pinv" and metrics.max_joint_limit_violation > LIMIT_ROUNDING:
         warnings.append(f"joint limits exceeded by up to {metrics.max_joint_limit_violation:.3g} (pinv mode has no hard limits; hqp has)")
-    for segment, (first, last) in zip(outcome.segments, timed.segment_bounds):
-        segment.start_index, segment.end_index = first, last
     return schemas.Trajectory(
         status="failed" if failure else "succeeded",
-        reason=failure,
+        reason=failure.detail if failure else None,
+        failure=schemas.Failure(kind=failure.kind, task=failure.task, time=failure.time, detail=failure.detail) if failure else None,
         mode=request.mode,
         joint_names=workcell.joint_names,
         points=[
             schemas.TrajectoryPoint(positions=p.tolist(), velocities=v.tolist(), accelerations=a.tolist(), time_from_start=float(t))
             for p, v, a, t in zip(timed.positions, timed.velocities, timed.accelerations, timed.times)
         ],
-        segments=[_segment(s) for s in outcome.segments],
+        segments=[_segment(s) for s in delivered.segments],
         metrics=metrics,
         warnings=warnings,
         ros2_joint_trajectory=_ros2(workcell.joint_names, timed) if request.timing.ros2 else None,

@@ -17,7 +17,7 @@ import pinocchio as pin
 
 from . import kernels
 from .clearance import Clearance
-from .errors import NO_DEADLINE, Deadline, InfeasibleStep
+from .errors import NO_DEADLINE, Deadline, Failure, InfeasibleStep
 from .jacobians import KinematicState, relative_distance_jacobian
 from .sequence import MoveReference, ScrewReference, error_norms, norm3, pose_error
 from .stack import ApproachTask, HardConstraints, MatingTask, StepStack
@@ -98,7 +98,10 @@ class PlannerSettings:
     orientation_tolerance: float = 1e-3
     velocity_scale: float = 1.0
     stall_time: float = 2.0  # s without progress ends a segment as failed
-    max_tracking_error: float = 0.05  # m (or rad) behind the reference ends a segment as failed
+    # Off the reference by more than this (m, rad) ends a segment as failed: the commanded
+    # path's tolerance (the reference sits on the path, so this is the stricter measure).
+    max_position_tracking: float = 5e-4
+    max_orientation_tracking: float = 1e-3
     max_steps: int = 100_000
     max_joint_step: float = 0.01  # rad (or m) per step: a dense path keeps the timed spline on it
     hard: HardLimits | None = None  # None: no hard limits (pinv); the resolver scales steps instead
@@ -146,7 +149,7 @@ class PathOutcome:
     tau: np.ndarray  # (K,) reference time of each point within its segment
     segment_of_point: np.ndarray  # (K,) segment index of each point (a segment's first point is the previous end)
     segments: list[SegmentOutcome]
-    failure: str | None
+    failure: Failure | None
 
 
 class BoundNames:
@@ -282,7 +285,7 @@ class Planner:
         self._tau.append(tau)
         self._segment_of_point.append(segment)
 
-    def _recover(self) -> tuple[SegmentOutcome, str | None]:
+    def _recover(self) -> tuple[SegmentOutcome, Failure | None]:
         """Bring joints that start outside their limits back inside, each at its velocity and
         acceleration limits, before the first task (segment task -1)."""
         wc, s = self.workcell, self.settings
@@ -303,7 +306,7 @@ class Planner:
             self.qdot = np.where(inside & (np.abs(self.qdot) < a * h), 0.0, self.qdot)
             self._append(q.copy(), 0.0, -1)
         outside = [n for n, x, lo, hi in zip(wc.joint_names, q, wc.lower, wc.upper) if x > hi or x < lo]
-        failure = f"recovery: {', '.join(outside)} still outside their limits" if outside else None
+        failure = Failure("joint_limits", -1, f"recovery: {', '.join(outside)} still outside their limits") if outside else None
         return SegmentOutcome(-1, "recovery", start_index, len(self._path) - 1, failure is None, 0.0, 0.0, None), failure
 
     def _reference(self, task: TaskSpec, start: pin.SE3) -> MoveReference | ScrewReference | None:
@@ -331,7 +334,7 @@ class Planner:
         rates = np.concatenate([[d_dot], omega]) / demand
         return ApproachTask(J_R, relative_distance_jacobian(T_R, J_R), rates, linear / demand), error[3:]
 
-    def _run_segment(self, index: int, task: TaskSpec) -> tuple[SegmentOutcome, str | None]:
+    def _run_segment(self, index: int, task: TaskSpec) -> tuple[SegmentOutcome, Failure | None]:
         s = self.settings
         wc = self.workcell
         q = self._path[-1].copy()
@@ -386,10 +389,11 @@ class Planner:
                 ahead = reference.at(tau_ahead)[0]
                 feedforward = pose_error(ahead, target) / h
                 error = pose_error(target, T_R)
-                if tracking and max(norm3(error[:3]), norm3(error[3:])) > s.max_tracking_error:
-                    failure = (f"{label}: could not follow the relative path (error {norm3(error[:3]):.3g} m, "
-                               f"{norm3(error[3:]):.3g} rad at t = {tau:.2f} s of {reference.duration:.2f} s)"
-                               f"{_blocking(recent_active)}")
+                if tracking and (norm3(error[:3]) > s.max_position_tracking or norm3(error[3:]) > s.max_orientation_tracking):
+                    failure = Failure("joint_limits" if _blocking(recent_active) else "tracking", index,
+                                      f"{label}: could not follow the relative path (error {norm3(error[:3]):.3g} m, "
+                                      f"{norm3(error[3:]):.3g} rad at t = {tau:.2f} s of {reference.duration:.2f} s)"
+                                      f"{_blocking(recent_active)}")
                     break
                 feedback = gains * error
                 if hard is not None and tracking:
@@ -399,10 +403,10 @@ class Planner:
             try:
                 qdot, solution = self.resolve(stack)
             except InfeasibleStep as error:
-                failure = f"{label}: the hard constraints cannot all hold at t = {tau:.2f} s ({error})"
+                failure = Failure("infeasible", index, f"{label}: the hard constraints cannot all hold at t = {tau:.2f} s ({error})")
                 break
             if not np.all(np.isfinite(qdot)):
-                failure = f"{label}: the resolver returned a non-finite joint velocity"
+                failure = Failure("numerical", index, f"{label}: the resolver returned a non-finite joint velocity")
                 break
             if hard is None:  # pinv: scale the whole step to the velocity limits
                 peak = np.max(np.abs(qdot) / self.velocity_limit)
@@ -430,17 +434,20 @@ class Planner:
             if tracking and (step - best_step > stall_steps or len(self._path) > s.max_steps):
                 position_error, orientation_error = error_norms(goal, T_R)  # for the reason below
             if step - best_step > stall_steps:
+                blocked = _blocking(recent_active)
                 if tracking:  # the reference itself could not advance
-                    failure = (f"{label}: stopped at t = {tau:.2f} s of its {reference.duration:.2f} s relative path "
-                               f"({position_error:.3g} m / {orientation_error:.3g} rad from the final waypoint)"
-                               f"{_blocking(recent_active) or '; no joint motion could follow it further'}")
+                    failure = Failure("joint_limits" if blocked else "stalled", index,
+                                      f"{label}: stopped at t = {tau:.2f} s of its {reference.duration:.2f} s relative path "
+                                      f"({position_error:.3g} m / {orientation_error:.3g} rad from the final waypoint)"
+                                      f"{blocked or '; no joint motion could follow it further'}")
                 else:
-                    failure = (f"{label}: stalled {position_error:.3g} m / {orientation_error:.3g} rad from its "
-                               f"{'target' if reference is None else 'final waypoint'}"
-                               f"{_blocking(recent_active) or '; the target may be out of reach'}")
+                    failure = Failure("joint_limits" if blocked else "unreachable", index,
+                                      f"{label}: stalled {position_error:.3g} m / {orientation_error:.3g} rad from its "
+                                      f"{'target' if reference is None else 'final waypoint'}"
+                                      f"{blocked or '; the target may be out of reach'}")
                 break
             if len(self._path) > s.max_steps:
-                failure = f"{label}: step limit ({s.max_steps}) reached {position_error:.3g} m from the target"
+                failure = Failure("step_limit", index, f"{label}: step limit ({s.max_steps}) reached {position_error:.3g} m from the target")
                 break
         if failure and tracking:  # stopped on the way: the distance left to the goal
             position_error, orientation_error = error_norms(goal, KinematicState(wc, q).relative_pose)

@@ -1,14 +1,18 @@
 """Geometric joint path -> timed trajectory a controller can execute.
 
-`time_optimal`: each segment of the path (a task's share, which starts and ends at rest) is
+`time_segment`: each segment of the path (a task's share, which starts and ends at rest) is
 timed as one 2-arm path by TOPP-RA under every joint's velocity and acceleration limits, so
-the arms stay coordinated and the relative motion keeps exactly its planned shape. Screw
-segments keep their own time law (the thread rate): their path speed is capped at the planned
-rate, so they slow only where a joint limit requires it. The result is sampled on one uniform grid (plus the exact end), and the limits
-are verified on the samples themselves; where TOPP-RA's grid let them slip between grid
-points, the segment is timed again on a denser grid with tightened limits.
+the arms stay coordinated and the relative motion keeps exactly its planned shape. Every
+segment is parameterised by its joint-space arc length, so the timed motion can only go
+where the path goes. A keep-speed segment (a screw's thread rate) also carries the
+planner's reference time as a virtual coordinate whose rate is capped at 1: the path speed
+never exceeds the planned rate, and where the reference stood still while the joints
+moved, the joints' own limits set the pace. The limits are verified on a probe ten times
+denser than the samples; where TOPP-RA's grid let them slip between grid points, the
+segment is timed again on a denser grid with tightened limits.
 
-`integration_timing`: the planner's own steps, point k at k * step.
+`sample`: every segment on its own uniform grid with its exact end, so each task ends on a
+sample at rest. `integration_timing`: the planner's own steps, point k at k * step.
 """
 
 from __future__ import annotations
@@ -81,12 +85,38 @@ class MonotonePath(AbstractGeometricPath):
         return self._s, self._points
 
 
-class _Piece:
-    """A timed segment: evaluate q, qd, qdd and tau at local times."""
+class TooManyPoints(ValueError):
+    """The timed trajectory would have more samples than a request may return."""
 
-    def __init__(self, duration: float, evaluate):
+    def __init__(self, count: int, duration: float, limit: int):
+        super().__init__(f"the timed trajectory lasts {duration:.4g} s: {count} samples; the limit is {limit}")
+        self.count, self.duration, self.limit = count, duration, limit
+
+
+class _Piece:
+    """A timed segment: evaluate q, qd, qdd and tau at local times; `index_at(t)` is the
+    last planner point of the segment reached by time t."""
+
+    def __init__(self, duration: float, evaluate, index_at=None):
         self.duration = duration
         self.evaluate = evaluate
+        self.index_at = index_at or (lambda t: 0)
+
+
+class _DeadlineSolver:
+    """TOPP-RA's stage solver, checking the request's deadline as its passes go."""
+
+    def __init__(self, inner, deadline: Deadline):
+        self._inner, self._deadline, self._calls = inner, deadline, 0
+
+    def solve_stagewise_optim(self, *args):
+        self._calls += 1
+        if self._calls % 256 == 0:
+            self._deadline.check()
+        return self._inner.solve_stagewise_optim(*args)
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
 
 
 def _arc_length(points: np.ndarray) -> np.ndarray:
@@ -110,32 +140,30 @@ def _distinct(key: np.ndarray, spacing: float) -> np.ndarray:
     return np.array(keep) if key[-1] - key[0] > 0 else np.array([0])
 
 
-def _rest_piece(q: np.ndarray, tau: float) -> _Piece:
+def _rest_piece(q: np.ndarray, tau: float, index: int) -> _Piece:
     n = q.size
-    return _Piece(0.0, lambda t: (np.tile(q, (len(t), 1)), np.zeros((len(t), n)), np.zeros((len(t), n)), np.full(len(t), tau)))
+    return _Piece(0.0, lambda t: (np.tile(q, (len(t), 1)), np.zeros((len(t), n)), np.zeros((len(t), n)), np.full(len(t), tau)),
+                  lambda t: index)
 
 
 def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray, grid: int,
-                  monotone: bool = False) -> _Piece | None:
-    """TOPP-RA over the segment's path. A keep-speed segment is parameterised by its own
-    reference time and carries a virtual joint s (ds/ds = 1) whose velocity limit caps the
-    path speed at the planned rate: the segment keeps its time law wherever the joints allow
-    and slows only where they do not."""
+                  monotone: bool = False, deadline: Deadline = NO_DEADLINE) -> _Piece | None:
+    """TOPP-RA over the segment's path, parameterised by joint-space arc length. A
+    keep-speed segment carries the reference time tau(s) as a virtual coordinate with a rate
+    limit of 1: the path speed never exceeds the planned rate, and stretches where tau stood
+    still (a reference held at a limit while the joints moved) are paced by the joints."""
     n = segment.points.shape[1]
-    if segment.keep_speed:
-        key = segment.tau - segment.tau[0]
-        keep = _distinct(key, 1e-9)
-    else:
-        key = _arc_length(segment.points)
-        keep = _distinct(key, MIN_SPACING)
+    key = _arc_length(segment.points)
+    keep = _distinct(key, MIN_SPACING)
     if keep.size < 2:
-        return _rest_piece(segment.points[-1], segment.tau[-1])
+        return _rest_piece(segment.points[-1], segment.tau[-1], len(segment.points) - 1)
     span = float(key[keep][-1] - key[keep][0])
     s = (key[keep] - key[keep][0]) / span
     points = segment.points[keep]
+    tau = segment.tau[keep]
     if segment.keep_speed:
-        points = np.column_stack([points, s])
-        velocity = np.append(velocity, (1.0 + 1e-9) / span)
+        points = np.column_stack([points, tau - tau[0]])
+        velocity = np.append(velocity, 1.0 + 1e-9)
         acceleration = np.append(acceleration, 1e12)
     # A C2 cubic spline gives TOPP-RA smooth path accelerations; the monotone interpolant
     # is the fallback where the spline would overshoot a limit the points sit on.
@@ -146,18 +174,23 @@ def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.n
     ]
     gridpoints = np.unique(np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]]))
     instance = toppra_algorithm.TOPPRA(constraints, path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel")
+    instance.solver_wrapper = _DeadlineSolver(instance.solver_wrapper, deadline)
     trajectory = instance.compute_trajectory(0.0, 0.0)
     if trajectory is None:
         return None
-    tau = segment.tau[keep]
 
     def evaluate(t: np.ndarray):
         t = np.clip(t, 0.0, trajectory.duration)
         # The path parameter at each time, to map samples back to reference time.
+        # The path parameter at each time, to map samples back to reference time.
         path_s, _, _ = trajectory._eval_params(t)
         return trajectory(t, 0)[:, :n], trajectory(t, 1)[:, :n], trajectory(t, 2)[:, :n], np.interp(path_s, s, tau)
 
-    return _Piece(float(trajectory.duration), evaluate)
+    def index_at(t: float) -> int:
+        path_s = trajectory._eval_params(np.array([min(max(t, 0.0), trajectory.duration)]))[0][0]
+        return int(keep[max(int(np.searchsorted(s, path_s, side="right")) - 1, 0)])
+
+    return _Piece(float(trajectory.duration), evaluate, index_at)
 
 
 def _stretched(piece: _Piece, factor: float) -> _Piece:
@@ -165,7 +198,7 @@ def _stretched(piece: _Piece, factor: float) -> _Piece:
         q, qd, qdd, tau = piece.evaluate(t / factor)
         return q, qd / factor, qdd / factor**2, tau
 
-    return _Piece(piece.duration * factor, evaluate)
+    return _Piece(piece.duration * factor, evaluate, lambda t: piece.index_at(t / factor))
 
 
 def _worst_ratios(piece: _Piece, velocity: np.ndarray, acceleration: np.ndarray, period: float) -> tuple[float, float]:
@@ -178,9 +211,12 @@ def _worst_ratios(piece: _Piece, velocity: np.ndarray, acceleration: np.ndarray,
 
 
 def _inset(segment: SegmentPath, lower: np.ndarray, upper: np.ndarray, inset: float) -> SegmentPath:
+    """The points drawn in from the limits they sit on, the two ends (at rest, where the
+    task starts and ends) kept."""
     if inset == 0.0:
         return segment
     points = np.clip(segment.points, lower + inset, upper - inset)
+    points[0], points[-1] = segment.points[0], segment.points[-1]
     return SegmentPath(points, segment.tau, segment.keep_speed)
 
 
@@ -190,44 +226,42 @@ def _leaves_range(piece: _Piece, lower: np.ndarray, upper: np.ndarray, period: f
     return bool(np.any(q > upper) or np.any(q < lower))
 
 
-def time_optimal(segments: list[SegmentPath], labels: list[str], velocity: np.ndarray, acceleration: np.ndarray,
-                 period: float, limits_lower: np.ndarray, limits_upper: np.ndarray, deadline: Deadline = NO_DEADLINE) -> Timed:
-    """The interpolated path of each segment must stay within the joint limits (widened to
-    that segment's own points where a pinv path, or a start, is already outside)."""
-    pieces: list[_Piece] = []
-    warnings: list[str] = []
-    for segment, label in zip(segments, labels):
+def time_segment(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray, period: float,
+                 limits_lower: np.ndarray, limits_upper: np.ndarray, deadline: Deadline = NO_DEADLINE) -> _Piece | None:
+    """One segment timed, or None when TOPP-RA finds no parameterisation. The interpolated
+    path must stay within the joint limits (widened to the segment's own points where a pinv
+    path, or a start, is already outside): the C2 spline first; where it would overshoot a
+    limit the points sit on, the same spline through points drawn in from the limit by a
+    hair (up to 1e-3 rad); the monotone interpolant last."""
+    lower = np.minimum(limits_lower, segment.points.min(axis=0))
+    upper = np.maximum(limits_upper, segment.points.max(axis=0))
+    piece = None
+    for monotone, inset in [(False, inset) for inset in (0.0, 1e-5, 1e-4, 1e-3)] + [(True, 0.0)]:
         deadline.check()
-        lower = np.minimum(limits_lower, segment.points.min(axis=0))
-        upper = np.maximum(limits_upper, segment.points.max(axis=0))
-        # The C2 spline first; where it would overshoot a limit the points sit on, the same
-        # spline through points drawn in from the limit by a hair (up to 1e-3 rad); the
-        # monotone interpolant last.
-        attempts = [(False, inset) for inset in (0.0, 1e-5, 1e-4, 1e-3)] + [(True, 0.0)]
-        for monotone, inset in attempts:
-            piece = _time_segment(_inset(segment, lower, upper, inset), label, velocity, acceleration, period, monotone)
-            if piece is None or not _leaves_range(piece, lower, upper, period):
-                break
-        if piece is None:
-            return Timed(*(np.zeros((0,)),) * 5, segment_bounds=[], warnings=warnings,
-                         failure=f"{label}: the path cannot be timed within the joint limits (TOPP-RA found no parameterisation)")
-        planned = float(segment.tau[-1] - segment.tau[0])
-        if segment.keep_speed and piece.duration > 1.01 * planned:
-            warnings.append(f"{label}: {piece.duration:.3g} s instead of the planned {planned:.3g} s, "
-                            "slowed where the joint limits require it")
-        pieces.append(piece)
-    return _sample(pieces, velocity.size, period, warnings)
+        piece = _verified_timing(_inset(segment, lower, upper, inset), velocity, acceleration, period, monotone, deadline)
+        if piece is None or not _leaves_range(piece, lower, upper, period):
+            break
+    return piece
 
 
-def _time_segment(segment: SegmentPath, label: str, velocity: np.ndarray, acceleration: np.ndarray, period: float,
-                  monotone: bool) -> _Piece | None:
+def slowdown_warning(segment: SegmentPath, piece: _Piece, label: str) -> str | None:
+    planned = float(segment.tau[-1] - segment.tau[0])
+    if segment.keep_speed and piece.duration > 1.01 * planned:
+        return (f"{label}: {piece.duration:.3g} s instead of the planned {planned:.3g} s, "
+                "slowed where the joint limits require it")
+    return None
+
+
+def _verified_timing(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray, period: float,
+                     monotone: bool, deadline: Deadline) -> _Piece | None:
     """TOPP-RA, then verified on a dense probe: where the limits slipped between its grid
     points, tightened and densified (a few times), and what is left stretched away."""
     grid = int(np.clip(2 * len(segment.points), 200, 2000))
     v_limit, a_limit = velocity.copy(), acceleration.copy()
     piece = None
     for _ in range(RETRIES + 1):
-        piece = _toppra_piece(segment, v_limit, a_limit, grid, monotone)
+        deadline.check()
+        piece = _toppra_piece(segment, v_limit, a_limit, grid, monotone, deadline)
         if piece is None:
             return None
         v_ratio, a_ratio = _worst_ratios(piece, velocity, acceleration, period)
@@ -244,38 +278,54 @@ def _time_segment(segment: SegmentPath, label: str, velocity: np.ndarray, accele
     return piece
 
 
-def _sample(pieces: list[_Piece], n: int, period: float, warnings: list[str]) -> Timed:
-    """All pieces on one uniform grid (plus the exact end)."""
-    starts = np.concatenate([[0.0], np.cumsum([p.duration for p in pieces])])
-    total = float(starts[-1])
-    times = np.arange(0.0, total, period)
-    if times.size > 1 and total - times[-1] < 0.5 * period:
-        times = times[:-1]  # no sliver of an interval at the end: the last is 0.5 to 1.5 periods
-    times = np.append(times, total) if total > 0.0 else np.zeros(1)
-    count = len(times)
-    positions, velocities, accelerations = np.zeros((count, n)), np.zeros((count, n)), np.zeros((count, n))
-    tau = np.zeros(count)
-    bounds = []
+def _segment_times(duration: float, period: float) -> np.ndarray:
+    """0, period, 2 period, ... and the exact end, the last interval 0.5 to 1.5 periods."""
+    if duration <= 0.0:
+        return np.zeros(1)
+    times = np.arange(0.0, duration, period)
+    if times.size > 1 and duration - times[-1] < 0.5 * period:
+        times = times[:-1]
+    return np.append(times, duration)
+
+
+def sample_count(pieces: list[_Piece], period: float) -> int:
+    return 1 + sum(len(_segment_times(p.duration, period)) - 1 for p in pieces)
+
+
+def sample(pieces: list[_Piece], n: int, period: float, max_points: int | None = None,
+           deadline: Deadline = NO_DEADLINE) -> Timed:
+    """Every piece on its own uniform grid with its exact end: each segment starts and ends
+    on a sample (at rest), and consecutive segments share that sample."""
+    count = sample_count(pieces, period)
+    total = float(sum(p.duration for p in pieces))
+    if max_points is not None and count > max_points:
+        raise TooManyPoints(count, total, max_points)
+    times, positions, velocities, taus, bounds = [np.zeros(1)], [], [], [], []
+    start, first = 0.0, 0
     for k, piece in enumerate(pieces):
-        last = k == len(pieces) - 1
-        # Samples in [start, end) belong to this piece; the last piece takes the end too.
-        mask = (times >= starts[k] - 1e-12) & ((times < starts[k + 1] - 1e-12) | last)
-        if np.any(mask):
-            q, qd, qdd, tk = piece.evaluate(times[mask] - starts[k])
-            positions[mask], velocities[mask], accelerations[mask], tau[mask] = q, qd, qdd, tk
-        first = int(np.searchsorted(times, starts[k] - 1e-12, side="left"))
-        end = int(np.searchsorted(times, starts[k + 1] - 1e-12, side="left"))
-        bounds.append((min(first, count - 1), min(end, count - 1)))
-    velocities[0] = velocities[-1] = 0.0  # at rest (TOPP-RA ends at zero path speed)
+        deadline.check()
+        local = _segment_times(piece.duration, period)
+        q, qd, _, tk = piece.evaluate(local)
+        qd[0] = qd[-1] = 0.0  # at rest (TOPP-RA starts and ends at zero path speed)
+        skip = 0 if k == 0 else 1  # the first sample is the previous segment's last
+        positions.append(q[skip:]), velocities.append(qd[skip:]), taus.append(tk[skip:])
+        times.append(start + local[1:])
+        bounds.append((first, first + len(local) - 1))
+        first += len(local) - 1
+        start += piece.duration
+    times = np.concatenate(times)
+    positions, velocities, tau = np.vstack(positions), np.vstack(velocities), np.concatenate(taus)
+    accelerations = np.zeros_like(velocities)
     # Reported accelerations are the mean acceleration around each sample, the central
     # difference of the exact velocities: consistent with the samples a controller
     # interpolates (TOPP-RA's bang-bang switches fall between samples), and never above the
     # limit, being means of accelerations within it.
-    if count >= 3:
+    if len(times) >= 3:
         accelerations[1:-1] = (velocities[2:] - velocities[:-2]) / (times[2:] - times[:-2])[:, None]
+    if len(times) >= 2:
         accelerations[0] = (velocities[1] - velocities[0]) / (times[1] - times[0])
         accelerations[-1] = (velocities[-1] - velocities[-2]) / (times[-1] - times[-2])
-    return Timed(times, positions, velocities, accelerations, tau, bounds, warnings)
+    return Timed(times, positions, velocities, accelerations, tau, bounds)
 
 
 def integration_timing(path: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

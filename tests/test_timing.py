@@ -44,12 +44,18 @@ def timed(request):
     return body, trajectory, UR5_VELOCITY * velocity_scale, UR5_ACCELERATION * acceleration_scale
 
 
-def test_samples_are_uniform_and_start_and_end_at_rest(timed):
+def test_each_segment_is_sampled_uniformly_and_ends_on_a_sample_at_rest(timed):
     body, trajectory, _, _ = timed
     t, _, v, _ = samples(trajectory)
     assert t[0] == 0.0 and np.all(np.diff(t) > 0)
-    assert np.allclose(np.diff(t)[:-1], 0.01, atol=1e-12) and 0.005 - 1e-12 <= np.diff(t)[-1] <= 0.015 + 1e-12
     assert not v[0].any() and not v[-1].any()
+    assert trajectory.segments[0].start_index == 0 and trajectory.segments[-1].end_index == len(t) - 1
+    for before, after in zip(trajectory.segments[:-1], trajectory.segments[1:]):
+        assert before.end_index == after.start_index
+    for segment in trajectory.segments:
+        steps = np.diff(t[segment.start_index : segment.end_index + 1])
+        assert np.allclose(steps[:-1], 0.01, atol=1e-12) and 0.005 - 1e-12 <= steps[-1] <= 0.015 + 1e-12
+        assert not v[segment.end_index].any()
     assert trajectory.metrics.duration == pytest.approx(t[-1])
 
 
@@ -155,6 +161,7 @@ def test_a_path_that_cannot_be_timed_is_a_failed_trajectory(monkeypatch):
 
     monkeypatch.setattr(solver.timing, "_toppra_piece", lambda *args, **kwargs: None)  # TOPP-RA finds nothing
     trajectory = run(example("square_two_ur5"))
-    assert trajectory.status == "failed"
+    assert trajectory.status == "failed" and trajectory.failure.kind == "timing" and trajectory.failure.task == 0
     assert trajectory.reason.startswith("task 0 (move): the path cannot be timed")
-    assert len(trajectory.points) > 1  # the untimed path stays visible
+    # What is returned is what can run: the start, at rest (nothing untimed).
+    assert len(trajectory.points) == 1 and not any(trajectory.points[0].velocities)

@@ -36,7 +36,41 @@ warnings.filterwarnings("ignore", category=PendingDeprecationWarning, module="os
 
 FREEZE_RANK_TOLERANCE = 1e-9
 ACTIVE_TOLERANCE = 1e-7  # a hard constraint within this (relative) of its bound is active
+POLISH_ACTIVE = 1e-6  # a constraint this close (relative) to its bound is taken as active by the polish
+POLISH_DUAL = 1e-6  # multipliers down to -this are a weakly active bound (solver tolerance), not a wrong one
+POLISH_STEPS = 6
 REGULARISATION = 1e-6  # mu: each level minimises ||A x - b||^2 + mu ||x||^2 (positive definite)
+
+
+def _polished(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """The exact optimum on the active set an iterative solver's answer z reveals (OSQP's
+    polish), corrected by a few active-set steps where that set was off: one KKT solve
+    each, kept once primal and dual feasible. ADMM / ALM answers carry rounding that depends
+    on the arrays' alignment in memory (proxqp differs from call to call in the last bits);
+    the polished point is the same every time."""
+    scale = 1.0 + np.abs(h)
+    active = (h - G @ z) <= POLISH_ACTIVE * scale
+    n = q.size
+    for _ in range(POLISH_STEPS):
+        A = G[active]
+        m = A.shape[0]
+        if m > n:
+            return z
+        K = np.zeros((n + m, n + m))
+        K[:n, :n], K[:n, n:], K[n:, :n] = P, A.T, A
+        try:
+            solution = np.linalg.solve(K, np.concatenate([-q, h[active]]))
+        except np.linalg.LinAlgError:
+            return z
+        x, multipliers = solution[:n], solution[n:]
+        violation = (G @ x - h) / scale
+        if violation.max(initial=-np.inf) > 1e-9:  # a bound the set missed: add the worst
+            active[int(np.argmax(violation))] = True
+        elif multipliers.size and multipliers.min() < -POLISH_DUAL:  # one that pulls: drop it
+            active[np.flatnonzero(active)[int(np.argmin(multipliers))]] = False
+        else:
+            return x
+    return z
 
 
 @dataclass(slots=True)
@@ -196,10 +230,11 @@ class HierarchicalQP:
             # osqp wants CSC; build it once here rather than letting qpsolvers convert.
             P, G = sparse.csc_matrix(P), sparse.csc_matrix(G)
             options.update(max_iter=20000, eps_rel=self.tolerance)
+
         for attempt in range(3):  # an ADMM/ALM solver can misjudge a tight degenerate QP: loosen, retry
             z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
             if z is not None:
-                return z
+                return z if self.solver == "osqp" else _polished(P, q, G, h, z)
             options["eps_abs"] *= 10.0
         raise InfeasibleStep(f"{self.solver} found no solution")
 

@@ -1,0 +1,217 @@
+"""The planner's joint path -> the trajectory returned: timed, verified, and where something
+does not hold, cut to its checked prefix and brought to rest.
+
+Each segment is timed on its own (it starts and ends at rest), all are sampled, and the
+verifier reads the samples. A violation in segment k (or a planner failure there) keeps
+segments 0..k-1 whole and segment k up to the last planner point before the trouble, timed
+again to end at rest; the cut backs off further while the verifier still objects. What is
+returned never leaves the commanded path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pinocchio as pin
+
+import schemas
+
+from .clearance import Clearance
+from .convert import se3_from_pose
+from .errors import NO_DEADLINE, Deadline, Failure
+from .jacobians import KinematicState
+from .planner import ApproachSpec, MoveSpec, PathOutcome, SegmentOutcome, TaskSpec
+from .timing import SegmentPath, Timed, TooManyPoints, _rest_piece, integration_timing, sample, slowdown_warning, time_segment
+from .verify import (
+    CheckedSegment,
+    CommandedGoal,
+    CommandedMove,
+    CommandedScrew,
+    PathTolerance,
+    Verdict,
+    Verifier,
+)
+from .workcell import Workcell
+from .errors import InvalidInput
+
+CUT_ATTEMPTS = 6
+
+
+@dataclass
+class Delivered:
+    timed: Timed
+    verdict: Verdict
+    failure: Failure | None
+    segments: list[SegmentOutcome]
+    warnings: list[str] = field(default_factory=list)
+
+
+def commanded_path(spec: TaskSpec, start: pin.SE3):
+    """A task's commanded relative path, from the request and where the task starts (the
+    relative pose of the returned sample it starts on, which the task before was checked to
+    end on, at its goal within the convergence tolerances)."""
+    if isinstance(spec, ApproachSpec):
+        return CommandedGoal(spec.target)
+    if isinstance(spec, MoveSpec):
+        return CommandedMove(start, list(spec.waypoints))
+    return CommandedScrew(start, spec.axis, spec.point, spec.pitch, spec.turns)
+
+
+def _on_path_prefix(workcell: Workcell, points: np.ndarray, commanded, tolerance: PathTolerance) -> int:
+    """The index of the last point of a failed segment before its first point off the
+    commanded path (the whole segment for an approach, whose way is free)."""
+    if isinstance(commanded, CommandedGoal):
+        return len(points) - 1
+    poses = [KinematicState(workcell, q).relative_pose for q in points]
+    R = np.array([T.rotation for T in poses])
+    p = np.array([T.translation for T in poses])
+    position, orientation = commanded.deviation(R, p, tolerance)
+    off = np.flatnonzero((position > tolerance.position) | (orientation > tolerance.orientation))
+    return len(points) - 1 if not off.size else max(int(off[0]) - 1, 0)
+
+
+def _label(segment: SegmentOutcome) -> str:
+    return f"task {segment.task} ({segment.type})" if segment.task >= 0 else "recovery"
+
+
+def deliver(request: schemas.PlanRequest, workcell: Workcell, clearance: Clearance, specs: list[TaskSpec],
+            outcome: PathOutcome, max_points: int, deadline: Deadline = NO_DEADLINE) -> Delivered:
+    timing = request.timing
+    tolerance = PathTolerance(request.tolerances.path.position, request.tolerances.path.orientation)
+    integration = timing.parameterization == "integration"
+    velocity = workcell.velocity_limit * timing.velocity_scale
+    acceleration = workcell.acceleration_limit * timing.acceleration_scale
+    verifier = Verifier(workcell, clearance, tolerance, (request.tolerances.position, request.tolerances.orientation),
+                        hard_position_limits=request.mode == "hqp",
+                        velocity_limit=None if integration else velocity,
+                        acceleration_limit=None if integration else acceleration)
+    segments = [replace(s) for s in outcome.segments]
+    commanded = {s.task: commanded_path(specs[s.task], KinematicState(workcell, outcome.path[s.start_index]).relative_pose.copy())
+                 for s in segments if s.task >= 0}
+    paths = []
+    for segment in segments:
+        tau = outcome.tau[segment.start_index : segment.end_index + 1].copy()
+        tau[0] = 0.0  # the first point closes the previous segment
+        keep_speed = segment.task >= 0 and request.tasks[segment.task].keep_speed and segment.type != "approach"
+        paths.append(SegmentPath(outcome.path[segment.start_index : segment.end_index + 1], tau, keep_speed))
+    complete = [True] * len(segments)
+    failure = outcome.failure
+    if failure is not None:  # the planner stopped in the last segment: keep what is on the path
+        complete[-1] = False
+        last = segments[-1]
+        if last.task >= 0:
+            keep = _on_path_prefix(workcell, paths[-1].points, commanded[last.task], tolerance)
+            paths[-1] = _truncated(paths[-1], keep)
+
+    def checked() -> list[CheckedSegment]:
+        return [CheckedSegment(s.task, first, end, commanded[s.task] if s.task >= 0 else None, done)
+                for s, (first, end), done in zip(segments, bounds, complete)]
+
+    def time_all(count: int) -> list:
+        pieces = []
+        for k in range(count):
+            piece = time_segment(paths[k], velocity, acceleration, timing.sample_period, workcell.lower, workcell.upper, deadline)
+            if piece is None:
+                return pieces
+            pieces.append(piece)
+        return pieces
+
+    warnings: list[str] = []
+    if integration:
+        warnings.append("parameterization 'integration': the planner's own steps, a debugging view; the velocity and "
+                        "acceleration limits and rest at task ends are not promised (the path, limits and clearances are checked)")
+        timed, bounds = _integration(paths, timing.sample_period)
+    else:
+        pieces = time_all(len(paths))
+        if len(pieces) < len(paths):  # a segment TOPP-RA cannot time: the plan stops before it
+            k = len(pieces)
+            failure = failure or Failure("timing", segments[k].task,
+                                         f"{_label(segments[k])}: the path cannot be timed within the joint limits "
+                                         "(TOPP-RA found no parameterisation)")
+            pieces.append(_rest_piece(paths[k].points[0], 0.0, 0))
+            paths[k] = _truncated(paths[k], 0)
+            del paths[k + 1:], segments[k + 1:], complete[k + 1:]
+            complete[k] = False
+        timed = _sampled(pieces, workcell.dof, timing.sample_period, max_points, deadline)
+        bounds = timed.segment_bounds
+    verdict = verifier.check(timed.times, timed.positions, timed.velocities, timed.accelerations, checked(), deadline)
+    backoff = 1
+    for _ in range(CUT_ATTEMPTS + 1):
+        violation = verdict.violation
+        if violation is None:
+            break
+        k = violation.segment
+        if failure is None or (outcome.failure is failure and k < len(segments) - 1):
+            failure = Failure(violation.kind, segments[k].task, f"{_label(segments[k])}: {violation.detail}")
+        # Cut segment k before the violation; drop what follows.
+        first = bounds[k][0]
+        if integration:
+            index = max(int(np.searchsorted(timed.times[first:], violation.time, side="right")) - 1, 0)
+        else:
+            index = pieces[k].index_at(violation.time - timed.times[first])
+        keep = max(index - backoff, 0)
+        backoff *= 4
+        paths[k] = _truncated(paths[k], keep)
+        del paths[k + 1:], segments[k + 1:], complete[k + 1:]
+        complete[k] = False
+        if integration:
+            timed, bounds = _integration(paths, timing.sample_period)
+        else:
+            pieces = pieces[:k]
+            piece = time_segment(paths[k], velocity, acceleration, timing.sample_period, workcell.lower, workcell.upper,
+                                 deadline) if keep > 0 else None
+            pieces.append(piece or _rest_piece(paths[k].points[0], 0.0, 0))
+            if piece is None:
+                paths[k] = _truncated(paths[k], 0)
+            timed = _sampled(pieces, workcell.dof, timing.sample_period, max_points, deadline)
+            bounds = timed.segment_bounds
+        verdict = verifier.check(timed.times, timed.positions, timed.velocities, timed.accelerations, checked(), deadline)
+    if verdict.violation is not None:  # nothing of the failing segment holds: stop where it starts
+        k = verdict.violation.segment
+        del paths[k + 1:], segments[k + 1:], complete[k + 1:]
+        paths[k], complete[k] = _truncated(paths[k], 0), False
+        if integration:
+            timed, bounds = _integration(paths, timing.sample_period)
+        else:
+            pieces = pieces[:k] + [_rest_piece(paths[k].points[0], 0.0, 0)]
+            timed = _sampled(pieces, workcell.dof, timing.sample_period, max_points, deadline)
+            bounds = timed.segment_bounds
+        verdict = verifier.check(timed.times, timed.positions, timed.velocities, timed.accelerations, checked(), deadline)
+    if not integration:
+        for path, piece, segment in zip(paths, pieces, segments):
+            warning = slowdown_warning(path, piece, _label(segment))
+            if warning:
+                warnings.append(warning)
+    for segment, (first, end), done in zip(segments, bounds, complete):
+        segment.start_index, segment.end_index = first, end
+        if not done:
+            segment.converged = False
+    if failure is not None:
+        failure.time = float(timed.times[-1])
+    timed.segment_bounds = bounds
+    return Delivered(timed, verdict, failure, segments, warnings)
+
+
+def _truncated(path: SegmentPath, last: int) -> SegmentPath:
+    return SegmentPath(path.points[: last + 1], path.tau[: last + 1], path.keep_speed)
+
+
+def _sampled(pieces, dof: int, period: float, max_points: int, deadline: Deadline) -> Timed:
+    try:
+        return sample(pieces, dof, period, max_points, deadline)
+    except TooManyPoints as error:
+        raise InvalidInput(("timing", "sample_period"), f"{error}: use a longer sample_period or larger scales") from None
+
+
+def _integration(paths: list[SegmentPath], step: float) -> tuple[Timed, list[tuple[int, int]]]:
+    """The planner's own steps, one sample each (segments share their boundary points)."""
+    points = [paths[0].points[:1]] + [p.points[1:] for p in paths]
+    taus = [paths[0].tau[:1]] + [p.tau[1:] for p in paths]
+    bounds, first = [], 0
+    for p in paths:
+        bounds.append((first, first + len(p.points) - 1))
+        first += len(p.points) - 1
+    path = np.vstack(points)
+    times, velocities, accelerations = integration_timing(path, step)
+    return Timed(times, path, velocities, accelerations, np.concatenate(taus), bounds), bounds

@@ -1,0 +1,423 @@
+"""What "succeeded" promises (API.md v1.1), checked on the returned trajectory itself.
+
+The verifier stands after timing and is the only place that may call a plan succeeded. It
+rebuilds the commanded relative path from the request alone (the straight lines and slerps
+of a move, the helix of a screw, the goal of an approach), never from the planner's
+references, and reads the returned samples through the interpolant a controller uses
+between them (ROS 2's joint_trajectory_controller: a quintic when positions, velocities and
+accelerations are all given), on a probe ten times denser than the samples. At every probe
+point: T_R (by forward kinematics) within `tolerances.path` of the commanded path, the joint
+position limits (hqp mode), and no collision; at every sample the velocity and acceleration
+limits; at every task end, rest exactly at its goal.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .clearance import Clearance
+from .errors import NO_DEADLINE, Deadline
+from .workcell import Workcell
+
+PROBE_DENSITY = 10  # probe points per sample interval
+LIMIT_ROUNDING = 1e-9  # rad (or m): what a joint may sit past its limit by rounding alone
+RATE_ROUNDING = 1e-9  # relative: the same for velocity and acceleration limits
+
+
+# -- rotations on stacks of matrices -----------------------------------------------------
+def _skew(u: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+
+
+def _rotations_about(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """exp([axis]x angle) for each angle (axis a unit vector): Rodrigues' formula."""
+    K = _skew(axis)
+    return np.eye(3) + np.sin(angles)[:, None, None] * K + (1.0 - np.cos(angles))[:, None, None] * (K @ K)
+
+
+def _vee_and_cosine(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For rotations M = exp([u]x theta): sin(theta) u and cos(theta)."""
+    vee = 0.5 * np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], axis=1)
+    cosine = 0.5 * (np.trace(M, axis1=1, axis2=2) - 1.0)
+    return vee, cosine
+
+
+def rotation_angles(M: np.ndarray) -> np.ndarray:
+    """The angle of each rotation in M (P, 3, 3), accurate near 0 and pi."""
+    vee, cosine = _vee_and_cosine(M)
+    return np.arctan2(np.linalg.norm(vee, axis=1), cosine)
+
+
+def rotation_logs(M: np.ndarray) -> np.ndarray:
+    """log3 of each rotation (P, 3): theta u, with the axis from the symmetric part near pi."""
+    vee, cosine = _vee_and_cosine(M)
+    sine = np.linalg.norm(vee, axis=1)
+    theta = np.arctan2(sine, cosine)
+    out = vee * np.where(sine > 1e-12, theta / np.maximum(sine, 1e-300), 1.0)[:, None]
+    near_pi = theta > math.pi - 1e-3
+    if np.any(near_pi):  # M + M^T = 2 cos I + 2 (1 - cos) u u^T
+        for k in np.flatnonzero(near_pi):
+            B = (M[k] + M[k].T) / 2 - cosine[k] * np.eye(3)
+            column = int(np.argmax(np.diag(B)))
+            u = B[:, column] / math.sqrt(max(B[column, column], 1e-300))
+            if u @ vee[k] < 0:
+                u = -u
+            out[k] = theta[k] * u / np.linalg.norm(u)
+    return out
+
+
+def _rotation_errors(target: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Angles between target (P, 3, 3) or (3, 3) rotations and R (P, 3, 3)."""
+    return rotation_angles(np.swapaxes(target, -1, -2) @ R)
+
+
+# -- the commanded relative path, from the request alone --------------------------------
+@dataclass(frozen=True)
+class PathTolerance:
+    position: float = 5e-4
+    orientation: float = 1e-3
+
+
+class CommandedMove:
+    """A move: from the start pose through the waypoints, straight lines in position and
+    slerps in orientation, both on one parameter per piece."""
+
+    def __init__(self, start: pin.SE3, waypoints: list[pin.SE3]):
+        self.pieces = []
+        previous = start
+        for waypoint in waypoints:
+            phi = pin.log3(previous.rotation.T @ waypoint.rotation)
+            angle = float(np.linalg.norm(phi))
+            self.pieces.append((previous.translation.copy(), waypoint.translation - previous.translation,
+                                previous.rotation.copy(), phi / angle if angle > 1e-12 else None, angle))
+            previous = waypoint
+        self.end = previous
+
+    def deviation(self, R: np.ndarray, p: np.ndarray, tolerance: PathTolerance) -> tuple[np.ndarray, np.ndarray]:
+        """(position, orientation) distance of each pose from the path at the path point
+        that best fits both (least max(position / tol, orientation / tol)), tried at the
+        position's projection, the orientation's and their midpoint of every piece: an upper
+        bound on the true distance, within rounding of it where the pose is near the path."""
+        count = len(p)
+        best = np.full(count, np.inf)
+        best_position, best_orientation = np.full(count, np.inf), np.full(count, np.inf)
+        for start, delta, start_rotation, axis, angle in self.pieces:
+            length2 = float(delta @ delta)
+            candidates = []
+            if length2 > 1e-18:
+                candidates.append(np.clip((p - start) @ delta / length2, 0.0, 1.0))
+            if axis is not None:
+                logs = rotation_logs(start_rotation.T @ R)
+                candidates.append(np.clip(logs @ axis / angle, 0.0, 1.0))
+            if len(candidates) == 2:
+                candidates.append(0.5 * (candidates[0] + candidates[1]))
+            if not candidates:
+                candidates.append(np.zeros(count))
+            for s in candidates:
+                position = np.linalg.norm(p - (start + s[:, None] * delta), axis=1)
+                if axis is None:
+                    orientation = _rotation_errors(start_rotation, R)
+                else:
+                    orientation = _rotation_errors(start_rotation @ _rotations_about(axis, s * angle), R)
+                score = np.maximum(position / tolerance.position, orientation / tolerance.orientation)
+                better = score < best
+                best[better], best_position[better], best_orientation[better] = score[better], position[better], orientation[better]
+        return best_position, best_orientation
+
+
+class CommandedScrew:
+    """A screw: T(theta) = H(theta) T_start, H the rotation by theta about `axis` through
+    `point` with an advance of pitch / 2pi per radian along it, theta from 0 to 2pi turns."""
+
+    def __init__(self, start: pin.SE3, axis: np.ndarray, point: np.ndarray, pitch: float, turns: float):
+        self.start, self.axis, self.point = start, np.asarray(axis, float), np.asarray(point, float)
+        self.lead = pitch / (2.0 * math.pi)
+        self.total = 2.0 * math.pi * turns
+        self.end = self._pose(self.total)
+        offset = start.translation - self.point
+        self.radial = offset - (offset @ self.axis) * self.axis  # the start's offset from the axis
+
+    def _pose(self, theta: float) -> pin.SE3:
+        H = pin.AngleAxis(theta, self.axis).matrix()
+        return pin.SE3(H @ self.start.rotation, self.point + H @ (self.start.translation - self.point) + self.lead * theta * self.axis)
+
+    def _clamped(self, theta: np.ndarray) -> np.ndarray:
+        return np.clip(theta, min(0.0, self.total), max(0.0, self.total))
+
+    def deviation(self, R: np.ndarray, p: np.ndarray, tolerance: PathTolerance) -> tuple[np.ndarray, np.ndarray]:
+        """As CommandedMove.deviation, over the helix: theta read from the orientation (the
+        turn about the axis, unwrapped along the probe, which is in time order), from the
+        position (the axial advance, or the angle about the axis) and their midpoint."""
+        a = self.axis
+        vee, cosine = _vee_and_cosine(R @ self.start.rotation.T)
+        candidates = [self._clamped(np.unwrap(np.arctan2(vee @ a, cosine)))]
+        radius = float(np.linalg.norm(self.radial))
+        if radius > 1e-4:
+            offset = p - self.point
+            radial = offset - (offset @ a)[:, None] * a
+            turn = np.arctan2(np.cross(self.radial, radial) @ a, radial @ self.radial)
+            unwrapped = np.unwrap(turn)
+            candidates.append(self._clamped(unwrapped + 2.0 * math.pi * np.round((candidates[0] - unwrapped) / (2.0 * math.pi))))
+        elif abs(self.lead) > 1e-9:
+            candidates.append(self._clamped((p - self.start.translation) @ a / self.lead))
+        if len(candidates) == 2:
+            candidates.append(0.5 * (candidates[0] + candidates[1]))
+        count = len(p)
+        best = np.full(count, np.inf)
+        best_position, best_orientation = np.full(count, np.inf), np.full(count, np.inf)
+        start_offset = self.start.translation - self.point
+        for theta in candidates:
+            H = _rotations_about(a, theta)
+            position = np.linalg.norm(p - (self.point + H @ start_offset + (self.lead * theta)[:, None] * a), axis=1)
+            orientation = _rotation_errors(H @ self.start.rotation, R)
+            score = np.maximum(position / tolerance.position, orientation / tolerance.orientation)
+            better = score < best
+            best[better], best_position[better], best_orientation[better] = score[better], position[better], orientation[better]
+        return best_position, best_orientation
+
+
+class CommandedGoal:
+    """An approach: only its goal is commanded (eq. 10 picks the way there)."""
+
+    def __init__(self, target: pin.SE3):
+        self.end = target
+
+    def deviation(self, R, p, tolerance):
+        return None
+
+
+Commanded = CommandedMove | CommandedScrew | CommandedGoal
+
+
+# -- the interpolant between samples ----------------------------------------------------
+def quintic_probe(times: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, first: int, last: int,
+                  density: int = PROBE_DENSITY) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, q, interval index) on `density` points per sample interval from sample `first` to
+    `last` (both included), through the quintic Hermite each interval's end samples define
+    (positions, velocities and accelerations), as joint_trajectory_controller interpolates."""
+    if last <= first:
+        return times[first:first + 1], q[first:first + 1], np.array([first])
+    u = np.arange(density) / density
+    u2, u3 = u * u, u * u * u
+    u4, u5 = u3 * u, u3 * u2
+    basis = np.stack([1 - 10 * u3 + 15 * u4 - 6 * u5, u - 6 * u3 + 8 * u4 - 3 * u5, 0.5 * u2 - 1.5 * u3 + 1.5 * u4 - 0.5 * u5,
+                      0.5 * u3 - u4 + 0.5 * u5, -4 * u3 + 7 * u4 - 3 * u5, 10 * u3 - 15 * u4 + 6 * u5])  # (6, D)
+    k = np.arange(first, last)
+    h = (times[k + 1] - times[k])[:, None]  # (I, 1)
+    terms = np.stack([q[k], v[k] * h, a[k] * h * h, a[k + 1] * h * h, v[k + 1] * h, q[k + 1]])  # (6, I, N)
+    probe = np.einsum("cd,cin->idn", basis, terms).reshape(-1, q.shape[1])
+    t = (times[k][:, None] + h * u[None, :]).ravel()
+    interval = np.repeat(k, density)
+    return np.append(t, times[last]), np.vstack([probe, q[last]]), np.append(interval, last)
+
+
+# -- the check ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CheckedSegment:
+    """One segment of the returned trajectory, as the verifier reads it."""
+
+    task: int  # -1: recovery
+    first: int  # sample indices
+    last: int
+    commanded: Commanded | None  # None: recovery (no relative path is commanded)
+    complete: bool  # the task ran to its end (False: a failed plan's cut last segment)
+
+
+@dataclass(frozen=True)
+class Violation:
+    kind: str
+    segment: int  # index into the checked segments
+    time: float
+    detail: str
+
+
+@dataclass
+class Verdict:
+    violation: Violation | None
+    max_path_deviation: tuple[float, float] | None
+    max_joint_limit_violation: float
+    min_obstacle_distance: float | None
+    min_arm_distance: float
+    sample_relative_poses: list[pin.SE3] = field(default_factory=list)
+
+
+class Verifier:
+    def __init__(self, workcell: Workcell, clearance: Clearance, tolerance: PathTolerance,
+                 goal_tolerance: tuple[float, float], hard_position_limits: bool,
+                 velocity_limit: np.ndarray | None, acceleration_limit: np.ndarray | None):
+        """`velocity_limit` / `acceleration_limit` (already scaled) None: the timing is not
+        promised (the integration view): neither the rate limits nor rest at task ends."""
+        self.workcell, self.clearance, self.tolerance = workcell, clearance, tolerance
+        self.goal_tolerance = goal_tolerance
+        self.hard_position_limits = hard_position_limits
+        self.velocity_limit, self.acceleration_limit = velocity_limit, acceleration_limit
+        self._reach = self._body_reach()
+
+    def _body_reach(self) -> np.ndarray:
+        """(N, bodies): how far a point of each body can be from each joint's axis, bounded
+        by the link lengths between them: a joint moving by dq moves the body by at most
+        dq times this (prismatic: dq)."""
+        wc = self.workcell
+        reach = np.zeros((wc.dof, len(self.clearance.links)))
+        column_of_joint = {joint_id: c for c, joint_id in enumerate(j for ids in wc.arm_joint_ids for j in ids)}
+        for b, body in enumerate(self.clearance.links):
+            ids = wc.arm_joint_ids[body.arm]
+            extent = float(np.linalg.norm(body.local.translation)) + body.half_length + body.radius
+            position = ids.index(body.joint_id)
+            for i in range(position, -1, -1):
+                joint_id = ids[i]
+                c = column_of_joint[joint_id]
+                if wc.joint_kinds[c] == "prismatic":
+                    reach[c, b] = 1.0
+                else:
+                    reach[c, b] = extent
+                extent += float(np.linalg.norm(wc.model.jointPlacements[joint_id].translation))
+        return reach
+
+    def _relative(self, Q: np.ndarray, with_clearance: bool, deadline: Deadline):
+        """T_R at each row of Q (rotations, positions), and (min obstacle, min arm) distances
+        when asked."""
+        wc = self.workcell
+        model, data = wc.model, wc.data
+        f1, f2 = wc.tool_frame_ids
+        count = len(Q)
+        R, p = np.empty((count, 3, 3)), np.empty((count, 3))
+        obstacle, arm = np.full(count, np.inf), np.full(count, np.inf)
+        for k in range(count):
+            if k % 256 == 0:
+                deadline.check()
+            pin.forwardKinematics(model, data, Q[k])
+            T = pin.updateFramePlacement(model, data, f1).actInv(pin.updateFramePlacement(model, data, f2))
+            R[k], p[k] = T.rotation, T.translation
+            if with_clearance:
+                o, a = self.clearance.minimum_distances()
+                obstacle[k] = np.inf if o is None else o
+                arm[k] = a
+        return R, p, obstacle, arm
+
+    def check(self, times: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, segments: list[CheckedSegment],
+              deadline: Deadline = NO_DEADLINE) -> Verdict:
+        wc, tol = self.workcell, self.tolerance
+        violations: list[Violation] = []
+        R_samples, p_samples, obstacle, arm = self._relative(q, True, deadline)
+        has_obstacles = bool(self.clearance.obstacles)
+
+        # Velocity and acceleration limits at the samples.
+        for name, values, limit in (("velocity", v, self.velocity_limit), ("acceleration", a, self.acceleration_limit)):
+            if limit is None:
+                continue
+            ratio = np.abs(values) / limit
+            bad = np.argwhere(ratio > 1.0 + RATE_ROUNDING)
+            if bad.size:
+                k, j = bad[0]
+                violations.append(Violation("joint_limits", self._segment_of(segments, k), float(times[k]),
+                                            f"{wc.joint_names[j]} {name} {values[k, j]:.6g} past its limit {limit[j]:.6g}"))
+
+        worst_position = worst_orientation = None
+        worst_limit = 0.0
+        min_obstacle = float(obstacle.min()) if has_obstacles and len(obstacle) else None
+        min_arm = float(arm.min()) if len(arm) else math.inf
+        for index, segment in enumerate(segments):
+            deadline.check()
+            t, Q, interval = quintic_probe(times, q, v, a, segment.first, segment.last)
+            # Joint position limits (hqp): widened to where a recovery starts outside them.
+            lower, upper = wc.lower, wc.upper
+            if segment.task < 0:
+                lower, upper = np.minimum(lower, q[segment.first]), np.maximum(upper, q[segment.first])
+            over = np.maximum(Q - upper, lower - Q)
+            worst_limit = max(worst_limit, float(over.max(initial=0.0)))
+            if self.hard_position_limits and over.max(initial=0.0) > LIMIT_ROUNDING:
+                k, j = np.argwhere(over > LIMIT_ROUNDING)[0]
+                side = "upper" if Q[k, j] > upper[j] else "lower"
+                violations.append(Violation("joint_limits", index, float(t[k]),
+                                            f"{wc.joint_names[j]} {Q[k, j]:.6g} past its {side} limit by {over[k, j]:.3g}"))
+            # The commanded path, at every probe point.
+            between = np.flatnonzero(np.arange(len(t)) % PROBE_DENSITY != 0)
+            commanded = segment.commanded
+            path_checked = commanded is not None and not isinstance(commanded, CommandedGoal)
+            clear = self._needs_clearance(q, obstacle, arm, Q, interval, segment)
+            need = np.union1d(between, clear) if path_checked else clear
+            R_probe, p_probe = np.empty((len(t), 3, 3)), np.empty((len(t), 3))
+            samples = np.flatnonzero(np.arange(len(t)) % PROBE_DENSITY == 0)
+            sample_index = interval[samples]
+            R_probe[samples], p_probe[samples] = R_samples[sample_index], p_samples[sample_index]
+            if need.size:
+                R_need, p_need, o_need, a_need = self._relative(Q[need], bool(clear.size), deadline)
+                R_probe[need], p_probe[need] = R_need, p_need
+                if clear.size:
+                    in_clear = np.isin(need, clear)
+                    o_need, a_need = o_need[in_clear], a_need[in_clear]
+                    if has_obstacles and o_need.size:
+                        min_obstacle = min(min_obstacle, float(o_need.min()))
+                    if a_need.size:
+                        min_arm = min(min_arm, float(a_need.min()))
+                    for kind, values in (("obstacle", o_need), ("arm", a_need)):
+                        hit = np.flatnonzero(values < 0.0)
+                        if hit.size:
+                            k = need[in_clear][hit[0]]
+                            violations.append(Violation("collision", index, float(t[k]), f"{kind} distance {values[hit[0]]:.3g} m"))
+            for kind, values in (("obstacle", obstacle), ("arm", arm)):
+                hit = segment.first + np.flatnonzero(values[segment.first:segment.last + 1] < 0.0)
+                if hit.size:
+                    violations.append(Violation("collision", index, float(times[hit[0]]), f"{kind} distance {values[hit[0]]:.3g} m"))
+            if path_checked:
+                position, orientation = commanded.deviation(R_probe, p_probe, tol)
+                worst_position = max(worst_position or 0.0, float(position.max()))
+                worst_orientation = max(worst_orientation or 0.0, float(orientation.max()))
+                off = np.flatnonzero((position > tol.position) | (orientation > tol.orientation))
+                if off.size:
+                    k = off[0]
+                    violations.append(Violation("tracking", index, float(t[k]),
+                                                f"{position[k]:.3g} m / {orientation[k]:.3g} rad from the commanded path "
+                                                f"(tolerance {tol.position:g} m / {tol.orientation:g} rad)"))
+            # A task's end: at rest, at its goal.
+            if segment.complete and segment.task >= 0:
+                k = segment.last
+                goal = commanded.end
+                position = float(np.linalg.norm(p_samples[k] - goal.translation))
+                orientation = float(rotation_angles((goal.rotation.T @ R_samples[k])[None])[0])
+                position_tolerance, orientation_tolerance = self.goal_tolerance
+                if position > position_tolerance * (1 + 1e-6) or orientation > orientation_tolerance * (1 + 1e-6):
+                    violations.append(Violation("tracking", index, float(times[k]),
+                                                f"ends {position:.3g} m / {orientation:.3g} rad from its goal"))
+                if self.velocity_limit is not None and np.abs(v[k]).max() > 0.0:
+                    violations.append(Violation("timing", index, float(times[k]), "does not end at rest"))
+        violation = min(violations, key=lambda x: x.time) if violations else None
+        relative = [pin.SE3(R_samples[k], p_samples[k]) for k in range(len(q))]
+        return Verdict(violation, None if worst_position is None else (worst_position, worst_orientation), worst_limit,
+                       min_obstacle, min_arm, relative)
+
+    def _needs_clearance(self, q: np.ndarray, obstacle: np.ndarray, arm: np.ndarray, Q: np.ndarray, interval: np.ndarray,
+                         segment: CheckedSegment) -> np.ndarray:
+        """Probe points between samples where a collision cannot be ruled out from the
+        samples' distances: where a body may have moved (by the joints' travel times the
+        link lengths) more than the clearance of the sample before."""
+        if segment.last <= segment.first:
+            return np.zeros(0, dtype=int)
+        wc = self.workcell
+        D = PROBE_DENSITY
+        count = segment.last - segment.first
+        Qi = Q[: count * D].reshape(count, D, -1)
+        travel = np.abs(np.diff(np.concatenate([Qi, Q[D::D][:count, None, :]], axis=1), axis=1)).sum(axis=1) * 1.1  # (I, N)
+        moved = travel @ self._reach  # (I, bodies): bound on each body's displacement
+        arms = np.array([body.arm for body in self.clearance.links])
+        per_arm = np.stack([moved[:, arms == 0].max(axis=1), moved[:, arms == 1].max(axis=1)], axis=1)
+        k = np.arange(segment.first, segment.last)
+        doubtful = arm[k] <= per_arm.sum(axis=1)
+        if self.clearance.obstacles:
+            doubtful |= obstacle[k] <= per_arm.max(axis=1)
+        rows = np.flatnonzero(doubtful)
+        if not rows.size:
+            return np.zeros(0, dtype=int)
+        return (rows[:, None] * D + np.arange(1, D)[None, :]).ravel()
+
+    @staticmethod
+    def _segment_of(segments: list[CheckedSegment], sample: int) -> int:
+        for index, segment in enumerate(segments):
+            if segment.first <= sample <= segment.last:
+                return index
+        return len(segments) - 1
