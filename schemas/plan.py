@@ -46,7 +46,7 @@ class ScrewTask(Strict):
     axis: UnitVector3
     point: Point = Field(default_factory=Point)
     pitch: float = Field(ge=-1.0, le=1.0, description="Metres per turn; negative for a left-hand thread.")
-    turns: float = Field(ge=-100.0, le=100.0)
+    turns: float = Field(ge=-100.0, le=100.0, json_schema_extra={"not": {"const": 0}}, description="Non-zero.")
     angular_speed: float = Field(default=1.0, ge=MIN_ANGULAR_SPEED, le=10.0, description="Rotation rate about the axis, rad/s.")
     linear_speed: float = Field(default=DEFAULT_LINEAR_SPEED, ge=MIN_LINEAR_SPEED, le=5.0, description="Cap on the relative linear speed, m/s.")
     keep_speed: bool = Field(default=True, description="Keep the thread rate in the timed trajectory (default for a screw).")

@@ -101,7 +101,8 @@ class Clearance:
         self._obstacle_centers = np.array([o.local.translation for o in obstacles]).reshape(-1, 3)
         self._obstacle_extent = np.array([o.half_length + o.radius for o in obstacles])
         self._link_extent = np.array([b.half_length + b.radius for b in self.links])
-        self._arm_pair_index = tuple(np.array(side) for side in zip(*self.arm_pairs))
+        # Two index arrays (empty when every pair is hand against hand, e.g. one-link arms).
+        self._arm_pair_index = (np.array([i for i, _ in self.arm_pairs], dtype=int), np.array([j for _, j in self.arm_pairs], dtype=int))
 
     def _placements(self) -> list[pin.SE3]:
         oMi = self.workcell.data.oMi

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 
 from service.app import create_app
 from service.settings import Settings
-from test_hardening_input import arm_urdf
+from urdf_samples import arm_urdf
 
 ROOT = Path(__file__).resolve().parent.parent
 EXTREMES = [5e-324, -5e-324, 2.2250738585072014e-308, 1e-300, 1e-12, 1e300, -1e300, 1e308, -1e308,

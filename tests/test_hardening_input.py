@@ -13,41 +13,9 @@ import httpx
 import pytest
 
 from live_server import live_server
+from urdf_samples import arm_urdf, deep_urdf
 
 ROOT = Path(__file__).resolve().parent.parent
-LIMIT = '<limit lower="-3" upper="3" velocity="2" effort="1"/>'
-
-
-def deep_urdf(fixed_joints: int) -> str:
-    """A chain of fixed joints (each link 1 mm on), then one revolute joint to `tip`."""
-    parts = ['<robot name="deep"><link name="base_link"/>']
-    parent = "base_link"
-    for i in range(fixed_joints):
-        parts.append(f'<link name="l{i}"/><joint name="f{i}" type="fixed"><parent link="{parent}"/>'
-                     f'<child link="l{i}"/><origin xyz="0 0 0.001"/></joint>')
-        parent = f"l{i}"
-    parts.append(f'<link name="tip"/><joint name="turn" type="revolute"><parent link="{parent}"/><child link="tip"/>'
-                 f'<axis xyz="0 0 1"/>{LIMIT}</joint></robot>')
-    return "".join(parts)
-
-
-def arm_urdf(off_chain_joints: int = 0, axis: str = "0 0 1", origin: str = "0 0 0.1", upper: str = "3") -> str:
-    """A 6-joint arm base_link..tip, and revolute joints off the chain hanging from base_link."""
-    parts = ['<robot name="wide"><link name="base_link"/>']
-    parent = "base_link"
-    for i in range(6):
-        child = "tip" if i == 5 else f"a{i}"
-        parts.append(f'<link name="{child}"/><joint name="j{i}" type="revolute"><parent link="{parent}"/>'
-                     f'<child link="{child}"/><origin xyz="{origin}" rpy="0 0.3 0"/><axis xyz="{axis if i == 2 else "0 0 1"}"/>'
-                     f'<limit lower="-3" upper="{upper}" velocity="2" effort="1"/></joint>')
-        parent = child
-    for i in range(off_chain_joints):
-        parts.append(f'<link name="o{i}"/><joint name="o{i}" type="revolute"><parent link="base_link"/>'
-                     f'<child link="o{i}"/><axis xyz="1 0 0"/>{LIMIT}</joint>')
-    parts.append("</robot>")
-    return "".join(parts)
-
-
 def urdf_robot(xml: str, tip: str = "tip") -> dict:
     return {"name": "custom", "description": {"urdf": {"xml": xml, "base_link": "base_link", "tip_link": tip}},
             "base": {"position": {"x": 1.0}}}

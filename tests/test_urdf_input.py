@@ -9,7 +9,7 @@ from solver.catalog import CATALOG
 from solver.chain import chain_from_urdf
 from solver.errors import InvalidInput
 from solver.urdf import URDFLimits, chain_urdf
-from test_hardening_input import arm_urdf, deep_urdf
+from urdf_samples import arm_urdf, deep_urdf
 from test_jacobians import PRISMATIC_URDF
 
 

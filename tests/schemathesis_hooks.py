@@ -1,0 +1,175 @@
+"""Schemathesis hooks for tests/test_schemathesis.py (SCHEMATHESIS_HOOKS=schemathesis_hooks).
+
+The OpenAPI document states every constraint JSON Schema can state; a few of the server's
+rules relate two fields, or a field to a model, and no schema can say them. For positive
+(schema-conforming) cases only, `map_case` makes generated bodies keep those rules, and keeps
+plans small so that a run stays bounded. Negative cases are left as drawn. What it changes:
+
+cross-field rules the schema cannot state
+- `start` / `positions`: when given, exactly N values (N from the chosen descriptions);
+- a DH row: lower < upper;
+- a URDF description: its `xml` is a small real 6-joint arm (a URDF's validity is not JSON
+  Schema), `base_link` / `tip_link` its links, a per-joint `acceleration` list 6 long;
+- `link_radius` as a list: one per link; the two robot names differ;
+- `timing.limits[].joint` and `secondary.absolute[].robot` name joints / robots that exist;
+  an absolute constraint carries the fields its `type` needs;
+
+size (the run must stay within minutes on 2 cores)
+- at most 2 tasks and 2 waypoints; task positions scaled into 0.3 m; screws at most half a turn;
+- speeds at least 0.05 m/s and 0.2 rad/s; `sample_period` at least 0.02 s; scales at least 0.2;
+  at most 2 obstacles.
+
+`after_call` counts responses per operation and status into $TANDEM_SCHEMATHESIS_COUNTS.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections import Counter
+from pathlib import Path
+
+import schemathesis
+from schemathesis import GenerationMode
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from urdf_samples import arm_urdf  # noqa: E402
+
+CATALOG_JOINTS = {"ur5": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"],
+                  "panda": [f"panda_joint{i}" for i in range(1, 8)],
+                  "puma560": [f"joint{i}" for i in range(1, 7)]}
+ARM_URDF = arm_urdf()
+ARM_JOINTS = [f"j{i}" for i in range(6)]
+BODY_OPERATIONS = {"/v1/plan", "/v1/compare", "/v1/kinematics"}
+COUNTS: Counter = Counter()
+
+
+def _joint_names(robot: dict) -> list[str]:
+    description = robot.get("description") or {}
+    if "catalog" in description:
+        return CATALOG_JOINTS[description["catalog"]]
+    if "dh" in description:
+        return [f"joint{i + 1}" for i in range(len(description["dh"]["links"]))]
+    return ARM_JOINTS
+
+
+def _fix_robot(robot: dict) -> None:
+    description = robot.get("description") or {}
+    if "dh" in description:
+        for link in description["dh"]["links"]:
+            low, high = sorted((link["lower"], link["upper"]))
+            if low == high:
+                low, high = (low - 1.0, high) if high > 0 else (low, high + 1.0)
+            link["lower"], link["upper"] = low, high
+    if "urdf" in description:
+        urdf = description["urdf"]
+        urdf.update(xml=ARM_URDF, base_link="base_link", tip_link="tip")
+        if isinstance(urdf.get("acceleration"), list):
+            urdf["acceleration"] = (urdf["acceleration"] * 6)[:6] or None
+    radius = robot.get("link_radius")
+    if isinstance(radius, list):
+        dof = len(_joint_names(robot))
+        robot["link_radius"] = (radius * dof)[:dof] or 0.05
+
+
+def _fit(values: list, count: int) -> list:
+    return (list(values) + [0.0] * count)[:count]
+
+
+def _scale_positions(node) -> None:
+    """Positions and points in a task, scaled into 0.3 m (the sign kept)."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if key in ("position", "point") and isinstance(value, dict):
+                for axis in ("x", "y", "z"):
+                    if axis in value:
+                        value[axis] = value[axis] * 0.3 / 1000.0
+            else:
+                _scale_positions(value)
+    elif isinstance(node, list):
+        for item in node:
+            _scale_positions(item)
+
+
+def _small_task(task: dict) -> None:
+    _scale_positions(task)
+    if "waypoints" in task:
+        task["waypoints"] = task["waypoints"][:2]
+    if "turns" in task:
+        task["turns"] = max(min(task["turns"], 0.5), -0.5) or 0.1
+    if "linear_speed" in task:
+        task["linear_speed"] = max(task["linear_speed"], 0.05)
+    if "angular_speed" in task:
+        task["angular_speed"] = max(task["angular_speed"], 0.2)
+
+
+def _fix_absolute(constraint: dict, names: list[str]) -> None:
+    if isinstance(constraint.get("robot"), str) and constraint["robot"] not in names:
+        constraint["robot"] = 1
+    kind = constraint["type"]
+    if kind == "pointing":
+        constraint.setdefault("axis", {"z": 1.0})
+        constraint.setdefault("world_axis", {"z": -1.0})
+        constraint["axis"] = constraint["axis"] or {"z": 1.0}
+        constraint["world_axis"] = constraint["world_axis"] or {"z": -1.0}
+    elif kind == "pose":
+        target = constraint.get("target")
+        if not isinstance(target, dict) or not set(target) <= {"position", "orientation"}:
+            constraint["target"] = {}
+    else:
+        target = constraint.get("target")
+        if not isinstance(target, dict) or not target or not set(target) <= {"x", "y", "z", "w"}:
+            constraint["target"] = {"w": 1.0}
+
+
+def _fix(body: dict, path: str) -> None:
+    robots = body.get("workcell", {}).get("robots", [])
+    for robot in robots:
+        _fix_robot(robot)
+    if len(robots) == 2 and robots[0].get("name") is not None and robots[0].get("name") == robots[1].get("name"):
+        robots[1]["name"] = (robots[1]["name"] + "_2")[-64:]
+    names = [robot.get("name") or f"robot{i + 1}" for i, robot in enumerate(robots)]
+    joints = [f"{name}/{joint}" for name, robot in zip(names, robots) for joint in _joint_names(robot)]
+    key = "positions" if path == "/v1/kinematics" else "start"
+    if body.get(key) is not None:
+        body[key] = _fit(body[key], len(joints))
+    if path == "/v1/kinematics":
+        return
+    body["tasks"] = body["tasks"][:2]
+    for task in body["tasks"]:
+        _small_task(task)
+    workcell = body["workcell"]
+    if "obstacles" in workcell:
+        workcell["obstacles"] = workcell["obstacles"][:2]
+    timing = body.get("timing") or {}
+    if "sample_period" in timing:
+        timing["sample_period"] = max(timing["sample_period"], 0.02)
+    for scale in ("velocity_scale", "acceleration_scale"):
+        if scale in timing:
+            timing[scale] = max(timing[scale], 0.2)
+    for override in timing.get("limits") or []:
+        override["joint"] = joints[0]
+    for constraint in (body.get("secondary") or {}).get("absolute") or []:
+        _fix_absolute(constraint, names)
+
+
+@schemathesis.hook
+def map_case(ctx, case):
+    meta = case.meta
+    if (meta is not None and meta.generation.mode == GenerationMode.POSITIVE
+            and case.operation.path in BODY_OPERATIONS and isinstance(case.body, dict)):
+        try:
+            _fix(case.body, case.operation.path)
+        except (KeyError, TypeError, AttributeError, IndexError):
+            pass  # a shape the fixes do not know: sent as drawn
+    return case
+
+
+@schemathesis.hook
+def after_call(ctx, case, response):
+    mode = case.meta.generation.mode.value if case.meta is not None else "unknown"
+    COUNTS[f"{case.method} {case.operation.path} {mode} {response.status_code}"] += 1
+    target = os.environ.get("TANDEM_SCHEMATHESIS_COUNTS")
+    if target:
+        Path(target).write_text(json.dumps(COUNTS, sort_keys=True))
