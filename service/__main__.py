@@ -1,4 +1,5 @@
-"""`python -m service`: serve with the TANDEM_* settings (host, port, workers, ...)."""
+"""`python -m service`: serve with the TANDEM_* settings (host, port, workers, ...), which are
+validated first: a bad value stops start-up with a message naming it (exit status 1)."""
 
 from __future__ import annotations
 
@@ -7,16 +8,31 @@ import tempfile
 
 import uvicorn
 
+from .observability import uvicorn_log_config
+from .server import ProblemH11Protocol
 from .settings import Settings
 
 
-def main() -> None:
+def uvicorn_options(settings: Settings) -> dict:
+    """uvicorn's options for these settings: JSON logs, bounded keep-alive and header times,
+    and a graceful shutdown (SIGTERM) that lets a request in flight finish within its deadline."""
+    return dict(
+        host=settings.host, port=settings.port, workers=settings.workers,
+        http=ProblemH11Protocol.with_header_timeout(settings.header_timeout),
+        timeout_keep_alive=settings.keep_alive_timeout,
+        timeout_graceful_shutdown=settings.deadline + 2,
+        log_config=uvicorn_log_config(settings.log_level), log_level=settings.log_level,
+        access_log=False,  # tandem.access logs one line per request, with its request id
+        server_header=False,
+    )
+
+
+def main(app: str = "service.app:app") -> None:
     settings = Settings.from_env()
     if settings.workers > 1 and not os.environ.get("PROMETHEUS_MULTIPROC_DIR"):
         # prometheus-client's multiprocess mode: each worker writes here, /metrics sums them.
         os.environ["PROMETHEUS_MULTIPROC_DIR"] = tempfile.mkdtemp(prefix="tandem-metrics-")
-    uvicorn.run("service.app:app", host=settings.host, port=settings.port, workers=settings.workers,
-                access_log=False, log_level=settings.log_level)
+    uvicorn.run(app, **uvicorn_options(settings))
 
 
 if __name__ == "__main__":

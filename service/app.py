@@ -2,18 +2,38 @@
 
 from __future__ import annotations
 
+import copy
+import gc
+from http import HTTPStatus
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from starlette.middleware.cors import CORSMiddleware
 
-from .middleware import BodyLimit, RequestContext
+from .middleware import BearerAuth, BodyLimit, BodyTimeout, RequestContext, ServerErrors
 from .observability import configure_logging
-from .problems import install_problem_handlers, use_problem_media_type
+from .problems import PROBLEM_MEDIA_TYPE, install_problem_handlers, use_problem_media_type
 from .routers import health, kinematics, plan, robots
-from .runner import PlanRunner
+from .runner import WorkPool
 from .settings import Settings
 from .warmup import warm_up
+
+
+def _require_bearer(schema: dict) -> dict:
+    """With keys set, the document says so: a bearer scheme on every operation but the probes."""
+    schema.setdefault("components", {}).setdefault("securitySchemes", {})["bearer"] = {
+        "type": "http", "scheme": "bearer", "description": "a key whose SHA-256 is in TANDEM_API_KEYS"}
+    refused = {str(status): {"description": HTTPStatus(status).phrase,
+                             "content": {PROBLEM_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}}}
+               for status in (401, 403)}
+    for path, operations in schema.get("paths", {}).items():
+        if path in BearerAuth.OPEN_PATHS:
+            continue
+        for operation in operations.values():
+            operation["security"] = [{"bearer": []}]
+            operation.setdefault("responses", {}).update(copy.deepcopy(refused))
+    return schema
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -22,12 +42,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        app.state.runner = PlanRunner(settings.plan_threads, settings.queue_size, settings.deadline)
+        app.state.runner = WorkPool(settings.plan_threads, settings.queue_size, settings.deadline, "plan")
+        app.state.kinematics = WorkPool(settings.kinematics_threads, 16, settings.deadline, "kinematics")
+        app.state.parser = WorkPool(settings.parse_threads, 16, None, "parse")
         warm_up()
+        # What start-up built lives as long as the process: keep it out of every collection.
+        gc.collect()
+        gc.freeze()
         app.state.ready = True
         yield
         app.state.ready = False
-        app.state.runner.shutdown()
+        for pool in (app.state.runner, app.state.kinematics, app.state.parser):
+            pool.shutdown()
 
     app = FastAPI(
         title="Tandem",
@@ -43,12 +69,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def openapi() -> dict:
         if app.openapi_schema is None:
             schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
-            app.openapi_schema = use_problem_media_type(schema)
+            schema = use_problem_media_type(schema)
+            app.openapi_schema = _require_bearer(schema) if settings.api_keys else schema
         return app.openapi_schema
 
     app.openapi = openapi
-    # Outermost first: the request context sees every response, the body limit every body.
+    # add_middleware puts each outside the ones before it: listed innermost first.
+    app.add_middleware(ServerErrors)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(BodyTimeout, seconds=settings.body_timeout)
+    app.add_middleware(BearerAuth, digests=settings.api_key_digests)
+    if settings.cors_origins:  # closed by default: no CORS headers, browsers keep to same-origin
+        app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins), allow_methods=["GET", "HEAD", "POST"],
+                           allow_headers=["authorization", "content-type", "x-request-id"], expose_headers=["x-request-id"])
     app.add_middleware(RequestContext)
     return app
 

@@ -1,15 +1,21 @@
-"""ASGI middleware: request ids and access log lines, metrics, and the body size limit."""
+"""ASGI middleware: request ids and access log lines, metrics, bearer tokens, the body size
+limit and time limit, and one problem+json 500 for whatever escapes a route."""
 
 from __future__ import annotations
 
+import asyncio
+import hashlib
+import hmac
 import logging
 import time
 import uuid
 
-from .observability import LATENCY, REJECTIONS, REQUESTS, request_id
+from .body import BodyTimedOut
+from .observability import LATENCY, REJECTIONS, REQUESTS, metric_labels, request_id
 from .problems import problem_response
 
 log = logging.getLogger("tandem.access")
+errors_log = logging.getLogger("tandem.errors")
 
 
 class RequestContext:
@@ -38,11 +44,10 @@ class RequestContext:
             await self.app(scope, receive, send_with_id)
         finally:
             elapsed = time.perf_counter() - started
-            route = scope.get("route")
-            path = getattr(route, "path", None) or "unmatched"
-            REQUESTS.labels(scope["method"], path, str(status["code"])).inc()
-            LATENCY.labels(scope["method"], path).observe(elapsed)
-            log.info("request", extra={"fields": {"method": scope["method"], "path": scope["path"], "route": path,
+            method, path = metric_labels(scope)
+            REQUESTS.labels(method, path, str(status["code"])).inc()
+            LATENCY.labels(method, path).observe(elapsed)
+            log.info("request", extra={"fields": {"method": scope["method"][:16], "path": scope["path"][:256], "route": path,
                                                   "status": status["code"], "duration_ms": round(elapsed * 1e3, 2)}})
             request_id.reset(token)
 
@@ -89,3 +94,89 @@ class BodyLimit:
             await send(message)
 
         await self.app(scope, limited_receive, guarded_send)
+
+
+class BodyTimeout:
+    """A request's body must arrive within `seconds` of its headers: past that, the route's
+    next read raises BodyTimedOut (answered 408, connection closed)."""
+
+    def __init__(self, app, seconds: float):
+        self.app = app
+        self.seconds = seconds
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        expires = asyncio.get_running_loop().time() + self.seconds
+
+        async def timed_receive():
+            try:
+                async with asyncio.timeout_at(expires):
+                    return await receive()
+            except TimeoutError:
+                REJECTIONS.labels("body_timeout").inc()
+                raise BodyTimedOut(f"the request body did not arrive within {self.seconds:g} s") from None
+
+        await self.app(scope, timed_receive, send)
+
+
+class ServerErrors:
+    """Whatever escapes a route: one JSON log line and a 500 problem+json. The exception is
+    not re-raised, so uvicorn neither prints a second, plain-text traceback nor closes the
+    keep-alive connection."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        started = False
+
+        async def watched_send(message):
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            await self.app(scope, receive, watched_send)
+        except Exception:
+            errors_log.exception("unhandled error", extra={"fields": {"method": scope["method"][:16], "path": scope["path"][:256]}})
+            if not started:  # else the response is cut short; uvicorn closes the connection
+                await problem_response(500, "internal error; it has been logged")(scope, receive, send)
+
+
+class BearerAuth:
+    """`Authorization: Bearer <key>` on every route but the open ones, when keys are set:
+    401 without a token, 403 with a wrong one. Keys are held as SHA-256 digests and compared
+    in constant time."""
+
+    OPEN_PATHS = frozenset({"/healthz", "/readyz"})
+
+    def __init__(self, app, digests: tuple[bytes, ...]):
+        self.app = app
+        self.digests = digests
+
+    def _known(self, token: bytes) -> bool:
+        digest = hashlib.sha256(token).digest()
+        matched = False
+        for known in self.digests:  # every digest compared: the time does not tell which matched
+            matched |= hmac.compare_digest(digest, known)
+        return matched
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or not self.digests or scope["path"] in self.OPEN_PATHS:
+            return await self.app(scope, receive, send)
+        authorization = dict(scope.get("headers") or []).get(b"authorization", b"")
+        scheme, _, token = authorization.partition(b" ")
+        if scheme.lower() != b"bearer" or not token.strip():
+            REJECTIONS.labels("unauthenticated").inc()
+            response = problem_response(401, "this service needs `Authorization: Bearer <key>`",
+                                        headers={"WWW-Authenticate": 'Bearer realm="tandem"'})
+        elif not self._known(token.strip()):
+            REJECTIONS.labels("forbidden").inc()
+            response = problem_response(403, "the bearer token is not one of this service's keys",
+                                        headers={"WWW-Authenticate": 'Bearer realm="tandem", error="invalid_token"'})
+        else:
+            return await self.app(scope, receive, send)
+        await response(scope, receive, send)

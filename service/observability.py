@@ -23,6 +23,19 @@ PLAN_FAILURES = Counter("tandem_plan_failures_total", "Plans that ended as statu
 REJECTIONS = Counter("tandem_rejections_total", "Requests refused before planning", ["reason"])
 
 
+KNOWN_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"})
+
+
+def metric_labels(scope) -> tuple[str, str]:
+    """(method, route) as bounded labels: a known method and the matched route template,
+    else "other" (a made-up method or path must not mint a new time series)."""
+    method = scope["method"] if scope["method"] in KNOWN_METHODS else "other"
+    route = getattr(scope.get("route"), "path", None)  # FastAPI's routes: the template
+    if route is None and "endpoint" in scope:  # Starlette's own (/docs, /openapi.json): no parameters
+        route = scope["path"]
+    return method, route or "other"
+
+
 def metrics_payload() -> tuple[bytes, str]:
     """The exposition text; aggregated over worker processes when PROMETHEUS_MULTIPROC_DIR is set."""
     if os.environ.get("PROMETHEUS_MULTIPROC_DIR"):
@@ -58,3 +71,18 @@ def configure_logging(level: str = "info") -> None:
     root.handlers[:] = [handler]
     root.setLevel(level.upper())
     root.propagate = False
+
+
+def uvicorn_log_config(level: str = "info") -> dict:
+    """logging.config for uvicorn: its own loggers (uvicorn, uvicorn.error, uvicorn.access),
+    tandem's and the root's, all as JSON lines on stdout."""
+    level = level.upper()
+    json_out = {"handlers": ["json"], "level": level, "propagate": False}
+    return {
+        "version": 1,
+        "disable_existing_loggers": False,
+        "formatters": {"json": {"()": "service.observability.JsonFormatter"}},
+        "handlers": {"json": {"class": "logging.StreamHandler", "formatter": "json", "stream": "ext://sys.stdout"}},
+        "loggers": {"uvicorn": json_out, "uvicorn.error": {"level": level}, "uvicorn.access": json_out, "tandem": json_out},
+        "root": {"handlers": ["json"], "level": "WARNING"},
+    }

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import logging
 from http import HTTPStatus
 
 from fastapi import FastAPI, Request
@@ -14,11 +13,11 @@ from schemas import FieldError, Problem
 from schemas.robot import DESCRIPTION_KEYS
 from solver.errors import DeadlineExceeded, InvalidInput
 
+from .body import BodyTimedOut, UnsupportedMediaType
 from .observability import REJECTIONS
 from .runner import QueueFull
 
 PROBLEM_MEDIA_TYPE = "application/problem+json"
-log = logging.getLogger("tandem")
 
 
 def problem_response(status: int, detail: str, errors: list[FieldError] | None = None, headers: dict | None = None) -> JSONResponse:
@@ -74,18 +73,28 @@ async def _deadline(request: Request, exc: DeadlineExceeded) -> JSONResponse:
     return problem_response(504, f"{exc}; the work was stopped")
 
 
-async def _unexpected_error(request: Request, exc: Exception) -> JSONResponse:
-    log.exception("unhandled error on %s %s", request.method, request.url.path)
-    return problem_response(500, "internal error; it has been logged")
+async def _unsupported_media_type(request: Request, exc: UnsupportedMediaType) -> JSONResponse:
+    REJECTIONS.labels("media_type").inc()
+    return problem_response(415, str(exc), [FieldError(loc=["header", "content-type"], msg=str(exc))],
+                            headers={"Accept": "application/json"})
+
+
+async def _body_timed_out(request: Request, exc: BodyTimedOut) -> JSONResponse:
+    # The rest of the body is never read: the connection cannot be reused.
+    return problem_response(408, str(exc), headers={"Connection": "close"})
 
 
 def install_problem_handlers(app: FastAPI) -> None:
+    """Handlers for the errors routes raise. Anything else is middleware.ServerErrors' (a
+    handler for Exception here would sit in Starlette's ServerErrorMiddleware, which
+    re-raises after answering: a second, plain-text traceback and a closed connection)."""
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(InvalidInput, _invalid_input)
     app.add_exception_handler(StarletteHTTPException, _http_error)
     app.add_exception_handler(QueueFull, _queue_full)
     app.add_exception_handler(DeadlineExceeded, _deadline)
-    app.add_exception_handler(Exception, _unexpected_error)
+    app.add_exception_handler(UnsupportedMediaType, _unsupported_media_type)
+    app.add_exception_handler(BodyTimedOut, _body_timed_out)
 
 
 def problem_responses(*statuses: int) -> dict:

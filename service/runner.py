@@ -1,6 +1,9 @@
-"""CPU work off the event loop: a bounded pool of planning threads with a per-request
-deadline. Every long solver loop checks the deadline, so a request past it really stops and
-its thread is free again; a full queue is refused at once (503) instead of piling up."""
+"""CPU work off the event loop: bounded pools of threads with a per-request deadline. Every
+long solver loop checks the deadline, so a request past it really stops and its thread is
+free again; a full queue is refused at once (503) instead of piling up.
+
+The app keeps one pool per kind of work, so one kind cannot starve another: plans, kinematics,
+and the parsing / validation / serialisation of bodies."""
 
 from __future__ import annotations
 
@@ -18,9 +21,10 @@ class QueueFull(RuntimeError):
     pass
 
 
-class PlanRunner:
-    def __init__(self, threads: int, queue_size: int, deadline: float):
-        self.pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="plan")
+class WorkPool:
+    def __init__(self, threads: int, queue_size: int, deadline: float | None, name: str = "plan"):
+        self.name = name
+        self.pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix=name)
         self.capacity = threading.BoundedSemaphore(threads + queue_size)
         self.deadline = deadline
         self.threads = threads
@@ -36,7 +40,7 @@ class PlanRunner:
         """work(deadline) in the pool; QueueFull when it is full, DeadlineExceeded (from the
         work itself) when the budget runs out."""
         if not self.capacity.acquire(blocking=False):
-            raise QueueFull(f"{self._in_flight} requests already running or queued")
+            raise QueueFull(f"{self._in_flight} {self.name} requests already running or queued")
         with self._lock:
             self._in_flight += 1
         deadline = Deadline(self.deadline)  # counts queueing time too
@@ -52,3 +56,6 @@ class PlanRunner:
 
     def shutdown(self) -> None:
         self.pool.shutdown(wait=False, cancel_futures=True)
+
+
+PlanRunner = WorkPool  # the planning pool's earlier name

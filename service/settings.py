@@ -1,34 +1,70 @@
-"""Service settings from environment variables (TANDEM_*), with defaults."""
+"""Service settings from environment variables (TANDEM_*), validated at start-up: a bad value
+stops the process with a message naming the variable, instead of failing later."""
 
 from __future__ import annotations
 
-import os
-from dataclasses import dataclass
+import re
+from typing import Annotated, Literal
+
+from pydantic import Field, ValidationError, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from solver.urdf import URDFLimits
 
-
-def _env(name: str, default, cast):
-    raw = os.environ.get(f"TANDEM_{name}")
-    return default if raw in (None, "") else cast(raw)
+KEY_HASH = re.compile(r"sha256:([0-9a-f]{64})")
 
 
-@dataclass(frozen=True)
-class Settings:
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="TANDEM_", frozen=True, extra="forbid")
+
     host: str = "127.0.0.1"
-    port: int = 8000
-    workers: int = 1  # uvicorn worker processes
-    plan_threads: int = 1  # planning threads per worker process
-    queue_size: int = 8  # requests waiting for a planning thread, beyond those running
-    deadline: float = 30.0  # s per planning request (504 past it)
-    max_body_bytes: int = 8 * 1024 * 1024
-    max_steps: int = 60_000  # integration steps a plan may take
-    max_path_length: float = 20.0  # m of relative path per move task
-    urdf_max_bytes: int = URDFLimits.max_bytes  # per URDF description (solver.urdf)
-    urdf_max_links: int = URDFLimits.max_links
-    urdf_max_joints: int = URDFLimits.max_joints
-    urdf_max_depth: int = URDFLimits.max_depth  # joints from the root to the deepest link
-    log_level: str = "info"
+    port: int = Field(default=8000, ge=1, le=65535)
+    workers: int = Field(default=1, ge=1, description="uvicorn worker processes")
+    plan_threads: int = Field(default=1, ge=1, description="planning threads per worker process")
+    queue_size: int = Field(default=8, ge=0, description="plan requests waiting for a planning thread")
+    kinematics_threads: int = Field(default=2, ge=1, description="threads for /v1/kinematics (not behind plans)")
+    parse_threads: int = Field(default=1, ge=1, description="threads that parse and validate request bodies "
+                               "(one: two CPU-bound threads hand the GIL to each other and starve the event loop)")
+    deadline: float = Field(default=30.0, gt=0, description="s per planning request (504 past it)")
+    max_body_bytes: int = Field(default=8 * 1024 * 1024, ge=1)
+    body_timeout: float = Field(default=10.0, gt=0, description="s a client has to send a request's body (408 past it)")
+    header_timeout: float = Field(default=10.0, gt=0, description="s a client has to send a request's headers")
+    keep_alive_timeout: float = Field(default=5.0, gt=0, description="s an idle keep-alive connection stays open")
+    max_steps: int = Field(default=60_000, ge=1, description="integration steps a plan may take")
+    max_path_length: float = Field(default=20.0, gt=0, description="m of relative path per move task")
+    urdf_max_bytes: int = Field(default=URDFLimits.max_bytes, ge=1, description="UTF-8 bytes of one URDF description")
+    urdf_max_links: int = Field(default=URDFLimits.max_links, ge=1, description="links in one URDF")
+    urdf_max_joints: int = Field(default=URDFLimits.max_joints, ge=1, description="joints in one URDF")
+    urdf_max_depth: int = Field(default=URDFLimits.max_depth, ge=1, description="joints from a URDF's root to its deepest link")
+    log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
+    api_keys: Annotated[tuple[str, ...], NoDecode] = Field(
+        default=(), description="sha256:<hex of a key's SHA-256>, comma-separated; empty: no authentication")
+    cors_origins: Annotated[tuple[str, ...], NoDecode] = Field(
+        default=(), description="origins allowed to call from a browser, comma-separated; empty: none")
+
+    @field_validator("log_level", mode="before")
+    @classmethod
+    def _lower_case(cls, value):
+        return value.lower() if isinstance(value, str) else value
+
+    @field_validator("api_keys", "cors_origins", mode="before")
+    @classmethod
+    def _comma_separated(cls, value):
+        if isinstance(value, str):
+            return tuple(item.strip() for item in value.split(",") if item.strip())
+        return value
+
+    @field_validator("api_keys")
+    @classmethod
+    def _key_hashes(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        for item in value:
+            if not KEY_HASH.fullmatch(item.lower()):
+                raise ValueError("each key is sha256:<64 hex digits> (the SHA-256 of the key, never the key itself)")
+        return tuple(item.lower() for item in value)
+
+    @property
+    def api_key_digests(self) -> tuple[bytes, ...]:
+        return tuple(bytes.fromhex(item.removeprefix("sha256:")) for item in self.api_keys)
 
     def urdf_limits(self) -> URDFLimits:
         return URDFLimits(max_bytes=self.urdf_max_bytes, max_links=self.urdf_max_links,
@@ -36,19 +72,13 @@ class Settings:
 
     @classmethod
     def from_env(cls) -> "Settings":
-        return cls(
-            host=_env("HOST", cls.host, str),
-            port=_env("PORT", cls.port, int),
-            workers=_env("WORKERS", cls.workers, int),
-            plan_threads=_env("PLAN_THREADS", cls.plan_threads, int),
-            queue_size=_env("QUEUE_SIZE", cls.queue_size, int),
-            deadline=_env("DEADLINE", cls.deadline, float),
-            max_body_bytes=_env("MAX_BODY_BYTES", cls.max_body_bytes, int),
-            max_steps=_env("MAX_STEPS", cls.max_steps, int),
-            max_path_length=_env("MAX_PATH_LENGTH", cls.max_path_length, float),
-            urdf_max_bytes=_env("URDF_MAX_BYTES", cls.urdf_max_bytes, int),
-            urdf_max_links=_env("URDF_MAX_LINKS", cls.urdf_max_links, int),
-            urdf_max_joints=_env("URDF_MAX_JOINTS", cls.urdf_max_joints, int),
-            urdf_max_depth=_env("URDF_MAX_DEPTH", cls.urdf_max_depth, int),
-            log_level=_env("LOG_LEVEL", cls.log_level, str),
-        )
+        """The settings, or SystemExit with one line per bad variable."""
+        try:
+            return cls()
+        except ValidationError as error:
+            lines = []
+            for e in error.errors(include_url=False):
+                name = "_".join(map(str, e["loc"])).upper()
+                shown = name != "API_KEYS" and isinstance(e.get("input"), str)  # never echo a key
+                lines.append(f"TANDEM_{name}: {e['msg']}" + (f" (got {e['input']!r})" if shown else ""))
+            raise SystemExit("invalid settings:\n  " + "\n  ".join(lines)) from None

@@ -13,13 +13,15 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/healthz")
-def healthz() -> dict:
+@router.head("/healthz", include_in_schema=False)  # HEAD wherever GET is (RFC 9110)
+async def healthz() -> dict:  # on the event loop: its latency is the loop's
     """200 while the process lives."""
     return {"status": "ok"}
 
 
 @router.get("/readyz", responses=problem_responses(503))
-def readyz(request: Request) -> JSONResponse:
+@router.head("/readyz", include_in_schema=False)
+async def readyz(request: Request) -> JSONResponse:
     """200 once the solver has been warmed up and can plan."""
     if getattr(request.app.state, "ready", False):
         return JSONResponse({"status": "ready"})
@@ -27,6 +29,7 @@ def readyz(request: Request) -> JSONResponse:
 
 
 @router.get("/metrics", include_in_schema=False)
+@router.head("/metrics", include_in_schema=False)
 def metrics() -> Response:
     """Prometheus exposition (aggregated over worker processes when several run)."""
     payload, content_type = metrics_payload()

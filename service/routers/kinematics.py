@@ -1,4 +1,5 @@
-"""POST /v1/kinematics."""
+"""POST /v1/kinematics: in a pool of its own, so it never waits behind (or is refused for)
+plans."""
 
 from __future__ import annotations
 
@@ -7,13 +8,14 @@ from fastapi import APIRouter, Request
 from schemas import KinematicsRequest, KinematicsResponse
 from solver.kinematics import evaluate_kinematics
 
+from ..body import OffLoopRoute
 from ..problems import problem_responses
 
-router = APIRouter(prefix="/v1", tags=["kinematics"])
+router = APIRouter(prefix="/v1", tags=["kinematics"], route_class=OffLoopRoute)
 
 
-@router.post("/kinematics", responses=problem_responses(400, 413, 422, 503, 504))
+@router.post("/kinematics", responses=problem_responses(400, 408, 413, 415, 422, 503, 504))
 async def kinematics(body: KinematicsRequest, request: Request) -> KinematicsResponse:
     """Tool poses, T_R, J_R / J_RD / J_RP and J_R's singular values at one configuration."""
     urdf_limits = request.app.state.settings.urdf_limits()
-    return await request.app.state.runner.run(lambda deadline: evaluate_kinematics(body, deadline, urdf_limits))
+    return await request.app.state.kinematics.run(lambda deadline: evaluate_kinematics(body, deadline, urdf_limits))

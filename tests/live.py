@@ -1,0 +1,81 @@
+"""A live `python -m service` on a free loopback port, for tests that need the real server
+(uvicorn's protocol, signals, several connections at once). Bounded waits throughout."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def rss_kib(pid: int) -> int:
+    """Resident memory of a process (VmHWM: its peak so far), in KiB."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+    return 0
+
+
+class LiveServer:
+    """`with LiveServer(TANDEM_DEADLINE="5") as server:` ... server.url, server.output()."""
+
+    def __init__(self, command: list[str] | None = None, ready_path: str = "/readyz", **env: str):
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.command = command or [sys.executable, "-m", "service"]
+        self.env = {**os.environ, "TANDEM_HOST": "127.0.0.1", "TANDEM_PORT": str(self.port), **env}
+        self.ready_path = ready_path
+        self.log = None
+        self.process: subprocess.Popen | None = None
+
+    def __enter__(self) -> "LiveServer":
+        self.log = open(Path(os.environ.get("TMPDIR", "/tmp")) / f"tandem-live-{self.port}.log", "w+")
+        self.process = subprocess.Popen(self.command, cwd=ROOT, env=self.env, stdout=self.log, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise RuntimeError(f"the service exited ({self.process.returncode}):\n{self.output()}")
+            try:
+                if httpx.get(self.url + self.ready_path, timeout=1).status_code < 500:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        self.stop()
+        raise RuntimeError(f"the service did not become ready:\n{self.output()}")
+
+    def output(self) -> str:
+        self.log.flush()
+        self.log.seek(0)
+        return self.log.read()
+
+    def terminate(self) -> None:
+        self.process.send_signal(signal.SIGTERM)
+
+    def stop(self) -> int:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(timeout=5)
+        return self.process.returncode
+
+    def __exit__(self, *_exc) -> None:
+        self.stop()
+        self.log.close()

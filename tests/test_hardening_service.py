@@ -1,0 +1,277 @@
+"""The service layer under abuse, against a live `python -m service` on loopback (issue 11):
+bounded metric labels, slow bodies and headers, big bodies validated off the event loop,
+cheap refusals before the planning queue, one error format, HEAD, bearer tokens, validated
+settings, a 500 that keeps its connection, JSON logs and a SIGTERM that drains.
+
+Figures (peak RSS, /healthz latency) are printed: `pytest -s tests/test_hardening_service.py`."""
+
+from __future__ import annotations
+
+import concurrent.futures
+import copy
+import hashlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import httpx
+import pytest
+
+from live import ROOT, LiveServer, rss_kib
+from planning import example
+
+BODY_TIMEOUT = 1.0
+JSON = {"content-type": "application/json"}
+
+
+@pytest.fixture(scope="module")
+def server():
+    # One planning thread and no queue: a second plan is refused while one runs.
+    with LiveServer(TANDEM_BODY_TIMEOUT=str(BODY_TIMEOUT), TANDEM_HEADER_TIMEOUT=str(BODY_TIMEOUT),
+                    TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="0", TANDEM_DEADLINE="20") as live:
+        yield live
+        print(f"\n[figure] peak server RSS over the abuse cases: {rss_kib(live.process.pid) / 1024:.0f} MiB")
+        lines = [line for line in live.output().splitlines() if line.strip()]
+        assert lines and all(json.loads(line) for line in lines), "every log line (uvicorn's too) is JSON"
+        assert any(json.loads(line)["logger"].startswith("uvicorn") for line in lines)
+
+
+def raw_exchange(url: str, data: bytes, wait: float = 5.0) -> bytes:
+    """Send bytes on a fresh connection, read until the server closes it (bounded)."""
+    host, port = url.removeprefix("http://").split(":")
+    with socket.create_connection((host, int(port)), timeout=wait) as s:
+        s.sendall(data)
+        chunks = []
+        try:
+            while chunk := s.recv(65536):
+                chunks.append(chunk)
+        except TimeoutError:
+            pass
+    return b"".join(chunks)
+
+
+def problem(response: httpx.Response, status: int) -> dict:
+    assert response.status_code == status, response.text[:500]
+    assert response.headers["content-type"] == "application/problem+json"
+    body = response.json()
+    assert body["status"] == status and body["title"] and body["detail"]
+    return body
+
+
+def test_made_up_methods_and_paths_do_not_grow_the_metrics(server):
+    with httpx.Client(base_url=server.url, timeout=5) as client:
+        client.request("XFIRST", "/healthz")  # the "other" series exist from here on
+        client.get("/no/such/path")
+        client.get("/metrics")
+        before = client.get("/metrics").text
+        for i in range(500):
+            client.request(f"X{i:03d}", "/healthz")
+        for i in range(100):
+            client.get(f"/no/such/path/{i}")
+        text = client.get("/metrics").text
+    assert len(text.splitlines()) == len(before.splitlines()) and len(text) < 20_000, \
+        f"/metrics grew from {len(before)} to {len(text)} bytes"
+    print(f"\n[figure] /metrics after 500 made-up methods and 100 made-up paths: {len(before)} -> {len(text)} bytes")
+    assert 'tandem_requests_total{method="other",route="/healthz",status="405"} 501.0' in text
+    assert 'route="other",status="404"' in text and "/no/such" not in text
+
+
+def test_a_slow_body_is_a_408_problem(server):
+    head = (b"POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+            b"Content-Length: 1000\r\n\r\n{\"workcell\":")
+    started = time.monotonic()
+    reply = raw_exchange(server.url, head, wait=BODY_TIMEOUT + 5)
+    elapsed = time.monotonic() - started
+    assert reply.startswith(b"HTTP/1.1 408"), reply[:200]
+    assert b"application/problem+json" in reply and b"connection: close" in reply.lower()
+    assert BODY_TIMEOUT * 0.9 < elapsed < BODY_TIMEOUT + 2
+
+
+def test_slow_headers_are_a_408_and_an_idle_connection_is_closed(server):
+    started = time.monotonic()
+    reply = raw_exchange(server.url, b"GET /healthz HTTP/1.1\r\nHost: x\r\n", wait=BODY_TIMEOUT + 5)
+    assert reply.startswith(b"HTTP/1.1 408") and b"application/problem+json" in reply, reply[:200]
+    assert time.monotonic() - started < BODY_TIMEOUT + 2
+    assert raw_exchange(server.url, b"", wait=BODY_TIMEOUT + 5) == b""  # nothing sent: closed quietly
+
+
+def test_a_protocol_error_is_problem_json(server):
+    reply = raw_exchange(server.url, b"NOT HTTP AT ALL\r\n\r\n")
+    assert reply.startswith(b"HTTP/1.1 400") and b"application/problem+json" in reply, reply[:200]
+    assert json.loads(reply.split(b"\r\n\r\n", 1)[1])["status"] == 400
+
+
+def big_plan_body(megabytes: float = 3.0) -> bytes:
+    """A schema-valid plan request of about `megabytes` (many waypoints) whose start has a
+    joint too many: it fails only after validation, before planning."""
+    body = example("square_two_ur5")
+    body["start"] = body["start"] + [0.0]
+    waypoint = {"position": {"x": 0.0, "y": 0.01, "z": 0.23}, "orientation": {"x": 0.0, "y": 1.0, "z": 0.0, "w": 0.0}}
+    one_task = len(json.dumps({"type": "move", "waypoints": [waypoint] * 1000}))
+    body["tasks"] = [{"type": "move", "waypoints": [waypoint] * 1000}] * int(megabytes * 1e6 / one_task + 1)
+    return json.dumps(body).encode()
+
+
+def test_big_bodies_are_validated_off_the_event_loop(server, tmp_path):
+    raw = big_plan_body(3.0)
+    assert len(raw) > 3_000_000
+    (tmp_path / "big.json").write_bytes(raw)
+    # curl sends the bodies: senders in this process would take its GIL from the probe.
+    send = ["curl", "-s", "-o", "/dev/null", "-w", "%{http_code}", "--max-time", "60", "-H", "content-type: application/json",
+            "--data-binary", f"@{tmp_path / 'big.json'}", server.url + "/v1/plan"]
+    with httpx.Client(base_url=server.url, timeout=5) as probe:
+        probe.get("/healthz")
+        latencies: list[float] = []
+        senders = [subprocess.Popen(send, stdout=subprocess.PIPE, text=True) for _ in range(4)]
+        while any(sender.poll() is None for sender in senders) or not latencies:
+            started = time.perf_counter()
+            assert probe.get("/healthz").status_code == 200
+            latencies.append(time.perf_counter() - started)
+            time.sleep(0.02)
+    assert [sender.communicate(timeout=5)[0] for sender in senders] == ["422"] * 4
+    refused = httpx.post(server.url + "/v1/plan", content=raw, headers=JSON, timeout=60)
+    assert problem(refused, 422)["errors"][0]["loc"] == ["body", "start"]  # valid, then refused before planning
+    latencies.sort()
+    print(f"\n[figure] /healthz under 4 parallel {len(raw) / 1e6:.1f} MB bodies: {len(latencies)} probes, "
+          f"median {latencies[len(latencies) // 2] * 1e3:.1f} ms, max {latencies[-1] * 1e3:.1f} ms")
+    # Below 100 ms; the few worst are left to the machine (two cores, shared with other test runs).
+    assert latencies[int(len(latencies) * 0.9)] < 0.1 and latencies[-1] < 0.25
+
+
+def test_cheap_refusals_and_kinematics_do_not_wait_behind_plans(server):
+    long_plan = example("screw_nut_bolt")
+    wrong_count = copy.deepcopy(long_plan)
+    wrong_count["start"] = wrong_count["start"][:5]
+    kinematics = {"workcell": long_plan["workcell"], "positions": long_plan["start"]}
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        running = pool.submit(httpx.post, server.url + "/v1/plan", json=long_plan, timeout=30)
+        time.sleep(0.3)  # the only planning thread is busy, and the queue holds nothing
+        with httpx.Client(base_url=server.url, timeout=10) as client:
+            started = time.perf_counter()
+            refused = client.post("/v1/plan", json=wrong_count)
+            refused_after = time.perf_counter() - started
+            evaluated = client.post("/v1/kinematics", json=kinematics)
+            busy = client.post("/v1/plan", json=long_plan)
+        assert running.result().status_code == 200
+    assert problem(refused, 422)["errors"][0]["loc"] == ["body", "start"] and refused_after < 0.5
+    assert evaluated.status_code == 200, evaluated.text
+    assert problem(busy, 503) and busy.headers["retry-after"] == "1"
+
+
+def test_one_error_format_415_parse_errors_and_head(server):
+    with httpx.Client(base_url=server.url, timeout=5) as client:
+        for content_type in ("text/plain", "application/x-www-form-urlencoded", None):
+            headers = {"content-type": content_type} if content_type else {}
+            wrong = client.post("/v1/kinematics", content=b"{}", headers=headers)
+            assert problem(wrong, 415)["errors"][0]["loc"] == ["header", "content-type"]
+        assert client.post("/v1/kinematics", content=b"{}", headers={"content-type": "application/json; charset=utf-8"}).status_code == 422
+        bodies = {"syntax": b'{"workcell":', "depth": b"[" * 5000 + b"]" * 5000, "utf-8": b'{"workcell": "\xff\xfe"}',
+                  "empty": b"", "not an object": b"[1, 2]"}
+        for name, raw in bodies.items():
+            body = problem(client.post("/v1/plan", content=raw, headers=JSON), 422)
+            assert body["errors"] and body["errors"][0]["loc"][0] == "body", name
+        for path in ("/healthz", "/readyz", "/v1/robots", "/metrics", "/openapi.json"):
+            head = client.head(path)
+            assert head.status_code == 200 and head.content == b"", path
+        problem(client.get("/nowhere"), 404)
+        problem(client.delete("/v1/plan"), 405)
+        assert "access-control-allow-origin" not in client.get("/v1/robots", headers={"origin": "https://elsewhere.example"}).headers
+
+
+KEY = "correct horse battery staple"
+
+
+def test_bearer_tokens_when_keys_are_set():
+    digest = hashlib.sha256(KEY.encode()).hexdigest()
+    other = hashlib.sha256(b"another key").hexdigest()
+    with LiveServer(TANDEM_API_KEYS=f"sha256:{other},sha256:{digest}", TANDEM_CORS_ORIGINS="https://cell.example") as live:
+        with httpx.Client(base_url=live.url, timeout=5) as client:
+            assert client.get("/healthz").status_code == 200 and client.get("/readyz").status_code == 200
+            for path in ("/v1/robots", "/metrics", "/openapi.json"):
+                missing = client.get(path)
+                problem(missing, 401)
+                assert missing.headers["www-authenticate"].startswith("Bearer")
+                problem(client.get(path, headers={"authorization": "Bearer wrong"}), 403)
+                problem(client.get(path, headers={"authorization": f"Basic {KEY}"}), 401)
+                assert client.get(path, headers={"authorization": f"Bearer {KEY}"}).status_code == 200
+            problem(client.post("/v1/plan", json=example("square_two_ur5")), 401)
+            document = client.get("/openapi.json", headers={"authorization": f"Bearer {KEY}"}).json()
+            assert document["components"]["securitySchemes"]["bearer"]["scheme"] == "bearer"
+            assert "401" in document["paths"]["/v1/plan"]["post"]["responses"]
+            assert "security" not in document["paths"]["/healthz"]["get"]
+            allowed = client.get("/v1/robots", headers={"authorization": f"Bearer {KEY}", "origin": "https://cell.example"})
+            assert allowed.headers["access-control-allow-origin"] == "https://cell.example"
+        assert KEY not in live.output() and digest not in live.output()
+
+
+BAD_SETTINGS = {"TANDEM_WORKERS": "0", "TANDEM_PLAN_THREADS": "0", "TANDEM_QUEUE_SIZE": "-5", "TANDEM_DEADLINE": "-1",
+                "TANDEM_LOG_LEVEL": "verbose", "TANDEM_PORT": "http", "TANDEM_API_KEYS": "my-plain-key"}
+
+
+def test_bad_settings_stop_start_up_with_a_message():
+    runs = {name: subprocess.Popen([sys.executable, "-m", "service"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                   text=True, env={**os.environ, "TANDEM_PORT": "1", name: value})
+            for name, value in BAD_SETTINGS.items()}
+    for name, process in runs.items():
+        _, stderr = process.communicate(timeout=30)
+        assert process.returncode != 0, name
+        assert name in stderr and "invalid settings" in stderr and "Traceback" not in stderr, stderr
+        assert "my-plain-key" not in stderr  # a key put there by mistake is not echoed
+
+
+CRASHING_APP = """
+from service.app import app
+from service.__main__ import main
+
+@app.get("/v1/crash")
+async def crash():
+    raise RuntimeError("made to fail")
+
+main(app)
+"""
+
+
+def test_a_500_keeps_the_connection_and_logs_one_json_line():
+    with LiveServer(command=[sys.executable, "-c", CRASHING_APP]) as live:
+        request = b"GET /v1/crash HTTP/1.1\r\nHost: x\r\n\r\n"
+        host, port = live.url.removeprefix("http://").split(":")
+        with socket.create_connection((host, int(port)), timeout=5) as s:
+            replies = []
+            for _ in range(2):  # the same connection, twice
+                s.sendall(request)
+                reply = b""
+                while b"}" not in reply:
+                    reply += s.recv(65536)
+                replies.append(reply)
+        for reply in replies:
+            head, body = reply.split(b"\r\n\r\n", 1)
+            assert head.startswith(b"HTTP/1.1 500") and b"application/problem+json" in head
+            assert b"connection: close" not in head.lower() and json.loads(body)["status"] == 500
+        time.sleep(0.2)
+        output = live.output()
+    mentions = [line for line in output.splitlines() if "made to fail" in line or "Traceback" in line]
+    assert len(mentions) == 2, output  # one line per 500
+    assert all(json.loads(line)["logger"] == "tandem.errors" for line in mentions)
+
+
+def test_sigterm_lets_the_request_in_flight_finish():
+    with LiveServer(TANDEM_DEADLINE="10") as live:
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            in_flight = pool.submit(httpx.post, live.url + "/v1/plan", json=example("screw_nut_bolt"), timeout=30)
+            time.sleep(0.3)
+            live.terminate()
+            started = time.monotonic()
+            response = in_flight.result()
+        assert response.status_code == 200 and response.json()["points"]
+        # uvicorn re-raises the signal once it has shut down: the exit status says "terminated".
+        assert live.process.wait(timeout=12) in (0, -signal.SIGTERM)
+        drained = time.monotonic() - started
+        with pytest.raises(httpx.ConnectError):
+            httpx.get(live.url + "/healthz", timeout=1)
+        print(f"\n[figure] SIGTERM with a plan in flight: answered 200, exited after {drained:.2f} s")
+        assert any("Shutting down" in json.loads(line)["msg"] for line in live.output().splitlines() if line.strip())
