@@ -24,7 +24,10 @@ from .errors import NO_DEADLINE, Deadline
 from .workcell import Workcell
 
 PROBE_DENSITY = 10  # probe points per sample interval
-LIMIT_ROUNDING = 1e-9  # rad (or m): what a joint may sit past its limit by rounding alone
+LIMIT_ROUNDING = 1e-9  # rad (or m): what a joint may sit past its limit by rounding alone, at a sample
+# Between samples: what the controller's quintic may swing past a limit a joint arrives on
+# (its end accelerations are the samples' mean accelerations); far below encoder resolution.
+INTERPOLATION_ALLOWANCE = 1e-6
 RATE_ROUNDING = 1e-9  # relative: the same for velocity and acceleration limits
 
 
@@ -329,9 +332,10 @@ class Verifier:
             if segment.task < 0:
                 lower, upper = np.minimum(lower, q[segment.first]), np.maximum(upper, q[segment.first])
             over = np.maximum(Q - upper, lower - Q)
-            worst_limit = max(worst_limit, float(over.max(initial=0.0)))
-            if self.hard_position_limits and over.max(initial=0.0) > LIMIT_ROUNDING:
-                k, j = np.argwhere(over > LIMIT_ROUNDING)[0]
+            allowance = np.where(np.arange(len(t)) % PROBE_DENSITY == 0, LIMIT_ROUNDING, INTERPOLATION_ALLOWANCE)[:, None]
+            worst_limit = max(worst_limit, float(over[::PROBE_DENSITY].max(initial=0.0)))
+            if self.hard_position_limits and np.any(over > allowance):
+                k, j = np.argwhere(over > allowance)[0]
                 side = "upper" if Q[k, j] > upper[j] else "lower"
                 violations.append(Violation("joint_limits", index, float(t[k]),
                                             f"{wc.joint_names[j]} {Q[k, j]:.6g} past its {side} limit by {over[k, j]:.3g}"))
