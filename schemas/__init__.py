@@ -1,6 +1,6 @@
 """Pydantic v2 wire models of the HTTP contract (API.md)."""
 
-from .geometry import Point, Pose, Quaternion, UnitVector3, Vector3
+from .geometry import Point, PointOutput, Pose, PoseOutput, Quaternion, QuaternionOutput, UnitVector3, Vector3
 from .kinematics import Jacobians, KinematicsRequest, KinematicsResponse
 from .problem import FieldError, Problem
 from .robot import (

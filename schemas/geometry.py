@@ -89,3 +89,25 @@ class Quaternion(Strict):
 class Pose(Strict):
     position: Point = Field(default_factory=Point)
     orientation: Quaternion = Field(default_factory=Quaternion)
+
+
+class PointOutput(BaseModel):
+    """A computed position (a response): not held to the input bounds, a tool may reach past 1 km."""
+
+    x: float
+    y: float
+    z: float
+
+
+class QuaternionOutput(BaseModel):
+    """A computed unit quaternion, ROS order."""
+
+    x: float
+    y: float
+    z: float
+    w: float
+
+
+class PoseOutput(BaseModel):
+    position: PointOutput
+    orientation: QuaternionOutput

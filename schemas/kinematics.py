@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel, Field
 
-from .geometry import Pose, Strict
+from .geometry import PoseOutput, Strict
 from .robot import JointPosition, Workcell
 
 
@@ -24,7 +24,7 @@ class Jacobians(BaseModel):
 
 class KinematicsResponse(BaseModel):
     joint_names: list[str]
-    tool_poses: list[Pose] = Field(description="World poses of tool 1 and tool 2.")
-    relative_pose: Pose = Field(description="T_R = T_tool1^-1 T_tool2.")
+    tool_poses: list[PoseOutput] = Field(description="World poses of tool 1 and tool 2.")
+    relative_pose: PoseOutput = Field(description="T_R = T_tool1^-1 T_tool2.")
     jacobians: Jacobians
     singular_values: list[float] = Field(description="Singular values of J_R, descending.")

@@ -21,12 +21,12 @@ def se3_from_pose(pose: schemas.Pose) -> pin.SE3:
     return pin.SE3(rotation, np.array(pose.position.as_list()))
 
 
-def pose_from_se3(placement: pin.SE3) -> schemas.Pose:
+def pose_from_se3(placement: pin.SE3) -> schemas.PoseOutput:
     x, y, z, w = pin.Quaternion(placement.rotation).coeffs()
     px, py, pz = placement.translation
-    return schemas.Pose(
-        position=schemas.Point(x=px, y=py, z=pz),
-        orientation=schemas.Quaternion(x=x, y=y, z=z, w=w),
+    return schemas.PoseOutput(
+        position=schemas.PointOutput(x=px, y=py, z=pz),
+        orientation=schemas.QuaternionOutput(x=x, y=y, z=z, w=w),
     )
 
 

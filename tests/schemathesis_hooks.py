@@ -15,11 +15,17 @@ cross-field rules the schema cannot state
   an absolute constraint carries the fields its `type` needs;
 
 size (the run must stay within minutes on 2 cores)
-- at most 2 tasks and 2 waypoints; task positions scaled into 0.3 m; screws at most half a turn;
+- at most 2 tasks and 2 waypoints; task positions scaled into 0.3 m, robot bases and tools into
+  1 m, DH lengths into 1 m, start values and DH joint limits into 3 rad (from the 1 km /
+  1000 rad bounds); screws
+  at most half a turn;
 - speeds at least 0.05 m/s and 0.2 rad/s; `sample_period` at least 0.02 s; scales at least 0.2;
-  at most 2 obstacles.
+  joint velocity limits at least 0.5, accelerations at least 1 (DH rows, URDF, overrides);
+  at most 7 DH rows an arm; at most 2 obstacles.
 
-`after_call` counts responses per operation and status into $TANDEM_SCHEMATHESIS_COUNTS.
+`after_call` counts responses per operation, generation mode and status into
+$TANDEM_SCHEMATHESIS_COUNTS (JSON), and appends positive cases' 4xx / 5xx answers to
+$TANDEM_SCHEMATHESIS_REJECTED.
 """
 
 from __future__ import annotations
@@ -57,16 +63,22 @@ def _joint_names(robot: dict) -> list[str]:
 def _fix_robot(robot: dict) -> None:
     description = robot.get("description") or {}
     if "dh" in description:
+        description["dh"]["links"] = description["dh"]["links"][:7]
         for link in description["dh"]["links"]:
-            low, high = sorted((link["lower"], link["upper"]))
+            link["velocity"], link["acceleration"] = max(link["velocity"], 0.5), max(link["acceleration"], 1.0)
+            link["a"], link["d"] = link["a"] / 1000.0, link["d"] / 1000.0
+            low, high = sorted((link["lower"] * 3.0 / 1000.0, link["upper"] * 3.0 / 1000.0))
             if low == high:
                 low, high = (low - 1.0, high) if high > 0 else (low, high + 1.0)
             link["lower"], link["upper"] = low, high
     if "urdf" in description:
         urdf = description["urdf"]
         urdf.update(xml=ARM_URDF, base_link="base_link", tip_link="tip")
-        if isinstance(urdf.get("acceleration"), list):
-            urdf["acceleration"] = (urdf["acceleration"] * 6)[:6] or None
+        acceleration = urdf.get("acceleration")
+        if isinstance(acceleration, list):
+            urdf["acceleration"] = [max(a, 1.0) for a in (acceleration * 6)[:6]] or None
+        elif acceleration is not None:
+            urdf["acceleration"] = max(acceleration, 1.0)
     radius = robot.get("link_radius")
     if isinstance(radius, list):
         dof = len(_joint_names(robot))
@@ -77,23 +89,23 @@ def _fit(values: list, count: int) -> list:
     return (list(values) + [0.0] * count)[:count]
 
 
-def _scale_positions(node) -> None:
-    """Positions and points in a task, scaled into 0.3 m (the sign kept)."""
+def _scale_positions(node, reach: float) -> None:
+    """Positions and points below node, scaled from the 1 km bound into `reach` (sign kept)."""
     if isinstance(node, dict):
         for key, value in node.items():
             if key in ("position", "point") and isinstance(value, dict):
                 for axis in ("x", "y", "z"):
                     if axis in value:
-                        value[axis] = value[axis] * 0.3 / 1000.0
+                        value[axis] = value[axis] * reach / 1000.0
             else:
-                _scale_positions(value)
+                _scale_positions(value, reach)
     elif isinstance(node, list):
         for item in node:
-            _scale_positions(item)
+            _scale_positions(item, reach)
 
 
 def _small_task(task: dict) -> None:
-    _scale_positions(task)
+    _scale_positions(task, 0.3)
     if "waypoints" in task:
         task["waypoints"] = task["waypoints"][:2]
     if "turns" in task:
@@ -127,13 +139,14 @@ def _fix(body: dict, path: str) -> None:
     robots = body.get("workcell", {}).get("robots", [])
     for robot in robots:
         _fix_robot(robot)
+        _scale_positions({key: robot.get(key) for key in ("base", "tool")}, 1.0)
     if len(robots) == 2 and robots[0].get("name") is not None and robots[0].get("name") == robots[1].get("name"):
         robots[1]["name"] = (robots[1]["name"] + "_2")[-64:]
     names = [robot.get("name") or f"robot{i + 1}" for i, robot in enumerate(robots)]
     joints = [f"{name}/{joint}" for name, robot in zip(names, robots) for joint in _joint_names(robot)]
     key = "positions" if path == "/v1/kinematics" else "start"
     if body.get(key) is not None:
-        body[key] = _fit(body[key], len(joints))
+        body[key] = [q * 3.0 / 1000.0 for q in _fit(body[key], len(joints))]
     if path == "/v1/kinematics":
         return
     body["tasks"] = body["tasks"][:2]
@@ -150,6 +163,9 @@ def _fix(body: dict, path: str) -> None:
             timing[scale] = max(timing[scale], 0.2)
     for override in timing.get("limits") or []:
         override["joint"] = joints[0]
+        for limit, floor in (("velocity", 0.5), ("acceleration", 1.0)):
+            if override.get(limit) is not None:
+                override[limit] = max(override[limit], floor)
     for constraint in (body.get("secondary") or {}).get("absolute") or []:
         _fix_absolute(constraint, names)
 
@@ -173,3 +189,8 @@ def after_call(ctx, case, response):
     target = os.environ.get("TANDEM_SCHEMATHESIS_COUNTS")
     if target:
         Path(target).write_text(json.dumps(COUNTS, sort_keys=True))
+    rejected = os.environ.get("TANDEM_SCHEMATHESIS_REJECTED")
+    if rejected and mode == "positive" and response.status_code >= 400:
+        with open(rejected, "a") as out:
+            out.write(json.dumps({"path": case.operation.path, "status": response.status_code,
+                                  "response": response.text[:1000], "body": case.body}) + "\n")
