@@ -51,8 +51,12 @@ def damped_pseudo_inverse(
     stays the exact one of the rank-truncated J (damped J^+ J is not idempotent)."""
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
     r = _rank(s, rank_tolerance)
-    s_min = s[-1] if s.size else 0.0
+    # Near a singularity: the smallest singular value of J's rank is small. Directions J
+    # has no rank in (more rows than rank, as a composite J_C P_JR always has) are no
+    # singularity: they get no gain at all, and no damping.
+    s_min = s[r - 1] if r else 0.0
     damping2 = 0.0 if s_min >= singular_region else (1.0 - (s_min / singular_region) ** 2) * max_damping**2
-    gains = s / (s**2 + damping2) if damping2 > 0.0 else np.where(np.arange(s.size) < r, 1.0 / np.maximum(s, 1e-300), 0.0)
+    within_rank = np.arange(s.size) < r
+    gains = np.where(within_rank, s / (s**2 + damping2) if damping2 > 0.0 else 1.0 / np.maximum(s, 1e-300), 0.0)
     pinv = (Vt.T * gains) @ U.T
     return PseudoInverse(pinv, Vt[:r], s, r)

@@ -74,3 +74,16 @@ def test_damped_inverse_is_exact_away_from_singularities(rng):
     assert len(regular) >= 10
     for J in regular:
         assert np.allclose(damped_pseudo_inverse(J).pinv, pseudo_inverse(J).pinv, atol=1e-12)
+
+
+def test_a_composite_with_more_rows_than_rank_is_not_damped_far_from_singularities(rng):
+    # J_C P_JR: many criterion rows, rank at most N - 6; no singular value of its rank is
+    # small, so the inverse is the exact one (no direction shrinks by s / (s^2 + l^2)).
+    wc = build(two_ur5_workcell_dict())
+    J_R = KinematicState(wc, random_positions(wc, rng)).relative_jacobian()
+    P = pseudo_inverse(J_R).projector
+    J_C = np.vstack([np.eye(12), rng.normal(size=(3, 12))])  # posture rows and three more
+    composite = J_C @ P
+    s = np.linalg.svd(composite, compute_uv=False)
+    assert s[5] > 0.5 and s[6] < 1e-12  # rank 6 of 15 rows, well conditioned within it
+    assert np.allclose(damped_pseudo_inverse(composite).pinv, np.linalg.pinv(composite, rcond=1e-8), atol=1e-10)
