@@ -12,15 +12,15 @@ from ..problems import problem_response, problem_responses
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz")
 @router.head("/healthz", include_in_schema=False)  # HEAD wherever GET is (RFC 9110)
+@router.get("/healthz")
 async def healthz() -> dict:  # on the event loop: its latency is the loop's
     """200 while the process lives."""
     return {"status": "ok"}
 
 
-@router.get("/readyz", responses=problem_responses(503))
 @router.head("/readyz", include_in_schema=False)
+@router.get("/readyz", responses=problem_responses(503))
 async def readyz(request: Request) -> JSONResponse:
     """200 once the solver has been warmed up and can plan."""
     if getattr(request.app.state, "ready", False):
@@ -28,8 +28,8 @@ async def readyz(request: Request) -> JSONResponse:
     return problem_response(503, "warming up", headers={"Retry-After": "1"})
 
 
-@router.get("/metrics", include_in_schema=False)
 @router.head("/metrics", include_in_schema=False)
+@router.get("/metrics", include_in_schema=False)
 def metrics() -> Response:
     """Prometheus exposition (aggregated over worker processes when several run)."""
     payload, content_type = metrics_payload()

@@ -16,8 +16,8 @@ def _finite_or_none(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-@router.get("/robots")
 @router.head("/robots", include_in_schema=False)  # HEAD wherever GET is (RFC 9110)
+@router.get("/robots")
 def list_robots() -> list[CatalogEntry]:
     """The catalog: usable as {"catalog": name} in a robot's description."""
     entries = []

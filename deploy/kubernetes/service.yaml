@@ -1,0 +1,9 @@
+apiVersion: v1
+kind: Service
+metadata:
+  name: tandem
+  labels: {app.kubernetes.io/name: tandem}
+spec:
+  selector: {app.kubernetes.io/name: tandem}
+  ports:
+    - {name: http, port: 80, targetPort: http}
