@@ -1,41 +1,65 @@
-"""Cost of the timing step (TOPP-RA over the whole 2-arm path, verification, resampling) for
-the 12-joint square plan, beside the planning loop that produced the path, in one process.
-Run: make bench (or python bench/bench_timing.py)."""
+"""Cost of what follows the planning loop, for the examples in both modes, in one process:
+the timing (TOPP-RA per segment, its own limit checks, sampling) and the verifier (the
+returned samples and a 10x probe against the commanded path, limits and clearances), beside
+the planning loop and the whole plan. The verifier's share of the whole plan is what
+"succeeded" costs. Run: make bench (or python bench/bench_timing.py)."""
 
 from __future__ import annotations
 
 import json
-from functools import partial
-
-import numpy as np
+import time
 
 import schemas
+import solver.deliver as deliver_module
 from common import EXAMPLES, best
-from solver.clearance import Clearance
-from solver.convert import workcell_from_schema
-from solver.plan import _criteria, _task_spec, _timed
-from solver.planner import Planner, PlannerSettings
-from solver.resolve import pinv
+from solver.plan import plan
+from solver.timing import sample, time_segment
+from solver.verify import Verifier
+
+REPEAT = 5
 
 
+class Stopwatch:
+    """Wall time spent inside the wrapped functions (reset per plan)."""
+
+    def __init__(self):
+        self.seconds = 0.0
+
+    def wrap(self, function):
+        def timed(*args, **kwargs):
+            started = time.perf_counter()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - started
+
+        return timed
 
 
 def main() -> None:
-    print(f"{'request':28s} {'path pts':>8s} {'samples':>8s} {'plan loop ms':>13s} {'timing ms':>10s} {'ratio':>6s} {'duration s':>10s}")
+    timing, verifying = Stopwatch(), Stopwatch()
+    deliver_module.time_segment = timing.wrap(time_segment)
+    deliver_module.sample = timing.wrap(sample)
+    check = Verifier.check
+    Verifier.check = lambda self, *args, **kwargs: verifying.wrap(check)(self, *args, **kwargs)
+    print(f"{'request':22s} {'mode':5s} {'samples':>7s} {'plan ms':>8s} {'loop ms':>8s} {'timing ms':>9s} {'verify ms':>9s} "
+          f"{'verify share':>12s} {'path deviation (m, rad)':>24s}")
     for name in ("square_two_ur5", "screw_nut_bolt", "reversal_then_mate"):
-        request = schemas.PlanRequest.model_validate(json.loads((EXAMPLES / f"{name}.json").read_text()))
-        workcell = workcell_from_schema(request.workcell)
-        q0 = np.array(request.start)
-        settings = PlannerSettings(step=request.timing.sample_period)
-        planner = Planner(workcell, Clearance(workcell, []), _criteria(request, workcell, q0),
-                          partial(pinv.resolve, self_motion=request.secondary.self_motion), settings)
-        tasks = [_task_spec(t) for t in request.tasks]
-        planning = best(lambda: planner.plan(q0, tasks))
-        outcome = planner.plan(q0, tasks)
-        timing = best(lambda: _timed(request, workcell, outcome, settings.step))
-        timed = _timed(request, workcell, outcome, settings.step)
-        print(f"{name:28s} {len(outcome.path):8d} {len(timed.times):8d} {planning * 1e3:13.1f} {timing * 1e3:10.1f} "
-              f"{timing / planning:6.2f} {timed.times[-1]:10.2f}")
+        body = json.loads((EXAMPLES / f"{name}.json").read_text())
+        for mode in ("pinv", "hqp"):
+            request = schemas.PlanRequest.model_validate({**body, "mode": mode})
+            plan(request)  # warm
+            runs = []
+            for _ in range(REPEAT):
+                timing.seconds = verifying.seconds = 0.0
+                started = time.perf_counter()
+                trajectory = plan(request)
+                runs.append((time.perf_counter() - started, timing.seconds, verifying.seconds))
+            total, timed, verified = min(runs)  # the least disturbed run
+            deviation = trajectory.metrics.max_path_deviation
+            shown = f"{deviation.position:.2e}, {deviation.orientation:.2e}" if deviation else "-"
+            print(f"{name:22s} {mode:5s} {len(trajectory.points):7d} {total * 1e3:8.1f} {(total - timed - verified) * 1e3:8.1f} "
+                  f"{timed * 1e3:9.1f} {verified * 1e3:9.1f} {verified / total:12.3f} {shown:>24s}")
 
 
 if __name__ == "__main__":
