@@ -109,6 +109,8 @@ def compare(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limi
     rows = [
         ("task_position_error", lambda t: t.metrics.max_position_error),
         ("task_orientation_error", lambda t: t.metrics.max_orientation_error),
+        ("path_position_deviation", lambda t: t.metrics.max_path_deviation and t.metrics.max_path_deviation.position),
+        ("path_orientation_deviation", lambda t: t.metrics.max_path_deviation and t.metrics.max_path_deviation.orientation),
         ("max_joint_limit_violation", lambda t: t.metrics.max_joint_limit_violation),
         ("min_obstacle_distance", lambda t: t.metrics.min_obstacle_distance),
         ("min_arm_distance", lambda t: t.metrics.min_arm_distance),

@@ -276,6 +276,7 @@ class Verifier:
                 c = column_of_joint[joint_id]
                 if wc.joint_kinds[c] == "prismatic":
                     reach[c, b] = 1.0
+                    extent += float(max(abs(wc.lower[c]), abs(wc.upper[c])))  # its stroke lengthens the arm
                 else:
                     reach[c, b] = extent
                 extent += float(np.linalg.norm(wc.model.jointPlacements[joint_id].translation))
