@@ -29,6 +29,7 @@ docker build --network host --build-arg BASE_IMAGE="$BASE_IMAGE" -t "$image" .
 echo "== no build CA in any layer"
 layers="$(mktemp -d)"
 docker save "$image" | tar -x -C "$layers"
+[ -n "$(find "$layers" -name '*.tar' | head -1)" ] || fail "no layers found in docker save's output"
 for layer in $(find "$layers" -name '*.tar' -o -name 'layer.tar' | sort -u); do
   if tar -tf "$layer" 2>/dev/null | grep -qE '(^|/)tmp/ca/|host\.crt$'; then rm -rf "$layers"; fail "a layer holds the build CA ($layer)"; fi
 done
