@@ -219,3 +219,39 @@ def test_the_same_request_gives_the_same_points_on_every_backend(client, backend
     assert all(a.status_code == 200 for a in answers)
     points = [a.json()["points"] for a in answers]
     assert points[0] == points[1] == points[2]
+
+
+def sphere_clearance(body: dict, trajectory, center: np.ndarray, radius: float) -> np.ndarray:
+    """Per sample: the least distance from the sphere to any capsule of either arm (links
+    from joint to joint, the last to the flange, and flange to tool), by pinocchio's forward
+    kinematics and the point-to-segment distance (no coal)."""
+    from conftest import build
+    from planning import point_to_segment
+
+    workcell = build(body["workcell"])
+    model, data = workcell.model, workcell.data
+    link_radius = 0.05  # the examples' link_radius
+    out = []
+    for q in positions(trajectory):
+        pin.framesForwardKinematics(model, data, q)
+        gaps = []
+        for arm, ids in enumerate(workcell.arm_joint_ids):
+            points = [data.oMi[j].translation for j in ids]
+            points += [data.oMf[workcell.flange_frame_ids[arm]].translation, data.oMf[workcell.tool_frame_ids[arm]].translation]
+            gaps += [point_to_segment(center, a, b) - link_radius - radius for a, b in zip(points[:-1], points[1:])]
+        out.append(min(gaps))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("mode", ["pinv", "hqp"])
+def test_a_plan_through_an_obstacle_fails_as_a_collision_and_returns_only_clear_samples(mode):
+    body = example("square_two_ur5")
+    body.update(mode=mode, secondary={})
+    free = run(body)
+    center, radius = np.array([0.3658, -0.0277, 0.4184]), 0.005  # where tool 1 passes mid-square
+    assert sphere_clearance(body, free, center, radius).min() < -0.01  # without it, the arms go through
+    body["workcell"]["obstacles"] = [{"type": "sphere", "center": dict(zip("xyz", center.tolist())), "radius": radius}]
+    trajectory = run(body)
+    assert trajectory.status == "failed" and trajectory.failure.kind == "collision" and trajectory.failure.task == 0
+    assert sphere_clearance(body, trajectory, center, radius).min() >= 0.0
+    assert not any(trajectory.points[-1].velocities)
