@@ -8,6 +8,7 @@ import math
 
 MAX_DISTANCE = 1000.0  # m: every position, length and size (a workcell fits in 1 km)
 MAX_JOINT_POSITION = 1000.0  # rad or m: joint limits and joint positions
+MIN_JOINT_RANGE = 1e-3  # rad or m: upper - lower of a joint (a narrower one is a fixed joint)
 MAX_DH_ANGLE = 2 * math.tau  # rad: DH alpha and theta_offset (two turns either way)
 MIN_NORM = 1e-12  # a direction or quaternion shorter than this has none
 

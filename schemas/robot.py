@@ -13,6 +13,7 @@ from .bounds import (
     MAX_JOINT_POSITION,
     MAX_JOINT_VELOCITY,
     MIN_JOINT_ACCELERATION,
+    MIN_JOINT_RANGE,
     MIN_JOINT_VELOCITY,
 )
 from .geometry import Coordinate, Point, Pose, Strict, Vector3
@@ -43,8 +44,8 @@ class DHLink(Strict):
 
     @model_validator(mode="after")
     def _ordered_limits(self) -> "DHLink":
-        if not self.lower < self.upper:
-            raise ValueError("lower must be below upper")
+        if not self.upper - self.lower >= MIN_JOINT_RANGE:
+            raise ValueError(f"upper must exceed lower by at least {MIN_JOINT_RANGE:g}")
         return self
 
 

@@ -16,7 +16,7 @@ from typing import Literal, Sequence
 import numpy as np
 import pinocchio as pin
 
-from schemas.bounds import MAX_JOINT_VELOCITY, MIN_JOINT_VELOCITY
+from schemas.bounds import MAX_JOINT_VELOCITY, MIN_JOINT_RANGE, MIN_JOINT_VELOCITY
 
 from .errors import InvalidInput
 from .urdf import URDFLimits, chain_urdf
@@ -160,8 +160,9 @@ def chain_from_urdf(
         lower = -math.inf if continuous else float(model.lowerPositionLimit[joint_model.idx_q])
         upper = math.inf if continuous else float(model.upperPositionLimit[joint_model.idx_q])
         velocity = float(model.velocityLimit[joint_model.idx_v])
-        if not lower < upper:
-            raise InvalidInput(("xml",), f"joint '{name}' has an empty position range [{lower}, {upper}]")
+        if not upper - lower >= MIN_JOINT_RANGE:
+            raise InvalidInput(("xml",), f"joint '{name}' has the position range [{lower:g}, {upper:g}]; "
+                               f"upper must exceed lower by at least {MIN_JOINT_RANGE:g}")
         if not MIN_JOINT_VELOCITY <= velocity <= MAX_JOINT_VELOCITY:
             raise InvalidInput(("xml",), f"joint '{name}' has velocity limit {velocity:g}; it must be within "
                                f"[{MIN_JOINT_VELOCITY:g}, {MAX_JOINT_VELOCITY:g}]")

@@ -7,7 +7,7 @@ plans small so that a run stays bounded. Negative cases are left as drawn. What 
 
 cross-field rules the schema cannot state
 - `start` / `positions`: when given, exactly N values (N from the chosen descriptions);
-- a DH row: lower < upper;
+- a DH row: upper - lower at least 1e-3;
 - a URDF description: its `xml` is a small real 6-joint arm (a URDF's validity is not JSON
   Schema), `base_link` / `tip_link` its links, a per-joint `acceleration` list 6 long;
 - `link_radius` as a list: one per link; the two robot names differ;
@@ -68,7 +68,7 @@ def _fix_robot(robot: dict) -> None:
             link["velocity"], link["acceleration"] = max(link["velocity"], 0.5), max(link["acceleration"], 1.0)
             link["a"], link["d"] = link["a"] / 1000.0, link["d"] / 1000.0
             low, high = sorted((link["lower"] * 3.0 / 1000.0, link["upper"] * 3.0 / 1000.0))
-            if low == high:
+            if high - low < 1e-3:  # schemas.bounds.MIN_JOINT_RANGE
                 low, high = (low - 1.0, high) if high > 0 else (low, high + 1.0)
             link["lower"], link["upper"] = low, high
     if "urdf" in description:

@@ -141,6 +141,10 @@ EXTREMES = {
         "convention": "standard", "links": [{"a": 0.1, "alpha": 0, "d": 0.1, "lower": -1, "upper": 1,
                                              "velocity": 5e-324, "acceleration": 1}]}}}),
         ROBOT + [1, "description", "dh", "links", 0, "velocity"], "greater than"),
+    "DH joint range 2e-298": (lambda b: b["workcell"]["robots"].__setitem__(1, {"name": "dh", "description": {"dh": {
+        "convention": "standard", "links": [{"a": 0.1, "alpha": 0, "d": 0.1, "lower": 0.0, "upper": 2e-298,
+                                             "velocity": 1, "acceleration": 1}]}}}),
+        ROBOT + [1, "description", "dh", "links", 0], "upper must exceed lower by at least"),
     "link radius 1e300": (lambda b: b["workcell"]["robots"][0].update(link_radius=1e300), ROBOT + [0, "link_radius"], "less than"),
     "sphere radius 1e300": (lambda b: b["workcell"].update(obstacles=[{"type": "sphere", "center": {}, "radius": 1e300}]),
                             ["body", "workcell", "obstacles", 0, "sphere", "radius"], "less than"),

@@ -1,56 +1,46 @@
-"""Schemathesis against the live server's /openapi.json: no server error, no response that
-breaks the schema (bounded examples, fixed seed)."""
+"""Schemathesis against the live server's /openapi.json with every check on (positive data
+acceptance, ST202, included): no server error, no response that breaks the schema, every
+schema-valid request accepted, every invalid one refused. Bounded: 30 examples per operation,
+seed 7, a 20 s request timeout, small plans.
+
+tests/schemathesis_hooks.py keeps positive cases to the server's cross-field rules that JSON
+Schema cannot state (joint counts, lower < upper, a real URDF, names that exist) and keeps
+plans small; it counts the answers, so the run shows that generated plans reach the solver."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
-import socket
 import subprocess
 import sys
-import time
+from collections import Counter
 from pathlib import Path
 
-import httpx
-import pytest
+from live_server import live_server
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+TESTS = Path(__file__).resolve().parent
 
 
-@pytest.fixture(scope="module")
-def live_server():
-    port = free_port()
-    env = {**os.environ, "TANDEM_PORT": str(port), "TANDEM_DEADLINE": "5", "TANDEM_LOG_LEVEL": "warning"}
-    server = subprocess.Popen([sys.executable, "-m", "service"], cwd=ROOT, env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    url = f"http://127.0.0.1:{port}"
-    try:
-        for _ in range(120):
-            try:
-                if httpx.get(f"{url}/readyz", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.25)
-        else:
-            raise RuntimeError("the service did not become ready")
-        yield url
-    finally:
-        server.terminate()
-        server.wait(timeout=10)
-
-
-def test_schemathesis_finds_no_server_error_and_no_schema_break(live_server):
+def test_schemathesis_all_checks_and_plans_reach_the_solver(tmp_path):
     schemathesis = shutil.which("schemathesis", path=str(Path(sys.executable).parent)) or shutil.which("schemathesis")
-    result = subprocess.run(
-        [schemathesis, "run", f"{live_server}/openapi.json", "--max-examples", "30", "--seed", "7",
-         "--checks", "all", "--exclude-checks", "positive_data_acceptance", "--request-timeout", "20"],
-        capture_output=True, text=True, timeout=600, cwd=ROOT,
-    )
-    assert result.returncode == 0, result.stdout[-4000:]
+    counts_file = tmp_path / "counts.json"
+    rejected_file = tmp_path / "rejected.jsonl"
+    env = {**os.environ, "SCHEMATHESIS_HOOKS": "schemathesis_hooks", "PYTHONPATH": str(TESTS),
+           "TANDEM_SCHEMATHESIS_COUNTS": str(counts_file), "TANDEM_SCHEMATHESIS_REJECTED": str(rejected_file)}
+    with live_server(deadline="10") as server:
+        result = subprocess.run(
+            [schemathesis, "run", f"{server.url}/openapi.json", "--max-examples", "30", "--seed", "7",
+             "--checks", "all", "--request-timeout", "20"],
+            capture_output=True, text=True, timeout=600, cwd=TESTS, env=env,
+        )
+    counts = Counter(json.loads(counts_file.read_text()))
+    plans = {status: n for key, n in counts.items() for method, path, mode, status in [key.split()]
+             if (method, path, mode) == ("POST", "/v1/plan", "positive")}
+    cases = sum(counts.values())
+    positive_plans = sum(plans.values())
+    print(f"schemathesis: {cases} cases sent; POST /v1/plan positive: {positive_plans}, of which "
+          f"{plans.get('200', 0)} answered 200 (reached the solver); statuses {plans}")
+    rejected = rejected_file.read_text()[:3000] if rejected_file.exists() else ""
+    assert result.returncode == 0, result.stdout[-6000:] + rejected
+    assert positive_plans >= 100 and plans.get("200", 0) >= 0.9 * positive_plans, (plans, rejected)

@@ -41,6 +41,7 @@ def rejected(xml: str, limits: URDFLimits = URDFLimits(), base: str = "base_link
         (arm_urdf(upper="inf"), URDFLimits(), "finite"),
         (arm_urdf(upper="2000"), URDFLimits(), "out of bounds"),
         (arm_urdf().replace('velocity="2"', 'velocity="5e-324"', 1), URDFLimits(), "velocity limit"),
+        (arm_urdf(upper="-2.99999"), URDFLimits(), "upper must exceed lower by at least"),
     ],
 )
 def test_urdf_caps_and_checks_are_invalid_input_on_xml(xml, limits, words):
