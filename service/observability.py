@@ -19,7 +19,7 @@ LATENCY = Histogram("tandem_request_seconds", "HTTP request latency", ["method",
                     buckets=(0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30, 60))
 PLAN_SECONDS = Histogram("tandem_plan_seconds", "Planning time per request", ["mode"],
                          buckets=(0.05, 0.1, 0.25, 0.5, 1, 2, 5, 10, 30, 60))
-PLAN_FAILURES = Counter("tandem_plan_failures_total", "Plans that ended as status failed, by reason", ["mode", "reason"])
+PLAN_FAILURES = Counter("tandem_plan_failures_total", "Plans that ended as status failed, by failure kind", ["mode", "reason"])
 REJECTIONS = Counter("tandem_rejections_total", "Requests refused before planning", ["reason"])
 
 
@@ -43,15 +43,6 @@ def metrics_payload() -> tuple[bytes, str]:
         multiprocess.MultiProcessCollector(registry)
         return generate_latest(registry), CONTENT_TYPE_LATEST
     return generate_latest(), CONTENT_TYPE_LATEST
-
-
-def failure_reason(reason: str | None) -> str:
-    """A low-cardinality label for a failed plan's reason."""
-    text = (reason or "").lower()
-    for key in ("stalled", "could not follow", "hard constraints", "cannot be timed", "step limit", "recovery", "non-finite"):
-        if key in text:
-            return key.replace(" ", "_")
-    return "other"
 
 
 class JsonFormatter(logging.Formatter):

@@ -32,6 +32,8 @@ class Settings(BaseSettings):
     keep_alive_timeout: float = Field(default=5.0, gt=0, description="s an idle keep-alive connection stays open")
     max_steps: int = Field(default=60_000, ge=1, description="integration steps a plan may take")
     max_path_length: float = Field(default=20.0, gt=0, description="m of relative path per move task")
+    max_step_joints: int = Field(default=1_000_000, ge=1, description="integration steps x joints a plan may take")
+    max_points: int = Field(default=100_000, ge=2, description="samples a timed trajectory may have")
     urdf_max_bytes: int = Field(default=URDFLimits.max_bytes, ge=1, description="UTF-8 bytes of one URDF description")
     urdf_max_links: int = Field(default=URDFLimits.max_links, ge=1, description="links in one URDF")
     urdf_max_joints: int = Field(default=URDFLimits.max_joints, ge=1, description="joints in one URDF")

@@ -14,7 +14,7 @@ import schemas
 
 from .clearance import Clearance, obstacle_body
 from .convert import se3_from_pose, workcell_from_schema
-from .errors import NO_DEADLINE, Deadline, Failure, InvalidInput
+from .errors import NO_DEADLINE, Deadline, InvalidInput
 from .jacobians import KinematicState
 from .metrics import trajectory_metrics
 from .timing import Timed
@@ -23,6 +23,7 @@ from .planner import ApproachSpec, HardLimits, MoveSpec, Planner, PlannerSetting
 from .resolve import pinv
 from .resolve.hqp import HQPResolver
 from .tasks import AbsoluteOrientation, AbsolutePose, ArmClearance, JointLimitAvoidance, ObstacleAvoidance, Pointing, Posture
+from .urdf import URDFLimits
 from .verify import LIMIT_ROUNDING
 from .workcell import Workcell
 
@@ -151,6 +152,7 @@ class PlanLimits:
     max_path_length: float = 20.0  # m of relative path per move
     max_step_joints: int = 1_000_000  # integration steps x joints (the planner's work)
     max_points: int = 100_000  # samples of the timed trajectory
+    urdf: URDFLimits = URDFLimits()
 
 
 def _check_size(request: schemas.PlanRequest, start_pose: pin.SE3, dof: int, limits: PlanLimits) -> None:
@@ -181,16 +183,23 @@ def _check_size(request: schemas.PlanRequest, start_pose: pin.SE3, dof: int, lim
                            f"the limit is {limits.max_step_joints} steps x joints")
 
 
-def plan(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None) -> schemas.Trajectory:
-    started = time.perf_counter()
-    limits = limits or PlanLimits()
+def prepare(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell, np.ndarray]:
+    """The refusals that need no planning (InvalidInput, 422 naming the field): the workcell
+    builds, `start` fits it, `timing.limits` name its joints, and the tasks fit the limits."""
     try:
-        workcell = workcell_from_schema(request.workcell)
+        workcell = workcell_from_schema(request.workcell, limits.urdf)
     except InvalidInput as error:
         raise error.under("workcell") from None
     q0 = workcell.check_positions(request.start, ("start",))
     _apply_limit_overrides(workcell, request.timing.limits)
     _check_size(request, KinematicState(workcell, q0).relative_pose, workcell.dof, limits)
+    return workcell, q0
+
+
+def plan(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None) -> schemas.Trajectory:
+    started = time.perf_counter()
+    limits = limits or PlanLimits()
+    workcell, q0 = prepare(request, limits)
     clearance = Clearance(workcell, _obstacles(request.workcell))
     hard = None
     if request.mode == "hqp":

@@ -6,14 +6,12 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 
 from schemas import Comparison, PlanRequest, Trajectory
-from solver.convert import workcell_from_schema
-from solver.errors import InvalidInput
-from solver.plan import PlanLimits
+from solver.plan import PlanLimits, prepare
 from solver.plan import compare as compare_modes
 from solver.plan import plan as plan_trajectory
 
 from ..body import OffLoopRoute
-from ..observability import PLAN_FAILURES, PLAN_SECONDS, failure_reason
+from ..observability import PLAN_FAILURES, PLAN_SECONDS
 from ..problems import problem_responses
 
 router = APIRouter(prefix="/v1", tags=["plan"], route_class=OffLoopRoute)
@@ -22,23 +20,20 @@ RESPONSES = problem_responses(400, 408, 413, 415, 422, 503, 504)
 
 def _limits(request: Request) -> PlanLimits:
     settings = request.app.state.settings
-    return PlanLimits(max_steps=settings.max_steps, max_path_length=settings.max_path_length)
+    return PlanLimits(max_steps=settings.max_steps, max_path_length=settings.max_path_length,
+                      max_step_joints=settings.max_step_joints, max_points=settings.max_points, urdf=settings.urdf_limits())
 
 
-def check_before_queueing(body: PlanRequest) -> None:
+def check_before_queueing(body: PlanRequest, limits: PlanLimits) -> None:
     """The refusals that need no planning (422 naming the field), answered in the parse pool
-    so they never wait behind plans: the workcell must build and `start` must fit it."""
-    try:
-        workcell = workcell_from_schema(body.workcell)
-    except InvalidInput as error:
-        raise error.under("workcell") from None
-    workcell.check_positions(body.start, ("start",))
+    so they never wait behind plans."""
+    prepare(body, limits)
 
 
 def _record(trajectory: Trajectory) -> None:
     PLAN_SECONDS.labels(trajectory.mode).observe(trajectory.metrics.compute_time)
     if trajectory.status == "failed":
-        PLAN_FAILURES.labels(trajectory.mode, failure_reason(trajectory.reason)).inc()
+        PLAN_FAILURES.labels(trajectory.mode, trajectory.failure.kind).inc()
 
 
 @router.post("/plan", responses=RESPONSES)
@@ -46,7 +41,7 @@ async def plan(body: PlanRequest, request: Request) -> Trajectory:
     """A relative task sequence -> a timed joint trajectory for both arms. An unreachable
     task is a 200 with `status: failed` and a `reason`, not an HTTP error."""
     limits = _limits(request)
-    await request.app.state.parser.run(lambda _deadline: check_before_queueing(body))
+    await request.app.state.parser.run(lambda _deadline: check_before_queueing(body, limits))
     trajectory = await request.app.state.runner.run(lambda deadline: plan_trajectory(body, deadline, limits))
     _record(trajectory)
     return trajectory
@@ -58,7 +53,7 @@ async def compare(body: PlanRequest, request: Request) -> Comparison:
     their metrics side by side (task error, joint-limit violation, clearances, joint path
     length, duration, compute time)."""
     limits = _limits(request)
-    await request.app.state.parser.run(lambda _deadline: check_before_queueing(body))
+    await request.app.state.parser.run(lambda _deadline: check_before_queueing(body, limits))
     comparison = await request.app.state.runner.run(lambda deadline: compare_modes(body, deadline, limits))
     _record(comparison.pinv)
     _record(comparison.hqp)

@@ -1,0 +1,42 @@
+"""The deadline holds everywhere, timing included, against a live server: a valid plan that
+needs far longer than the deadline is a 504 within a second of it, and its thread is free
+again at once (the next request plans)."""
+
+from __future__ import annotations
+
+import time
+
+import httpx
+
+from live import LiveServer, rss_kib
+from planning import example
+
+DEADLINE = 10.0
+
+
+def test_a_40_turn_screw_is_a_504_within_a_second_of_the_deadline_and_frees_its_thread():
+    long_screw = example("screw_nut_bolt")
+    long_screw["tasks"][1]["turns"] = 40.0  # ~250 s of thread: planning plus timing run far past 10 s
+    with LiveServer(TANDEM_DEADLINE=str(DEADLINE), TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="1") as server:
+        with httpx.Client(base_url=server.url, timeout=DEADLINE + 20) as client:
+            started = time.monotonic()
+            answer = client.post("/v1/plan", json=long_screw)
+            late = time.monotonic() - started - DEADLINE
+            assert answer.status_code == 504 and answer.headers["content-type"].startswith("application/problem+json")
+            assert 0.0 <= late <= 1.0, late
+            # The one planning thread is free: a short plan answers at once.
+            started = time.monotonic()
+            square = client.post("/v1/plan", json=example("square_two_ur5"))
+            assert square.status_code == 200 and square.json()["status"] == "succeeded"
+            assert time.monotonic() - started < 5.0
+        print(f"504 {late:.2f} s past the {DEADLINE:g} s deadline; peak RSS {rss_kib(server.process.pid) / 1024:.0f} MiB")
+
+
+def test_a_trajectory_longer_than_the_point_cap_is_a_422_naming_the_sample_period():
+    slow = example("square_two_ur5")
+    slow["timing"] = {"sample_period": 0.001}  # ~700 samples of the square
+    with LiveServer(TANDEM_MAX_POINTS="500") as server:
+        answer = httpx.post(server.url + "/v1/plan", json=slow, timeout=60)
+    assert answer.status_code == 422
+    problem = answer.json()
+    assert problem["errors"][0]["loc"] == ["body", "timing", "sample_period"] and "samples" in problem["errors"][0]["msg"]
