@@ -21,7 +21,7 @@ size (the run must stay within minutes on 2 cores)
   at most half a turn;
 - speeds at least 0.05 m/s and 0.2 rad/s; `sample_period` at least 0.02 s; scales at least 0.2;
   joint velocity limits at least 0.5, accelerations at least 1 (DH rows, URDF, overrides);
-  at most 7 DH rows an arm; at most 2 obstacles.
+  at most 7 DH rows an arm; at most 2 obstacles, their positions and sizes scaled into 1 m.
 
 `after_call` counts responses per operation, generation mode and status into
 $TANDEM_SCHEMATHESIS_COUNTS (JSON), and appends positive cases' 4xx / 5xx answers to
@@ -155,6 +155,18 @@ def _fix(body: dict, path: str) -> None:
     workcell = body["workcell"]
     if "obstacles" in workcell:
         workcell["obstacles"] = workcell["obstacles"][:2]
+        for obstacle in workcell["obstacles"]:
+            _scale_positions(obstacle, 1.0)
+            for key in ("a", "b", "center"):
+                if isinstance(obstacle.get(key), dict):
+                    _scale_positions({"position": obstacle[key]}, 1.0)
+            if "radius" in obstacle:
+                obstacle["radius"] = max(obstacle["radius"] / 1000.0, 1e-3)
+            if isinstance(obstacle.get("size"), dict):
+                size = obstacle["size"]
+                for axis in ("x", "y", "z"):
+                    if axis in size:
+                        size[axis] = max(size[axis] / 1000.0, 1e-3)
     timing = body.get("timing") or {}
     if "sample_period" in timing:
         timing["sample_period"] = max(timing["sample_period"], 0.02)

@@ -1,7 +1,7 @@
 """Schemathesis against the live server's /openapi.json with every check on (positive data
 acceptance, ST202, included): no server error, no response that breaks the schema, every
 schema-valid request accepted, every invalid one refused. Bounded: 30 examples per operation,
-seed 7, a 20 s request timeout, small plans.
+seed 7, a 10 s deadline per request, small plans.
 
 tests/schemathesis_hooks.py keeps positive cases to the server's cross-field rules that JSON
 Schema cannot state (joint counts, lower < upper, a real URDF, names that exist) and keeps
