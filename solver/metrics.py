@@ -28,6 +28,8 @@ def tracking_errors(relative_poses: list[pin.SE3], tau: np.ndarray, segments: li
         worst_orientation = worst_orientation or 0.0
         for k in range(first, last + 1):
             # A segment's first and last samples are shared with its neighbours (at rest).
+            if relative_poses[k] is None:  # past a verifier's first violation: not measured
+                continue
             local = 0.0 if k == first else segment.reference.duration if k == last else tau[k]
             target, _ = segment.reference.at(local)
             position, orientation = error_norms(target, relative_poses[k])
@@ -45,7 +47,7 @@ def trajectory_metrics(timed: Timed, verdict: Verdict, segments: list[SegmentOut
         duration=float(timed.times[-1]),
         max_position_error=max_position,
         max_orientation_error=max_orientation,
-        min_obstacle_distance=verdict.min_obstacle_distance,
+        min_obstacle_distance=None if verdict.min_obstacle_distance in (None, float("inf")) else verdict.min_obstacle_distance,
         min_arm_distance=verdict.min_arm_distance,
         max_joint_limit_violation=verdict.max_joint_limit_violation,
         compute_time=time.perf_counter() - compute_started,

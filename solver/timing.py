@@ -140,6 +140,16 @@ def _distinct(key: np.ndarray, spacing: float) -> np.ndarray:
     return np.array(keep) if key[-1] - key[0] > 0 else np.array([0])
 
 
+def path_state(trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(s, ds/dt, d2s/dt2) of TOPP-RA's constant-acceleration parameterisation at times t,
+    as its own _eval_params computes them, without its Python loop over the times."""
+    ts, us, speeds, ss = trajectory._ts, trajectory._us, trajectory._velocities, trajectory._ss
+    index = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(us) - 1)
+    dt = t - ts[index]
+    u = us[index]
+    return ss[index] + dt * speeds[index] + 0.5 * dt * dt * u, speeds[index] + dt * u, u
+
+
 def _rest_piece(q: np.ndarray, tau: float, index: int) -> _Piece:
     n = q.size
     return _Piece(0.0, lambda t: (np.tile(q, (len(t), 1)), np.zeros((len(t), n)), np.zeros((len(t), n)), np.full(len(t), tau)),
@@ -183,11 +193,14 @@ def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.n
         t = np.clip(t, 0.0, trajectory.duration)
         # The path parameter at each time, to map samples back to reference time.
         # The path parameter at each time, to map samples back to reference time.
-        path_s, _, _ = trajectory._eval_params(t)
-        return trajectory(t, 0)[:, :n], trajectory(t, 1)[:, :n], trajectory(t, 2)[:, :n], np.interp(path_s, s, tau)
+        path_s, path_speed, path_acceleration = path_state(trajectory, t)
+        first = path(path_s, 1)[:, :n]
+        return (path(path_s, 0)[:, :n], first * path_speed[:, None],
+                path(path_s, 2)[:, :n] * (path_speed**2)[:, None] + first * path_acceleration[:, None],
+                np.interp(path_s, s, tau))
 
     def index_at(t: float) -> int:
-        path_s = trajectory._eval_params(np.array([min(max(t, 0.0), trajectory.duration)]))[0][0]
+        path_s = path_state(trajectory, np.array([min(max(t, 0.0), trajectory.duration)]))[0][0]
         return int(keep[max(int(np.searchsorted(s, path_s, side="right")) - 1, 0)])
 
     return _Piece(float(trajectory.duration), evaluate, index_at)

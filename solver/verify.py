@@ -305,29 +305,36 @@ class Verifier:
 
     def check(self, times: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, segments: list[CheckedSegment],
               deadline: Deadline = NO_DEADLINE) -> Verdict:
+        """Segment by segment, in time order, up to the first segment that breaks a promise
+        (its earliest violation is the verdict's: nothing after it is returned anyway)."""
         wc, tol = self.workcell, self.tolerance
-        violations: list[Violation] = []
-        R_samples, p_samples, obstacle, arm = self._relative(q, True, deadline)
+        count = len(q)
+        R_samples, p_samples = np.empty((count, 3, 3)), np.empty((count, 3))
+        obstacle, arm = np.full(count, np.inf), np.full(count, np.inf)
+        done = np.zeros(count, dtype=bool)
         has_obstacles = bool(self.clearance.obstacles)
-
-        # Velocity and acceleration limits at the samples.
-        for name, values, limit in (("velocity", v, self.velocity_limit), ("acceleration", a, self.acceleration_limit)):
-            if limit is None:
-                continue
-            ratio = np.abs(values) / limit
-            bad = np.argwhere(ratio > 1.0 + RATE_ROUNDING)
-            if bad.size:
-                k, j = bad[0]
-                violations.append(Violation("joint_limits", self._segment_of(segments, k), float(times[k]),
-                                            f"{wc.joint_names[j]} {name} {values[k, j]:.6g} past its limit {limit[j]:.6g}"))
-
+        rates = self._rate_violations(times, v, a)
         worst_position = worst_orientation = None
         worst_limit = 0.0
-        min_obstacle = float(obstacle.min()) if has_obstacles and len(obstacle) else None
-        min_arm = float(arm.min()) if len(arm) else math.inf
+        min_obstacle, min_arm = (math.inf if has_obstacles else None), math.inf
+        violation = None
         for index, segment in enumerate(segments):
             deadline.check()
+            violations = [Violation(kind, index, float(times[k]), detail) for k, kind, detail in rates
+                          if segment.first <= k <= segment.last]
+            span = np.arange(segment.first, segment.last + 1)
+            todo = span[~done[span]]
+            if todo.size:
+                R_samples[todo], p_samples[todo], obstacle[todo], arm[todo] = self._relative(q[todo], True, deadline)
+                done[todo] = True
+            for kind, values in (("obstacle", obstacle), ("arm", arm)):
+                hit = segment.first + np.flatnonzero(values[span] < 0.0)
+                if hit.size:
+                    violations.append(Violation("collision", index, float(times[hit[0]]), f"{kind} distance {values[hit[0]]:.3g} m"))
+            # Probe points after a sample that already fails need no look.
+            horizon = min((x.time for x in violations), default=math.inf)
             t, Q, interval = quintic_probe(times, q, v, a, segment.first, segment.last)
+            within = t <= horizon
             # Joint position limits (hqp): widened to where a recovery starts outside them.
             lower, upper = wc.lower, wc.upper
             if segment.task < 0:
@@ -340,16 +347,17 @@ class Verifier:
                 side = "upper" if Q[k, j] > upper[j] else "lower"
                 violations.append(Violation("joint_limits", index, float(t[k]),
                                             f"{wc.joint_names[j]} {Q[k, j]:.6g} past its {side} limit by {over[k, j]:.3g}"))
-            # The commanded path, at every probe point.
-            between = np.flatnonzero(np.arange(len(t)) % PROBE_DENSITY != 0)
+            # T_R at every probe point: the samples' from above, the points between them by
+            # forward kinematics (with clearances where the samples' cannot rule a collision out).
+            on_sample = np.arange(len(t)) % PROBE_DENSITY == 0
+            R_probe, p_probe = np.empty((len(t), 3, 3)), np.empty((len(t), 3))
+            R_probe[on_sample], p_probe[on_sample] = R_samples[interval[on_sample]], p_samples[interval[on_sample]]
             commanded = segment.commanded
             path_checked = commanded is not None and not isinstance(commanded, CommandedGoal)
             clear = self._needs_clearance(q, obstacle, arm, Q, interval, segment)
+            clear = clear[within[clear]]
+            between = np.flatnonzero(~on_sample & within)
             need = np.union1d(between, clear) if path_checked else clear
-            R_probe, p_probe = np.empty((len(t), 3, 3)), np.empty((len(t), 3))
-            samples = np.flatnonzero(np.arange(len(t)) % PROBE_DENSITY == 0)
-            sample_index = interval[samples]
-            R_probe[samples], p_probe[samples] = R_samples[sample_index], p_samples[sample_index]
             if need.size:
                 R_need, p_need, o_need, a_need = self._relative(Q[need], bool(clear.size), deadline)
                 R_probe[need], p_probe[need] = R_need, p_need
@@ -365,18 +373,15 @@ class Verifier:
                         if hit.size:
                             k = need[in_clear][hit[0]]
                             violations.append(Violation("collision", index, float(t[k]), f"{kind} distance {values[hit[0]]:.3g} m"))
-            for kind, values in (("obstacle", obstacle), ("arm", arm)):
-                hit = segment.first + np.flatnonzero(values[segment.first:segment.last + 1] < 0.0)
-                if hit.size:
-                    violations.append(Violation("collision", index, float(times[hit[0]]), f"{kind} distance {values[hit[0]]:.3g} m"))
             if path_checked:
-                position, orientation = commanded.deviation(R_probe, p_probe, tol)
+                checked = on_sample | np.isin(np.arange(len(t)), need)
+                position, orientation = commanded.deviation(R_probe[checked], p_probe[checked], tol)
                 worst_position = max(worst_position or 0.0, float(position.max()))
                 worst_orientation = max(worst_orientation or 0.0, float(orientation.max()))
                 off = np.flatnonzero((position > tol.position) | (orientation > tol.orientation))
                 if off.size:
                     k = off[0]
-                    violations.append(Violation("tracking", index, float(t[k]),
+                    violations.append(Violation("tracking", index, float(t[checked][k]),
                                                 f"{position[k]:.3g} m / {orientation[k]:.3g} rad from the commanded path "
                                                 f"(tolerance {tol.position:g} m / {tol.orientation:g} rad)"))
             # A task's end: at rest, at its goal.
@@ -391,10 +396,29 @@ class Verifier:
                                                 f"ends {position:.3g} m / {orientation:.3g} rad from its goal"))
                 if self.velocity_limit is not None and np.abs(v[k]).max() > 0.0:
                     violations.append(Violation("timing", index, float(times[k]), "does not end at rest"))
-        violation = min(violations, key=lambda x: x.time) if violations else None
-        relative = [pin.SE3(R_samples[k], p_samples[k]) for k in range(len(q))]
+            if has_obstacles:
+                min_obstacle = min(min_obstacle, float(obstacle[span].min()))
+            min_arm = min(min_arm, float(arm[span].min()))
+            if violations:
+                violation = min(violations, key=lambda x: x.time)
+                break
+        checked_samples = np.flatnonzero(done)
+        relative = [pin.SE3(R_samples[k], p_samples[k]) if done[k] else None for k in range(count)]
         return Verdict(violation, None if worst_position is None else (worst_position, worst_orientation), worst_limit,
-                       min_obstacle, min_arm, relative)
+                       min_obstacle, float(min_arm) if checked_samples.size else math.inf, relative)
+
+    def _rate_violations(self, times: np.ndarray, v: np.ndarray, a: np.ndarray) -> list[tuple[int, str, str]]:
+        """(sample, kind, detail) of the first sample past its velocity, and its acceleration,
+        limit (x the scales)."""
+        out = []
+        for name, values, limit in (("velocity", v, self.velocity_limit), ("acceleration", a, self.acceleration_limit)):
+            if limit is None:
+                continue
+            bad = np.argwhere(np.abs(values) / limit > 1.0 + RATE_ROUNDING)
+            if bad.size:
+                k, j = bad[0]
+                out.append((int(k), "joint_limits", f"{self.workcell.joint_names[j]} {name} {values[k, j]:.6g} past its limit {limit[j]:.6g}"))
+        return out
 
     def _needs_clearance(self, q: np.ndarray, obstacle: np.ndarray, arm: np.ndarray, Q: np.ndarray, interval: np.ndarray,
                          segment: CheckedSegment) -> np.ndarray:
@@ -419,10 +443,3 @@ class Verifier:
         if not rows.size:
             return np.zeros(0, dtype=int)
         return (rows[:, None] * D + np.arange(1, D)[None, :]).ravel()
-
-    @staticmethod
-    def _segment_of(segments: list[CheckedSegment], sample: int) -> int:
-        for index, segment in enumerate(segments):
-            if segment.first <= sample <= segment.last:
-                return index
-        return len(segments) - 1

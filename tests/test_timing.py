@@ -165,3 +165,20 @@ def test_a_path_that_cannot_be_timed_is_a_failed_trajectory(monkeypatch):
     assert trajectory.reason.startswith("task 0 (move): the path cannot be timed")
     # What is returned is what can run: the start, at rest (nothing untimed).
     assert len(trajectory.points) == 1 and not any(trajectory.points[0].velocities)
+
+
+def test_vectorised_path_state_is_toppras_own(rng):
+    import toppra
+    import toppra.algorithm as algorithm
+    import toppra.constraint as constraint
+
+    from solver.timing import path_state
+
+    s = np.linspace(0.0, 1.0, 12)
+    path = toppra.SplineInterpolator(s, rng.normal(size=(12, 3)))
+    limits = np.column_stack([-np.ones(3), np.ones(3)])
+    trajectory = algorithm.TOPPRA([constraint.JointVelocityConstraint(limits), constraint.JointAccelerationConstraint(2 * limits)],
+                                  path, parametrizer="ParametrizeConstAccel").compute_trajectory(0.0, 0.0)
+    t = np.concatenate([np.linspace(0.0, trajectory.duration, 777), [trajectory.duration]])
+    for ours, theirs in zip(path_state(trajectory, t), trajectory._eval_params(t)):
+        assert np.abs(ours - theirs).max() <= 1e-12
