@@ -91,6 +91,14 @@ def test_5000_joints_off_the_chain_cost_next_to_nothing(server_with_joint_caps_r
     assert len(response.json()["joint_names"]) == 12  # the chain's 6, not 5006
     assert seconds < 5.0
     assert peak - before < 200 * 1024  # kB: was 5.4 GB when every joint went into the model
+    plan = {"workcell": {"robots": [ur5(), urdf_robot(xml)]},
+            "tasks": [{"type": "screw", "axis": {"z": 1}, "pitch": 0.0, "turns": 0.05}], "timing": {"sample_period": 0.02}}
+    started = time.perf_counter()
+    response = httpx.post(server.url + "/v1/plan", json=plan, timeout=30)
+    seconds = time.perf_counter() - started
+    print(f"the same URDF in a plan: {response.status_code} in {seconds:.2f} s, peak RSS {server.status_kb('VmHWM') / 1024:.0f} MB")
+    assert response.status_code == 200 and response.json()["status"] in ("succeeded", "failed"), response.text[:500]
+    assert server.status_kb("VmHWM") - before < 200 * 1024
     assert server.alive()
 
 
