@@ -19,7 +19,7 @@ import schemas
 
 from .clearance import Clearance
 from .convert import se3_from_pose
-from .errors import NO_DEADLINE, Deadline, Failure
+from .errors import NO_DEADLINE, Deadline, Failure, InvalidInput
 from .jacobians import KinematicState
 from .planner import ApproachSpec, MoveSpec, PathOutcome, SegmentOutcome, TaskSpec
 from .timing import SegmentPath, Timed, TooManyPoints, _rest_piece, integration_timing, sample, slowdown_warning, time_segment
@@ -33,7 +33,6 @@ from .verify import (
     Verifier,
 )
 from .workcell import Workcell
-from .errors import InvalidInput
 
 CUT_ATTEMPTS = 6
 
@@ -58,17 +57,31 @@ def commanded_path(spec: TaskSpec, start: pin.SE3):
     return CommandedScrew(start, spec.axis, spec.point, spec.pitch, spec.turns)
 
 
-def _on_path_prefix(workcell: Workcell, points: np.ndarray, commanded, tolerance: PathTolerance) -> int:
-    """The index of the last point of a failed segment before its first point off the
-    commanded path (the whole segment for an approach, whose way is free)."""
+def _on_path_prefix(workcell: Workcell, clearance: Clearance, points: np.ndarray, commanded, tolerance: PathTolerance,
+                    deadline: Deadline) -> int:
+    """The index of the last point of a failed segment before its first point in collision
+    or off the commanded path (an approach's way is free): the part worth timing; and what
+    collided, if that is where it stops."""
+    count, collided = len(points), None
+    R, p = np.empty((count, 3, 3)), np.empty((count, 3))
+    for k, q in enumerate(points):
+        if k % 256 == 0:
+            deadline.check()
+        T1, T2 = workcell.tool_poses(q)
+        obstacle, arm = clearance.minimum_distances()  # the link placements just computed
+        if arm < 0.0 or (obstacle is not None and obstacle < 0.0):
+            count = k
+            collided = f"arm distance {arm:.3g} m" if arm < 0.0 else f"obstacle distance {obstacle:.3g} m"
+            break
+        T = T1.actInv(T2)
+        R[k], p[k] = T.rotation, T.translation
+    if count == 0:
+        return 0, collided
     if isinstance(commanded, CommandedGoal):
-        return len(points) - 1
-    poses = [KinematicState(workcell, q).relative_pose for q in points]
-    R = np.array([T.rotation for T in poses])
-    p = np.array([T.translation for T in poses])
-    position, orientation = commanded.deviation(R, p, tolerance)
+        return count - 1, collided
+    position, orientation = commanded.deviation(R[:count], p[:count], tolerance)
     off = np.flatnonzero((position > tolerance.position) | (orientation > tolerance.orientation))
-    return len(points) - 1 if not off.size else max(int(off[0]) - 1, 0)
+    return (count - 1, collided) if not off.size else (max(int(off[0]) - 1, 0), None)
 
 
 def _label(segment: SegmentOutcome) -> str:
@@ -97,12 +110,16 @@ def deliver(request: schemas.PlanRequest, workcell: Workcell, clearance: Clearan
         paths.append(SegmentPath(outcome.path[segment.start_index : segment.end_index + 1], tau, keep_speed))
     complete = [True] * len(segments)
     failure = outcome.failure
+    verifier_failed = False  # the failure is one the returned samples themselves show
     if failure is not None:  # the planner stopped in the last segment: keep what is on the path
         complete[-1] = False
         last = segments[-1]
         if last.task >= 0:
-            keep = _on_path_prefix(workcell, paths[-1].points, commanded[last.task], tolerance)
+            keep, collided = _on_path_prefix(workcell, clearance, paths[-1].points, commanded[last.task], tolerance, deadline)
             paths[-1] = _truncated(paths[-1], keep)
+            if collided:  # the plan stops earlier than the planner did: at a collision
+                failure = Failure("collision", last.task, f"{_label(last)}: {collided} (then {failure.detail})")
+                verifier_failed = True
 
     def checked() -> list[CheckedSegment]:
         return [CheckedSegment(s.task, first, end, commanded[s.task] if s.task >= 0 else None, done)
@@ -142,8 +159,12 @@ def deliver(request: schemas.PlanRequest, workcell: Workcell, clearance: Clearan
         if violation is None:
             break
         k = violation.segment
-        if failure is None or (outcome.failure is failure and k < len(segments) - 1):
-            failure = Failure(violation.kind, segments[k].task, f"{_label(segments[k])}: {violation.detail}")
+        if not verifier_failed:  # the first thing the returned samples break is why they stop
+            then = f" (then {failure.detail})" if failure else ""
+            failure = Failure(violation.kind, segments[k].task, f"{_label(segments[k])}: {violation.detail}{then}")
+            verifier_failed = True
+        if k == len(segments) - 1 and len(paths[k].points) == 1:  # already stopped where the task starts
+            break
         # Cut segment k before the violation; drop what follows.
         first = bounds[k][0]
         if integration:

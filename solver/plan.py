@@ -155,10 +155,19 @@ class PlanLimits:
     urdf: URDFLimits = URDFLimits()
 
 
-def _check_size(request: schemas.PlanRequest, start_pose: pin.SE3, dof: int, limits: PlanLimits) -> None:
+def _check_size(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray, limits: PlanLimits) -> None:
     """Refuse (422, naming the field) what would run past the limits, before running it."""
     step = request.timing.sample_period
+    start_pose, dof = KinematicState(workcell, q0).relative_pose, workcell.dof
     seconds = 0.0
+    if request.mode == "hqp":  # the recovery of joints that start outside their limits
+        excess = np.maximum(np.maximum(q0 - workcell.upper, workcell.lower - q0), 0.0)
+        velocity = workcell.velocity_limit * request.timing.velocity_scale
+        acceleration = workcell.acceleration_limit * request.timing.acceleration_scale
+        seconds += float(np.max(excess / velocity + velocity / acceleration, initial=0.0)) if excess.any() else 0.0
+        if seconds / step > limits.max_steps:
+            raise InvalidInput(("start",), f"joints start up to {excess.max():.3g} outside their limits: bringing them back "
+                               f"takes about {seconds / step:.3g} integration steps; the limit is {limits.max_steps}")
     previous = start_pose.translation
     for i, task in enumerate(request.tasks):
         if task.type == "move":
@@ -192,7 +201,7 @@ def prepare(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell,
         raise error.under("workcell") from None
     q0 = workcell.check_positions(request.start, ("start",))
     _apply_limit_overrides(workcell, request.timing.limits)
-    _check_size(request, KinematicState(workcell, q0).relative_pose, workcell.dof, limits)
+    _check_size(request, workcell, q0, limits)
     return workcell, q0
 
 

@@ -24,6 +24,7 @@ from .errors import NO_DEADLINE, Deadline
 from .workcell import Workcell
 
 PROBE_DENSITY = 10  # probe points per sample interval
+SAMPLE_CHUNK = 64  # samples read at a time (a collision stops the reading)
 LIMIT_ROUNDING = 1e-9  # rad (or m): what a joint may sit past its limit by rounding alone, at a sample
 # Between samples: what the controller's quintic may swing past a limit a joint arrives on
 # (its end accelerations are the samples' mean accelerations); far below encoder resolution.
@@ -322,17 +323,28 @@ class Verifier:
             deadline.check()
             violations = [Violation(kind, index, float(times[k]), detail) for k, kind, detail in rates
                           if segment.first <= k <= segment.last]
-            span = np.arange(segment.first, segment.last + 1)
-            todo = span[~done[span]]
-            if todo.size:
-                R_samples[todo], p_samples[todo], obstacle[todo], arm[todo] = self._relative(q[todo], True, deadline)
-                done[todo] = True
+            # The samples in time order, a chunk at a time: a collision at a sample ends the
+            # look there (nothing after it is returned).
+            last = segment.last
+            for chunk in range(segment.first, segment.last + 1, SAMPLE_CHUNK):
+                todo = np.arange(chunk, min(chunk + SAMPLE_CHUNK, segment.last + 1))
+                todo = todo[~done[todo]]
+                if todo.size:
+                    R_samples[todo], p_samples[todo], obstacle[todo], arm[todo] = self._relative(q[todo], True, deadline)
+                    done[todo] = True
+                window = slice(chunk, min(chunk + SAMPLE_CHUNK, segment.last + 1))
+                if (obstacle[window] < 0.0).any() or (arm[window] < 0.0).any():
+                    last = min(chunk + SAMPLE_CHUNK - 1, segment.last)
+                    break
+            span = np.arange(segment.first, last + 1)
             for kind, values in (("obstacle", obstacle), ("arm", arm)):
                 hit = segment.first + np.flatnonzero(values[span] < 0.0)
                 if hit.size:
                     violations.append(Violation("collision", index, float(times[hit[0]]), f"{kind} distance {values[hit[0]]:.3g} m"))
             # Probe points after a sample that already fails need no look.
             horizon = min((x.time for x in violations), default=math.inf)
+            if last < segment.last:  # cut short at a collision: the rest of the segment is not read
+                segment = CheckedSegment(segment.task, segment.first, last, segment.commanded, False)
             t, Q, interval = quintic_probe(times, q, v, a, segment.first, segment.last)
             within = t <= horizon
             # Joint position limits (hqp): widened to where a recovery starts outside them.
