@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import gc
+import sys
 from http import HTTPStatus
 from contextlib import asynccontextmanager
 
@@ -36,8 +37,15 @@ def _require_bearer(schema: dict) -> dict:
     return schema
 
 
+# The event loop shares the GIL with the parse and planning threads: a 0.5 ms switch
+# interval (CPython's default is 5 ms) hands it back sooner; measured with four 3 MB bodies
+# being validated, /healthz's median went from 12 ms to 3 ms.
+SWITCH_INTERVAL = 0.0005
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings.from_env()
+    sys.setswitchinterval(SWITCH_INTERVAL)
     configure_logging(settings.log_level)
 
     @asynccontextmanager
