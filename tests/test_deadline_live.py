@@ -1,6 +1,7 @@
-"""The deadline holds everywhere, timing included, against a live server: a valid plan that
+"""The deadline holds everywhere, timing included: against a live server, a valid plan that
 needs far longer than the deadline is a 504 within a second of it, and its thread is free
-again at once (the next request plans)."""
+again at once (the next request plans); in process, a deadline that runs out while the path
+is being timed stops the timing within a second."""
 
 from __future__ import annotations
 
@@ -11,12 +12,12 @@ import httpx
 from live import LiveServer, rss_kib
 from planning import example
 
-DEADLINE = 10.0
+DEADLINE = 3.0
 
 
 def test_a_40_turn_screw_is_a_504_within_a_second_of_the_deadline_and_frees_its_thread():
     long_screw = example("screw_nut_bolt")
-    long_screw["tasks"][1]["turns"] = 40.0  # ~250 s of thread: planning plus timing run far past 10 s
+    long_screw["tasks"][1]["turns"] = 40.0  # ~250 s of thread: planning and timing take ~8 s here
     with LiveServer(TANDEM_DEADLINE=str(DEADLINE), TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="1") as server:
         with httpx.Client(base_url=server.url, timeout=DEADLINE + 20) as client:
             started = time.monotonic()
@@ -40,3 +41,28 @@ def test_a_trajectory_longer_than_the_point_cap_is_a_422_naming_the_sample_perio
     assert answer.status_code == 422
     problem = answer.json()
     assert problem["errors"][0]["loc"] == ["body", "timing", "sample_period"] and "samples" in problem["errors"][0]["msg"]
+
+
+def test_a_deadline_that_runs_out_during_timing_stops_it_within_a_second(monkeypatch):
+    import schemas
+    import solver.deliver
+    from solver.errors import Deadline, DeadlineExceeded
+    from solver.plan import plan
+
+    long_screw = example("screw_nut_bolt")
+    long_screw["tasks"][1]["turns"] = 20.0
+    deadline = Deadline(None)
+    time_segment = solver.deliver.time_segment
+
+    def expiring(*args, **kwargs):  # the budget runs out 0.1 s into the timing
+        if deadline.expires is None:
+            deadline.expires, deadline.seconds = time.monotonic() + 0.1, 0.1
+        return time_segment(*args, **kwargs)
+
+    monkeypatch.setattr(solver.deliver, "time_segment", expiring)
+    try:
+        plan(schemas.PlanRequest.model_validate(long_screw), deadline)
+        raise AssertionError("the plan ran to its end past its deadline")
+    except DeadlineExceeded:
+        late = time.monotonic() - deadline.expires
+    assert 0.0 <= late <= 1.0, late
