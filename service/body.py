@@ -21,6 +21,7 @@ import traceback
 import typing
 from contextlib import contextmanager
 
+import orjson
 import pydantic
 from fastapi import Request
 from fastapi.exceptions import RequestValidationError
@@ -68,12 +69,17 @@ def validate_body(model: type[pydantic.BaseModel], raw: bytes) -> pydantic.BaseM
     """The model from the raw body; RequestValidationError (422, errors[] with `loc` from
     "body") for anything wrong, JSON syntax, depth and encoding included.
 
-    json.loads, then pydantic on the Python objects (as FastAPI itself does): pydantic's own
-    JSON parser holds the GIL for the whole document (~0.1 s for 3 MB), the stdlib's lets the
-    event loop in while it runs."""
+    orjson, then pydantic on the Python objects (as FastAPI itself does). A parser is one C
+    call that holds the GIL for the whole document: for 3 MB, ~0.1 s for pydantic's own,
+    ~70 ms for the stdlib's, ~20 ms for orjson's (measured), and the event loop waits that
+    long. What orjson refuses goes to the stdlib, which reads NaN and Infinity so that
+    validation names the field that holds them."""
     try:
         with collector_paused():
-            document = json.loads(raw)
+            try:
+                document = orjson.loads(raw)
+            except orjson.JSONDecodeError:
+                document = json.loads(raw)
     except (ValueError, RecursionError) as error:  # syntax, encoding (UnicodeDecodeError), depth
         raise RequestValidationError([{"type": "json_invalid", "loc": ("body",), "msg": f"Invalid JSON: {error}"}]) from None
     try:

@@ -30,6 +30,13 @@ class WorkPool:
         self.threads = threads
         self._in_flight = 0
         self._lock = threading.Lock()
+        # Every thread started now: a thread started on demand waits for the GIL to say it is
+        # up, and the event loop that submitted the work waits with it (tens of ms measured
+        # while another thread validates a big body).
+        started = threading.Barrier(threads + 1)
+        for _ in range(threads):
+            self.pool.submit(started.wait)
+        started.wait(timeout=30)
 
     @property
     def in_flight(self) -> int:
