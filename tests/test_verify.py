@@ -255,3 +255,34 @@ def test_a_plan_through_an_obstacle_fails_as_a_collision_and_returns_only_clear_
     assert trajectory.status == "failed" and trajectory.failure.kind == "collision" and trajectory.failure.task == 0
     assert sphere_clearance(body, trajectory, center, radius).min() >= 0.0
     assert not any(trajectory.points[-1].velocities)
+
+
+def test_the_verifier_names_a_limit_crossed_between_samples_and_a_rate_past_its_limit():
+    from conftest import build, two_ur5_workcell_dict
+    from solver.clearance import Clearance
+    from solver.verify import CheckedSegment, CommandedGoal, Verifier
+
+    workcell = build(two_ur5_workcell_dict())
+    times = np.linspace(0.0, 1.0, 11)
+    q = np.tile(np.array([0.0, -1.5, 1.5, -1.5, -1.5, 0.0] * 2), (11, 1))
+    v, a = np.zeros_like(q), np.zeros_like(q)
+    upper = workcell.upper[11]
+    # The right wrist arrives on its upper limit at rest at sample 5 with a reported mean
+    # acceleration that makes the quintic swing 1 mm past it between samples 4 and 5.
+    q[5:, 11] = upper
+    q[:5, 11] = upper - 0.001
+    a[4, 11] = 3.0
+    segment = [CheckedSegment(0, 0, 10, CommandedGoal(pin.SE3.Identity()), complete=False)]
+    limits = Verifier(workcell, Clearance(workcell, []), TOLERANCE, (1e-4, 1e-3), hard_position_limits=True,
+                      velocity_limit=workcell.velocity_limit, acceleration_limit=workcell.acceleration_limit)
+    verdict = limits.check(times, q, v, a, segment)
+    assert verdict.violation.kind == "joint_limits" and "right/wrist_3_joint" in verdict.violation.detail
+    assert 0.4 < verdict.violation.time < 0.5  # between the samples, where no sample shows it
+    assert verdict.max_joint_limit_violation == 0.0  # the samples themselves are within
+    # pinv mode promises no position limits; a velocity past its limit is refused in both.
+    pinv = Verifier(workcell, Clearance(workcell, []), TOLERANCE, (1e-4, 1e-3), hard_position_limits=False,
+                    velocity_limit=workcell.velocity_limit, acceleration_limit=workcell.acceleration_limit)
+    assert pinv.check(times, q, v, np.zeros_like(a), segment).violation is None
+    v[7, 2] = workcell.velocity_limit[2] * 1.01
+    violation = pinv.check(times, q, v, np.zeros_like(a), segment).violation
+    assert violation.kind == "joint_limits" and "left/elbow_joint velocity" in violation.detail and violation.time == times[7]
