@@ -85,8 +85,12 @@ def joint_limit_requests(q, lower, upper, gain, threshold, cap):
             value = cap
         else:
             to_upper, to_lower = u - x, x - l
-            gradient = (u - l) ** 2 * (to_lower - to_upper) / (4.0 * to_upper * to_upper * to_lower * to_lower)
-            value = min(max(-gain * gradient, -cap), cap)
+            denominator = 4.0 * to_upper * to_upper * to_lower * to_lower
+            if denominator > 0.0:
+                gradient = (u - l) ** 2 * (to_lower - to_upper) / denominator
+                value = min(max(-gain * gradient, -cap), cap)
+            else:  # within ~1e-80 of a limit (the product underflows): pushed back as at it
+                value = cap if to_lower < to_upper else -cap
         if abs(value) >= threshold:
             indices[count], z[count] = i, value
             count += 1

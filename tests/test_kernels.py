@@ -98,3 +98,12 @@ def test_pointing_rows_turn_the_axis_onto_the_world_axis_at_the_gain_rate(rng):
         turned = Rotation.from_rotvec(omega * dt).as_matrix() @ u
         rate = (math.acos(np.clip(turned @ world_axis, -1, 1)) - angle) / dt
         assert rate == pytest.approx(-gain * angle, rel=1e-4, abs=1e-6)
+
+
+def test_joint_limit_rows_a_hair_from_a_limit_push_back_at_the_cap():
+    from solver import kernels
+
+    lower, upper = np.array([-1e-300, 0.0]), np.array([1.0, 1.0])
+    q = np.array([0.0, 1.0 - 1e-170])  # (q - l)^2 (u - q)^2 underflows to zero
+    J, z = kernels.joint_limit_requests(q, lower, upper, 0.02, 0.01, 0.5)
+    assert J.shape == (2, 2) and z.tolist() == [0.5, -0.5]
