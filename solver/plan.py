@@ -164,7 +164,10 @@ def _check_size(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray
         excess = np.maximum(np.maximum(q0 - workcell.upper, workcell.lower - q0), 0.0)
         velocity = workcell.velocity_limit * request.timing.velocity_scale
         acceleration = workcell.acceleration_limit * request.timing.acceleration_scale
-        seconds += float(np.max(excess / velocity + velocity / acceleration, initial=0.0)) if excess.any() else 0.0
+        # Rest to rest over the excess e: e / v + v / a once cruising is reached, else 2 sqrt(e / a).
+        cruising = excess >= velocity**2 / acceleration
+        rest_to_rest = np.where(cruising, excess / velocity + velocity / acceleration, 2.0 * np.sqrt(excess / acceleration))
+        seconds += float(rest_to_rest.max(initial=0.0))
         if seconds / step > limits.max_steps:
             raise InvalidInput(("start",), f"joints start up to {excess.max():.3g} outside their limits: bringing them back "
                                f"takes about {seconds / step:.3g} integration steps; the limit is {limits.max_steps}")

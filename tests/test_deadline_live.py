@@ -66,3 +66,26 @@ def test_a_deadline_that_runs_out_during_timing_stops_it_within_a_second(monkeyp
     except DeadlineExceeded:
         late = time.monotonic() - deadline.expires
     assert 0.0 <= late <= 1.0, late
+
+
+def test_the_recovery_estimate_is_a_rest_to_rest_time():
+    """A start outside the limits is refused up front only when bringing it back would run
+    past the step limit: 1.7 rad at a fast joint with a slow acceleration is 2 sqrt(e / a)."""
+    import math as _math
+
+    import schemas
+    from solver.errors import InvalidInput
+    from solver.plan import PlanLimits, prepare
+
+    body = example("square_two_ur5")
+    body["mode"] = "hqp"
+    body["start"][0] = -2 * _math.pi - 1.7  # the left shoulder pan 1.7 rad below its limit
+    body["timing"] = {"limits": [{"joint": "left/shoulder_pan_joint", "velocity": 700.0, "acceleration": 1.0}]}
+    prepare(schemas.PlanRequest.model_validate(body), PlanLimits())  # 2 sqrt(1.7) = 2.6 s: accepted
+    body["start"][0] = -900.0  # ~894 rad below, at the joint's own limits (3.15 rad/s): ~28,000 steps
+    body["timing"] = {"limits": [{"joint": "left/shoulder_pan_joint", "velocity": 0.1, "acceleration": 1.0}]}  # ~8,900 s
+    try:
+        prepare(schemas.PlanRequest.model_validate(body), PlanLimits())
+        raise AssertionError("a start 894 rad outside its limits was accepted")
+    except InvalidInput as error:
+        assert error.loc == ("start",)
