@@ -11,7 +11,7 @@ import time
 
 import schemas
 import solver.deliver as deliver_module
-from common import EXAMPLES, best
+from common import EXAMPLES
 from solver.plan import plan
 from solver.timing import sample, time_segment
 from solver.verify import Verifier

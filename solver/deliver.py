@@ -18,11 +18,10 @@ import pinocchio as pin
 import schemas
 
 from .clearance import Clearance
-from .convert import se3_from_pose
 from .errors import NO_DEADLINE, Deadline, Failure, InvalidInput
 from .jacobians import KinematicState
 from .planner import ApproachSpec, MoveSpec, PathOutcome, SegmentOutcome, TaskSpec
-from .timing import SegmentPath, Timed, TooManyPoints, _rest_piece, integration_timing, sample, slowdown_warning, time_segment
+from .timing import SegmentPath, Timed, TooManyPoints, integration_timing, rest_piece, sample, slowdown_warning, time_segment
 from .verify import (
     CheckedSegment,
     CommandedGoal,
@@ -125,34 +124,45 @@ def deliver(request: schemas.PlanRequest, workcell: Workcell, clearance: Clearan
         return [CheckedSegment(s.task, first, end, commanded[s.task] if s.task >= 0 else None, done)
                 for s, (first, end), done in zip(segments, bounds, complete)]
 
-    def time_all(count: int) -> list:
-        pieces = []
-        for k in range(count):
-            piece = time_segment(paths[k], velocity, acceleration, timing.sample_period, workcell.lower, workcell.upper, deadline)
-            if piece is None:
-                return pieces
-            pieces.append(piece)
-        return pieces
+    def time_one(path: SegmentPath):
+        """The path timed to end at rest; None where TOPP-RA finds no parameterisation."""
+        if len(path.points) == 1:
+            return None
+        return time_segment(path, velocity, acceleration, timing.sample_period, workcell.lower, workcell.upper, deadline)
+
+    def stop_in(k: int, keep: int) -> None:
+        """The plan stops in segment k, after its point `keep`: what follows is dropped."""
+        paths[k] = _truncated(paths[k], keep)
+        del paths[k + 1:], segments[k + 1:], complete[k + 1:]
+        complete[k] = False
+
+    def sampled() -> tuple[Timed, list[tuple[int, int]]]:
+        if integration:
+            return _integration(paths, timing.sample_period)
+        timed = _sampled(pieces, workcell.dof, timing.sample_period, max_points, deadline)
+        return timed, timed.segment_bounds
+
+    def check():
+        return verifier.check(timed.times, timed.positions, timed.velocities, timed.accelerations, checked(), deadline)
 
     warnings: list[str] = []
+    pieces: list = []
     if integration:
         warnings.append("parameterization 'integration': the planner's own steps, a debugging view; the velocity and "
                         "acceleration limits and rest at task ends are not promised (the path, limits and clearances are checked)")
-        timed, bounds = _integration(paths, timing.sample_period)
     else:
-        pieces = time_all(len(paths))
-        if len(pieces) < len(paths):  # a segment TOPP-RA cannot time: the plan stops before it
-            k = len(pieces)
-            failure = failure or Failure("timing", segments[k].task,
-                                         f"{_label(segments[k])}: the path cannot be timed within the joint limits "
-                                         "(TOPP-RA found no parameterisation)")
-            pieces.append(_rest_piece(paths[k].points[0], 0.0, 0))
-            paths[k] = _truncated(paths[k], 0)
-            del paths[k + 1:], segments[k + 1:], complete[k + 1:]
-            complete[k] = False
-        timed = _sampled(pieces, workcell.dof, timing.sample_period, max_points, deadline)
-        bounds = timed.segment_bounds
-    verdict = verifier.check(timed.times, timed.positions, timed.velocities, timed.accelerations, checked(), deadline)
+        for k, path in enumerate(paths):
+            piece = time_one(path) if len(path.points) > 1 else rest_piece(path.points[0], path.tau[0], 0)
+            if piece is None:  # a segment TOPP-RA cannot time: the plan stops before it
+                failure = failure or Failure("timing", segments[k].task,
+                                             f"{_label(segments[k])}: the path cannot be timed within the joint limits "
+                                             "(TOPP-RA found no parameterisation)")
+                stop_in(k, 0)
+                pieces.append(rest_piece(paths[k].points[0], 0.0, 0))
+                break
+            pieces.append(piece)
+    timed, bounds = sampled()
+    verdict = check()
     backoff = 1
     for _ in range(CUT_ATTEMPTS + 1):
         violation = verdict.violation
@@ -171,34 +181,21 @@ def deliver(request: schemas.PlanRequest, workcell: Workcell, clearance: Clearan
             index = max(int(np.searchsorted(timed.times[first:], violation.time, side="right")) - 1, 0)
         else:
             index = pieces[k].index_at(violation.time - timed.times[first])
-        keep = max(index - backoff, 0)
+        stop_in(k, max(index - backoff, 0))
         backoff *= 4
-        paths[k] = _truncated(paths[k], keep)
-        del paths[k + 1:], segments[k + 1:], complete[k + 1:]
-        complete[k] = False
-        if integration:
-            timed, bounds = _integration(paths, timing.sample_period)
-        else:
-            pieces = pieces[:k]
-            piece = time_segment(paths[k], velocity, acceleration, timing.sample_period, workcell.lower, workcell.upper,
-                                 deadline) if keep > 0 else None
-            pieces.append(piece or _rest_piece(paths[k].points[0], 0.0, 0))
+        if not integration:
+            piece = time_one(paths[k])
             if piece is None:
-                paths[k] = _truncated(paths[k], 0)
-            timed = _sampled(pieces, workcell.dof, timing.sample_period, max_points, deadline)
-            bounds = timed.segment_bounds
-        verdict = verifier.check(timed.times, timed.positions, timed.velocities, timed.accelerations, checked(), deadline)
+                stop_in(k, 0)
+            pieces = pieces[:k] + [piece or rest_piece(paths[k].points[0], 0.0, 0)]
+        timed, bounds = sampled()
+        verdict = check()
     if verdict.violation is not None:  # nothing of the failing segment holds: stop where it starts
         k = verdict.violation.segment
-        del paths[k + 1:], segments[k + 1:], complete[k + 1:]
-        paths[k], complete[k] = _truncated(paths[k], 0), False
-        if integration:
-            timed, bounds = _integration(paths, timing.sample_period)
-        else:
-            pieces = pieces[:k] + [_rest_piece(paths[k].points[0], 0.0, 0)]
-            timed = _sampled(pieces, workcell.dof, timing.sample_period, max_points, deadline)
-            bounds = timed.segment_bounds
-        verdict = verifier.check(timed.times, timed.positions, timed.velocities, timed.accelerations, checked(), deadline)
+        stop_in(k, 0)
+        pieces = pieces[:k] + [rest_piece(paths[k].points[0], 0.0, 0)]
+        timed, bounds = sampled()
+        verdict = check()
     if not integration:
         for path, piece, segment in zip(paths, pieces, segments):
             warning = slowdown_warning(path, piece, _label(segment))

@@ -150,7 +150,7 @@ def path_state(trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return ss[index] + dt * speeds[index] + 0.5 * dt * dt * u, speeds[index] + dt * u, u
 
 
-def _rest_piece(q: np.ndarray, tau: float, index: int) -> _Piece:
+def rest_piece(q: np.ndarray, tau: float, index: int) -> _Piece:
     n = q.size
     return _Piece(0.0, lambda t: (np.tile(q, (len(t), 1)), np.zeros((len(t), n)), np.zeros((len(t), n)), np.full(len(t), tau)),
                   lambda t: index)
@@ -166,7 +166,7 @@ def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.n
     key = _arc_length(segment.points)
     keep = _distinct(key, MIN_SPACING)
     if keep.size < 2:
-        return _rest_piece(segment.points[-1], segment.tau[-1], len(segment.points) - 1)
+        return rest_piece(segment.points[-1], segment.tau[-1], len(segment.points) - 1)
     span = float(key[keep][-1] - key[keep][0])
     s = (key[keep] - key[keep][0]) / span
     points = segment.points[keep]

@@ -137,6 +137,17 @@ class _Tree:
     parent_link: dict[str, str]  # child link -> parent link
 
 
+def _unique_name(element: Element, kind: str, seen) -> str:
+    """The element's name, refused when missing or already in `seen`; its numbers checked."""
+    name = element.get("name")
+    if not name:
+        raise _xml_error(f"a <{kind}> has no name")
+    if name in seen:
+        raise _xml_error(f"{kind} '{name}' is defined twice")
+    _check_numbers(f"{kind} '{name}'", element)
+    return name
+
+
 def _tree(root: Element, limits: URDFLimits) -> _Tree:
     links: dict[str, Element] = {}
     joints = root.findall("joint")
@@ -146,23 +157,12 @@ def _tree(root: Element, limits: URDFLimits) -> _Tree:
     if len(link_elements) > limits.max_links:
         raise _xml_error(f"the URDF has {len(link_elements)} links; the limit is {limits.max_links}")
     for link in link_elements:
-        name = link.get("name")
-        if not name:
-            raise _xml_error("a <link> has no name")
-        if name in links:
-            raise _xml_error(f"link '{name}' is defined twice")
-        links[name] = link
-        _check_numbers(f"link '{name}'", link)
+        links[_unique_name(link, "link", links)] = link
     tree = _Tree(links, {}, {})
-    joint_names = set()
+    joint_names: set[str] = set()
     for joint in joints:
-        name = joint.get("name")
-        if not name:
-            raise _xml_error("a <joint> has no name")
-        if name in joint_names:
-            raise _xml_error(f"joint '{name}' is defined twice")
+        name = _unique_name(joint, "joint", joint_names)
         joint_names.add(name)
-        _check_numbers(f"joint '{name}'", joint)
         parent, child = joint.find("parent"), joint.find("child")
         if parent is None or child is None or not parent.get("link") or not child.get("link"):
             raise _xml_error(f"joint '{name}' needs <parent link=...> and <child link=...>")

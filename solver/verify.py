@@ -352,7 +352,8 @@ class Verifier:
             if segment.task < 0:
                 lower, upper = np.minimum(lower, q[segment.first]), np.maximum(upper, q[segment.first])
             over = np.maximum(Q - upper, lower - Q)
-            allowance = np.where(np.arange(len(t)) % PROBE_DENSITY == 0, LIMIT_ROUNDING, INTERPOLATION_ALLOWANCE)[:, None]
+            on_sample = np.arange(len(t)) % PROBE_DENSITY == 0
+            allowance = np.where(on_sample, LIMIT_ROUNDING, INTERPOLATION_ALLOWANCE)[:, None]
             worst_limit = max(worst_limit, float(over[::PROBE_DENSITY].max(initial=0.0)))
             if self.hard_position_limits and np.any(over > allowance):
                 k, j = np.argwhere(over > allowance)[0]
@@ -361,7 +362,6 @@ class Verifier:
                                             f"{wc.joint_names[j]} {Q[k, j]:.6g} past its {side} limit by {over[k, j]:.3g}"))
             # T_R at every probe point: the samples' from above, the points between them by
             # forward kinematics (with clearances where the samples' cannot rule a collision out).
-            on_sample = np.arange(len(t)) % PROBE_DENSITY == 0
             R_probe, p_probe = np.empty((len(t), 3, 3)), np.empty((len(t), 3))
             R_probe[on_sample], p_probe[on_sample] = R_samples[interval[on_sample]], p_samples[interval[on_sample]]
             commanded = segment.commanded
@@ -439,7 +439,6 @@ class Verifier:
         link lengths) more than the clearance of the sample before."""
         if segment.last <= segment.first:
             return np.zeros(0, dtype=int)
-        wc = self.workcell
         D = PROBE_DENSITY
         count = segment.last - segment.first
         Qi = Q[: count * D].reshape(count, D, -1)
