@@ -78,7 +78,7 @@ def _on_path_prefix(workcell: Workcell, clearance: Clearance, points: np.ndarray
         return 0, collided
     if isinstance(commanded, CommandedGoal):
         return count - 1, collided
-    position, orientation = commanded.deviation(R[:count], p[:count], tolerance)
+    position, orientation = commanded.deviation(R[:count], p[:count], tolerance, deadline)
     off = np.flatnonzero((position > tolerance.position) | (orientation > tolerance.orientation))
     return (count - 1, collided) if not off.size else (max(int(off[0]) - 1, 0), None)
 

@@ -101,36 +101,51 @@ class CommandedMove:
             previous = waypoint
         self.end = previous
 
-    def deviation(self, R: np.ndarray, p: np.ndarray, tolerance: PathTolerance) -> tuple[np.ndarray, np.ndarray]:
+    def deviation(self, R: np.ndarray, p: np.ndarray, tolerance: PathTolerance,
+                  deadline: Deadline = NO_DEADLINE) -> tuple[np.ndarray, np.ndarray]:
         """(position, orientation) distance of each pose from the path at the path point
         that best fits both (least max(position / tol, orientation / tol)), tried at the
         position's projection, the orientation's and their midpoint of every piece: an upper
-        bound on the true distance, within rounding of it where the pose is near the path."""
+        bound on the true distance, within rounding of it where the pose is near the path.
+        Every piece against every pose: a long move of many short pieces costs pieces x
+        poses, so the request's deadline is checked as the pieces go."""
         count = len(p)
         best = np.full(count, np.inf)
         best_position, best_orientation = np.full(count, np.inf), np.full(count, np.inf)
-        for start, delta, start_rotation, axis, angle in self.pieces:
-            length2 = float(delta @ delta)
-            candidates = []
-            if length2 > 1e-18:
-                candidates.append(np.clip((p - start) @ delta / length2, 0.0, 1.0))
-            if axis is not None:
-                logs = rotation_logs(start_rotation.T @ R)
-                candidates.append(np.clip(logs @ axis / angle, 0.0, 1.0))
-            if len(candidates) == 2:
-                candidates.append(0.5 * (candidates[0] + candidates[1]))
-            if not candidates:
-                candidates.append(np.zeros(count))
-            for s in candidates:
-                position = np.linalg.norm(p - (start + s[:, None] * delta), axis=1)
-                if axis is None:
-                    orientation = _rotation_errors(start_rotation, R)
-                else:
-                    orientation = _rotation_errors(start_rotation @ _rotations_about(axis, s * angle), R)
-                score = np.maximum(position / tolerance.position, orientation / tolerance.orientation)
-                better = score < best
-                best[better], best_position[better], best_orientation[better] = score[better], position[better], orientation[better]
+        everyone = np.arange(count)
+        for w, piece in enumerate(self.pieces):
+            if w % 16 == 0:
+                deadline.check()
+            self._score(piece, R, p, tolerance, everyone, best, best_position, best_orientation)
         return best_position, best_orientation
+
+    @staticmethod
+    def _score(piece, R: np.ndarray, p: np.ndarray, tolerance: PathTolerance, rows: np.ndarray,
+               best: np.ndarray, best_position: np.ndarray, best_orientation: np.ndarray) -> None:
+        """The best of the piece's candidate points for the poses `rows`, kept where better."""
+        start, delta, start_rotation, axis, angle = piece
+        count = len(p)
+        length2 = float(delta @ delta)
+        candidates = []
+        if length2 > 1e-18:
+            candidates.append(np.clip((p - start) @ delta / length2, 0.0, 1.0))
+        if axis is not None:
+            logs = rotation_logs(start_rotation.T @ R)
+            candidates.append(np.clip(logs @ axis / angle, 0.0, 1.0))
+        if len(candidates) == 2:
+            candidates.append(0.5 * (candidates[0] + candidates[1]))
+        if not candidates:
+            candidates.append(np.zeros(count))
+        for s in candidates:
+            position = np.linalg.norm(p - (start + s[:, None] * delta), axis=1)
+            if axis is None:
+                orientation = _rotation_errors(start_rotation, R)
+            else:
+                orientation = _rotation_errors(start_rotation @ _rotations_about(axis, s * angle), R)
+            score = np.maximum(position / tolerance.position, orientation / tolerance.orientation)
+            better = score < best[rows]
+            target = rows[better]
+            best[target], best_position[target], best_orientation[target] = score[better], position[better], orientation[better]
 
 
 class CommandedScrew:
@@ -152,7 +167,8 @@ class CommandedScrew:
     def _clamped(self, theta: np.ndarray) -> np.ndarray:
         return np.clip(theta, min(0.0, self.total), max(0.0, self.total))
 
-    def deviation(self, R: np.ndarray, p: np.ndarray, tolerance: PathTolerance) -> tuple[np.ndarray, np.ndarray]:
+    def deviation(self, R: np.ndarray, p: np.ndarray, tolerance: PathTolerance,
+                  deadline: Deadline = NO_DEADLINE) -> tuple[np.ndarray, np.ndarray]:
         """As CommandedMove.deviation, over the helix: theta read from the orientation (the
         turn about the axis, unwrapped along the probe, which is in time order), from the
         position (the axial advance, or the angle about the axis) and their midpoint."""
@@ -190,7 +206,7 @@ class CommandedGoal:
     def __init__(self, target: pin.SE3):
         self.end = target
 
-    def deviation(self, R, p, tolerance):
+    def deviation(self, R, p, tolerance, deadline=NO_DEADLINE):
         return None
 
 
@@ -387,7 +403,7 @@ class Verifier:
                             violations.append(Violation("collision", index, float(t[k]), f"{kind} distance {values[hit[0]]:.3g} m"))
             if path_checked:
                 checked = on_sample | np.isin(np.arange(len(t)), need)
-                position, orientation = commanded.deviation(R_probe[checked], p_probe[checked], tol)
+                position, orientation = commanded.deviation(R_probe[checked], p_probe[checked], tol, deadline)
                 worst_position = max(worst_position or 0.0, float(position.max()))
                 worst_orientation = max(worst_orientation or 0.0, float(orientation.max()))
                 off = np.flatnonzero((position > tol.position) | (orientation > tol.orientation))
