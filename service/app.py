@@ -18,7 +18,6 @@ from .problems import PROBLEM_MEDIA_TYPE, install_problem_handlers, use_problem_
 from .routers import health, kinematics, plan, robots
 from .runner import WorkPool
 from .settings import Settings
-from .warmup import warm_up
 
 
 def _require_bearer(schema: dict) -> dict:
@@ -37,9 +36,8 @@ def _require_bearer(schema: dict) -> dict:
     return schema
 
 
-# The event loop shares the GIL with the parse and planning threads: a 0.5 ms switch
-# interval (CPython's default is 5 ms) hands it back sooner; measured with four 3 MB bodies
-# being validated, /healthz's median went from 12 ms to 3 ms.
+# The event loop shares the GIL with the threads that wait on the workers' pipes and copy
+# their bytes: a 0.5 ms switch interval (CPython's default is 5 ms) hands it back sooner.
 SWITCH_INTERVAL = 0.0005
 
 
@@ -50,17 +48,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        app.state.runner = WorkPool(settings.plan_threads, settings.queue_size, settings.deadline, "plan")
-        app.state.kinematics = WorkPool(settings.kinematics_threads, 16, settings.deadline, "kinematics")
-        app.state.parser = WorkPool(settings.parse_threads, 16, None, "parse")
-        warm_up()
+        pools = (WorkPool(settings.plan_threads, settings.queue_size, settings.deadline, "plan", "plan", settings.log_level),
+                 WorkPool(settings.kinematics_threads, 16, settings.deadline, "kinematics", "kinematics", settings.log_level),
+                 WorkPool(settings.parse_threads, 16, settings.deadline, "check", "check", settings.log_level))
+        app.state.runner, app.state.kinematics, app.state.checker = pools
+        for pool in pools:  # the workers warm up in parallel
+            pool.wait_ready()
         # What start-up built lives as long as the process: keep it out of every collection.
         gc.collect()
         gc.freeze()
         app.state.ready = True
         yield
         app.state.ready = False
-        for pool in (app.state.runner, app.state.kinematics, app.state.parser):
+        for pool in pools:
             pool.shutdown()
 
     app = FastAPI(

@@ -1,24 +1,21 @@
-"""JSON bodies parsed, validated and freed off the event loop, answers serialised off it.
+"""JSON bodies: passed through the server unparsed (OffLoopRoute), validated in a worker
+process (validate_body).
 
-A 3 MB plan request is ~150k model objects; validating it on the loop held `/healthz` for
-seconds. `OffLoopRoute` keeps FastAPI's declaration of the endpoint (so the OpenAPI document
-is FastAPI's own) but hands the raw bytes to the app's parse pool (`app.state.parser`), where
-pydantic validates them, and serialises the returned model there too. The request's model
-is also freed there: dropping ~700k objects costs tens of milliseconds wherever the last
-reference goes.
+A 3 MB plan request is ~150k model objects; validating it on the event loop held `/healthz`
+for seconds, and on a thread of the server's still for 76-125 ms (one GIL). `OffLoopRoute`
+keeps FastAPI's declaration of the endpoint (so the OpenAPI document is FastAPI's own) but
+gives the endpoint the raw bytes, which it sends to a worker (service.runner).
 
 The cyclic garbage collector is paused while a body is validated: a validated request is a
-tree (nothing for the collector to find), and the full collections that its growth would
-trigger each walk every live object while holding the GIL (measured: 0.5 s pauses with four
-3 MB bodies in flight, 0.02 s with the collector paused)."""
+tree (nothing for the collector to find), and the full collections its growth would trigger
+each walk every live object (measured: 0.5 s pauses with four 3 MB bodies in flight, 0.02 s
+with the collector paused)."""
 
 from __future__ import annotations
 
 import gc
 import json
 import threading
-import traceback
-import typing
 from contextlib import contextmanager
 
 import orjson
@@ -91,38 +88,28 @@ def validate_body(model: type[pydantic.BaseModel], raw: bytes) -> pydantic.BaseM
         ) from None
 
 
+class RawBody(bytes):
+    """A request body as it arrived. The route's declared model is what a worker validates
+    it against, and what the OpenAPI document shows."""
+
+
 class OffLoopRoute(APIRoute):
-    """A JSON POST route whose body is parsed, validated and answered in the parse pool."""
+    """A JSON POST route whose endpoint gets the body unparsed (RawBody, under the body
+    parameter's name) and hands it to a worker process: the server never parses, validates
+    or serialises a request's JSON. The endpoint returns the worker's Response."""
 
     def get_route_handler(self):
         endpoint = self.endpoint
-        hints = typing.get_type_hints(endpoint)
         body_name = self.dependant.body_params[0].name
-        body_model = hints[body_name]
         request_name = self.dependant.request_param_name
-        status_code = self.status_code or 200
 
         async def handler(request: Request) -> Response:
             content_type = request.headers.get("content-type")
             if not is_json(content_type):
                 raise UnsupportedMediaType(content_type)
-            raw = await request.body()
-            parser = request.app.state.parser
-            owned = [await parser.run(lambda _deadline: validate_body(body_model, raw))]  # model, then answer
-            arguments = {body_name: owned[0]}
+            arguments = {body_name: RawBody(await request.body())}
             if request_name:
                 arguments[request_name] = request
-            try:
-                owned.append(await endpoint(**arguments))
-                if isinstance(owned[-1], Response):
-                    return owned[-1]
-                payload = await parser.run(lambda _deadline: owned[-1].model_dump_json().encode())
-                return Response(payload, status_code=status_code, media_type="application/json")
-            except BaseException as error:
-                traceback.clear_frames(error.__traceback__)  # finished frames let go of the model
-                raise
-            finally:
-                arguments.clear()
-                parser.pool.submit(owned.clear)  # the last references die in the pool
+            return await endpoint(**arguments)
 
         return handler

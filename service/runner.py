@@ -1,68 +1,166 @@
-"""CPU work off the event loop: bounded pools of threads with a per-request deadline. Every
-long solver loop checks the deadline, so a request past it really stops and its thread is
-free again; a full queue is refused at once (503) instead of piling up.
+"""CPU work out of the server process: bounded pools of worker processes, bytes in and bytes
+out, with a per-request deadline that holds even when the work does not check it.
+
+The event loop shares one GIL with whatever runs in its process. Validating a 3 MB body is a
+handful of C calls of tens of milliseconds each, and any one of them held `/healthz` back
+(76-125 ms worst measured with four such bodies on threads). In worker processes nothing but
+bytes crosses to the server: the body goes out as the raw request bytes, the answer comes back
+as serialised JSON, and the loop only ever copies them.
+
+Each pool thread owns one worker process and hands it one job at a time. The thread waits on
+the pipe, GIL released, for at most the job's remaining budget plus `GRACE`: the solver's
+loops check the deadline and answer 504 themselves long before that, and a worker that still
+has not answered (a C call that never returns) is killed and replaced. A worker that dies
+(a crash in a C library) is replaced too; the server stays up.
 
 The app keeps one pool per kind of work, so one kind cannot starve another: plans, kinematics,
-and the parsing / validation / serialisation of bodies."""
+and the checks that answer bad bodies before the planning queue."""
 
 from __future__ import annotations
 
 import asyncio
+import multiprocessing
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
-from typing import Callable, TypeVar
+from typing import Any
 
-from solver.errors import Deadline
+from solver.errors import DeadlineExceeded
 
-T = TypeVar("T")
+from . import work
+
+GRACE = 0.5  # s past a job's deadline before its worker is killed
+START_TIMEOUT = 120.0  # s a new worker may take to import and warm up
 
 
 class QueueFull(RuntimeError):
     pass
 
 
+class WorkerStopped(RuntimeError):
+    """The worker process died during the job (it was replaced)."""
+
+
+class Worker:
+    """One worker process (spawned: no state shared with the server) and its pipe."""
+
+    def __init__(self, warm: str, log_level: str):
+        self.warm, self.log_level = warm, log_level
+        self._start()
+
+    def _start(self) -> None:
+        context = multiprocessing.get_context("spawn")
+        self.connection, child = context.Pipe()
+        self.process = context.Process(target=work.serve, args=(child, self.warm, self.log_level), daemon=True,
+                                       name=f"tandem-{self.warm}")
+        self.process.start()
+        child.close()
+        self.ready = False
+
+    def wait_ready(self, timeout: float) -> None:
+        if not self.ready:
+            self._receive(timeout)
+            self.ready = True
+
+    def _receive(self, timeout: float | None) -> Any:
+        if not self.connection.poll(timeout):
+            raise TimeoutError
+        try:
+            return self.connection.recv()
+        except (EOFError, OSError):
+            raise WorkerStopped(f"the worker process stopped (exit code {self._reap()})") from None
+
+    def _reap(self) -> int | None:
+        self.process.join(timeout=5)
+        return self.process.exitcode
+
+    def replace(self) -> None:
+        self.process.kill()
+        self._reap()
+        self.connection.close()
+        self._start()
+
+    def call(self, job: str, expires: float | None, seconds: float | None, arguments: tuple) -> Any:
+        """job(deadline, *arguments) in the process; its exception re-raised here."""
+        if not self.process.is_alive():  # it died between jobs: this job goes to its replacement
+            self.replace()
+        try:
+            self.wait_ready(START_TIMEOUT if expires is None else max(expires - time.monotonic(), 0.0) + GRACE)
+            try:
+                self.connection.send((job, expires, seconds, arguments))
+            except OSError:
+                raise WorkerStopped(f"the worker process stopped (exit code {self._reap()})") from None
+            outcome, value = self._receive(None if expires is None else max(expires - time.monotonic(), 0.0) + GRACE)
+        except TimeoutError:
+            self.replace()
+            raise DeadlineExceeded(f"the {seconds:g} s deadline was exceeded") from None
+        except WorkerStopped:
+            self.replace()
+            raise
+        if outcome == "error":
+            error, remote_traceback = value
+            raise error from work.RemoteTraceback(remote_traceback)
+        return value
+
+    def stop(self) -> None:
+        self.connection.close()  # the worker's next read ends its loop
+        self.process.join(timeout=2)
+        if self.process.is_alive():
+            self.process.kill()
+
+
 class WorkPool:
-    def __init__(self, threads: int, queue_size: int, deadline: float | None, name: str = "plan"):
+    def __init__(self, processes: int, queue_size: int, deadline: float | None, name: str, warm: str, log_level: str = "info"):
         self.name = name
-        self.pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix=name)
-        self.capacity = threading.BoundedSemaphore(threads + queue_size)
         self.deadline = deadline
-        self.threads = threads
+        self.capacity = threading.BoundedSemaphore(processes + queue_size)
         self._in_flight = 0
         self._lock = threading.Lock()
-        # Every thread started now: a thread started on demand waits for the GIL to say it is
-        # up, and the event loop that submitted the work waits with it (tens of ms measured
-        # while another thread validates a big body).
-        started = threading.Barrier(threads + 1)
-        for _ in range(threads):
-            self.pool.submit(started.wait)
-        started.wait(timeout=30)
+        self._local = threading.local()
+        self._workers: list[Worker] = []
+
+        def own_worker() -> None:
+            self._local.worker = Worker(warm, log_level)
+            with self._lock:
+                self._workers.append(self._local.worker)
+
+        self.pool = ThreadPoolExecutor(max_workers=processes, thread_name_prefix=name, initializer=own_worker)
+        # Every thread and its process started now, warming up in parallel (wait_ready); a
+        # thread started on demand would wait for the GIL, and the event loop with it.
+        started = threading.Barrier(processes + 1)
+        self._ready = [self.pool.submit(lambda: (started.wait(), self._local.worker.wait_ready(START_TIMEOUT)))
+                       for _ in range(processes)]
+        started.wait(timeout=START_TIMEOUT)
+
+    def wait_ready(self) -> None:
+        """Return once every worker has warmed up (or raise what stopped one)."""
+        for future in self._ready:
+            future.result(timeout=START_TIMEOUT)
 
     @property
     def in_flight(self) -> int:
         """Requests running or queued."""
         return self._in_flight
 
-    async def run(self, work: Callable[[Deadline], T]) -> T:
-        """work(deadline) in the pool; QueueFull when it is full, DeadlineExceeded (from the
-        work itself) when the budget runs out."""
+    async def run(self, job: str, *arguments) -> Any:
+        """work.<job>(deadline, *arguments) in a worker; QueueFull when the pool is full,
+        DeadlineExceeded when the budget (queueing included) runs out."""
         if not self.capacity.acquire(blocking=False):
             raise QueueFull(f"{self._in_flight} {self.name} requests already running or queued")
         with self._lock:
             self._in_flight += 1
-        deadline = Deadline(self.deadline)  # counts queueing time too
+        expires = None if self.deadline is None else time.monotonic() + self.deadline
 
         def done(_future) -> None:
             with self._lock:
                 self._in_flight -= 1
             self.capacity.release()
 
-        future = self.pool.submit(work, deadline)
+        future = self.pool.submit(lambda: self._local.worker.call(job, expires, self.deadline, arguments))
         future.add_done_callback(done)
         return await asyncio.wrap_future(future)
 
     def shutdown(self) -> None:
         self.pool.shutdown(wait=False, cancel_futures=True)
-
-
-PlanRunner = WorkPool  # the planning pool's earlier name
+        for worker in self._workers:
+            worker.stop()

@@ -20,11 +20,11 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=1, le=65535)
     workers: int = Field(default=1, ge=1, description="uvicorn worker processes")
-    plan_threads: int = Field(default=1, ge=1, description="planning threads per worker process")
+    plan_threads: int = Field(default=1, ge=1, description="planning worker processes per server process")
     queue_size: int = Field(default=8, ge=0, description="plan requests waiting for a planning thread")
-    kinematics_threads: int = Field(default=2, ge=1, description="threads for /v1/kinematics (not behind plans)")
-    parse_threads: int = Field(default=1, ge=1, description="threads that parse and validate request bodies "
-                               "(one: two CPU-bound threads hand the GIL to each other and starve the event loop)")
+    kinematics_threads: int = Field(default=1, ge=1, description="worker processes for /v1/kinematics (not behind plans)")
+    parse_threads: int = Field(default=1, ge=1, description="worker processes that validate plan bodies and answer "
+                               "the refusals that need no planning, before the planning queue")
     deadline: float = Field(default=30.0, gt=0, description="s per planning request (504 past it)")
     max_body_bytes: int = Field(default=8 * 1024 * 1024, ge=1)
     body_timeout: float = Field(default=10.0, gt=0, description="s a client has to send a request's body (408 past it)")

@@ -32,10 +32,14 @@ def _warm_plans() -> list[schemas.PlanRequest]:
             for mode in ("pinv", "hqp")]
 
 
-def warm_up() -> None:
+def warm_kinematics() -> None:
     for name in CATALOG:
         catalog_chain(name)
     robots = [{"name": "a", "description": {"catalog": "ur5"}}, {"name": "b", "description": {"catalog": "ur5"}, "base": {"position": {"x": 1.0}}}]
     evaluate_kinematics(schemas.KinematicsRequest(workcell={"robots": robots}, positions=[0.1] * 12))
+
+
+def warm_up() -> None:
+    warm_kinematics()
     for request in _warm_plans():
         plan(request)

@@ -15,6 +15,9 @@ class InvalidInput(ValueError):
         self.loc = tuple(loc)
         self.msg = msg
 
+    def __reduce__(self):  # picklable: it crosses from a worker process to the server
+        return InvalidInput, (self.loc, self.msg)
+
     def under(self, *prefix: str | int) -> "InvalidInput":
         """The same error, its location prefixed (a caller knows where its input sits)."""
         return InvalidInput(tuple(prefix) + self.loc, self.msg)
@@ -37,6 +40,13 @@ class Deadline:
         self._clock = time.monotonic
         self.expires = None if seconds is None else self._clock() + seconds
         self.seconds = seconds
+
+    @classmethod
+    def until(cls, expires: float | None, seconds: float | None) -> "Deadline":
+        """The budget that ends at `expires` (time.monotonic(), which every process shares)."""
+        deadline = cls(None)
+        deadline.expires, deadline.seconds = expires, seconds
+        return deadline
 
     def check(self) -> None:
         if self.expires is not None and self._clock() > self.expires:

@@ -30,6 +30,20 @@ def rss_kib(pid: int) -> int:
     return 0
 
 
+def children(pid: int) -> list[int]:
+    """The process's child processes (the service's workers)."""
+    found: list[int] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found += [int(child) for child in (task / "children").read_text().split()]
+    return found
+
+
+def peak_rss_kib(pid: int) -> tuple[int, int]:
+    """(the process's own peak, the sum of its own and its live children's peaks), in KiB."""
+    own = rss_kib(pid)
+    return own, own + sum(rss_kib(child) for child in children(pid))
+
+
 class LiveServer:
     """`with LiveServer(TANDEM_DEADLINE="5") as server:` ... server.url, server.output()."""
 

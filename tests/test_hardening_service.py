@@ -22,7 +22,7 @@ import time
 import httpx
 import pytest
 
-from live import ROOT, LiveServer, rss_kib
+from live import ROOT, LiveServer, children, peak_rss_kib
 from planning import example
 
 BODY_TIMEOUT = 1.0
@@ -35,7 +35,9 @@ def server():
     with LiveServer(TANDEM_BODY_TIMEOUT=str(BODY_TIMEOUT), TANDEM_HEADER_TIMEOUT=str(BODY_TIMEOUT),
                     TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="0", TANDEM_DEADLINE="20") as live:
         yield live
-        print(f"\n[figure] peak server RSS over the abuse cases: {rss_kib(live.process.pid) / 1024:.0f} MiB")
+        own, total = peak_rss_kib(live.process.pid)
+        print(f"\n[figure] peak RSS over the abuse cases: server process {own / 1024:.0f} MiB, "
+              f"with its worker processes {total / 1024:.0f} MiB")
         lines = [line for line in live.output().splitlines() if line.strip()]
         assert lines and all(json.loads(line) for line in lines), "every log line (uvicorn's too) is JSON"
         assert any(json.loads(line)["logger"].startswith("uvicorn") for line in lines)
@@ -275,3 +277,58 @@ def test_sigterm_lets_the_request_in_flight_finish():
             httpx.get(live.url + "/healthz", timeout=1)
         print(f"\n[figure] SIGTERM with a plan in flight: answered 200, exited after {drained:.2f} s")
         assert any("Shutting down" in json.loads(line)["msg"] for line in live.output().splitlines() if line.strip())
+
+
+def _signal_all(pids: list[int], number: int) -> None:
+    for pid in pids:
+        try:
+            os.kill(pid, number)
+        except ProcessLookupError:
+            pass
+
+
+def _plans_again(url: str) -> None:
+    """A plan succeeds again once the replacement worker has warmed up (bounded wait)."""
+    give_up = time.monotonic() + 60
+    while time.monotonic() < give_up:
+        response = httpx.post(url + "/v1/plan", json=example("square_two_ur5"), timeout=30)
+        if response.status_code == 200:
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"no plan succeeded after the worker was replaced: {response.status_code} {response.text[:300]}")
+
+
+def test_a_worker_that_stops_answering_is_killed_at_the_deadline_and_replaced():
+    """A job that never checks the deadline (here: its worker frozen by SIGSTOP, as a C call
+    that never returns would hold it) still gets its 504 within a second of the deadline."""
+    deadline = 2.0
+    with LiveServer(TANDEM_DEADLINE=str(deadline)) as live:
+        workers = children(live.process.pid)
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            started = time.monotonic()
+            frozen = pool.submit(httpx.post, live.url + "/v1/plan", json=example("screw_nut_bolt"), timeout=30)
+            time.sleep(0.3)  # the screw plans for ~0.6 s
+            _signal_all(workers, signal.SIGSTOP)
+            response = frozen.result()
+            elapsed = time.monotonic() - started
+        _signal_all(workers, signal.SIGCONT)
+        problem(response, 504)
+        print(f"\n[figure] a frozen worker: 504 after {elapsed:.2f} s (deadline {deadline:g} s)")
+        assert deadline < elapsed < deadline + 1.0
+        _plans_again(live.url)
+        assert live.process.poll() is None and len(children(live.process.pid)) == len(workers)
+
+
+def test_a_worker_that_dies_is_a_500_problem_and_is_replaced():
+    with LiveServer() as live:
+        workers = children(live.process.pid)
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            crashed = pool.submit(httpx.post, live.url + "/v1/plan", json=example("screw_nut_bolt"), timeout=30)
+            time.sleep(0.3)
+            _signal_all(workers, signal.SIGKILL)  # as a segfault in a C library would end it
+            response = crashed.result()
+        assert problem(response, 500)["detail"]
+        _plans_again(live.url)
+        assert httpx.post(live.url + "/v1/kinematics", json={"workcell": example("square_two_ur5")["workcell"],
+                                                           "positions": example("square_two_ur5")["start"]}).status_code == 200
+        assert live.process.poll() is None and not set(children(live.process.pid)) & set(workers)

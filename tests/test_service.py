@@ -23,6 +23,13 @@ def client_for(**settings) -> TestClient:
     return TestClient(create_app(Settings(**settings)))
 
 
+@pytest.fixture(scope="module")
+def client():
+    """The default settings (each app starts its worker processes: one app for the many cases)."""
+    with client_for() as test_client:
+        yield test_client
+
+
 def post_json(client, path: str, body: dict):
     return client.post(path, content=json.dumps(body, allow_nan=True), headers={"content-type": "application/json"})
 
@@ -92,18 +99,17 @@ class Capture(logging.Handler):
         self.records.append(record)
 
 
-def test_request_id_is_echoed_or_assigned_and_logged():
-    with client_for() as client:
-        capture = Capture()
-        logging.getLogger("tandem.access").addHandler(capture)
-        try:
-            echoed = client.get("/healthz", headers={"x-request-id": "cell-7-42"})
-        finally:
-            logging.getLogger("tandem.access").removeHandler(capture)
-        assert echoed.headers["x-request-id"] == "cell-7-42"
-        assert len(client.get("/healthz").headers["x-request-id"]) == 32
-        record = capture.records[-1]
-        assert record.fields["status"] == 200 and record.fields["path"] == "/healthz"
+def test_request_id_is_echoed_or_assigned_and_logged(client):
+    capture = Capture()
+    logging.getLogger("tandem.access").addHandler(capture)
+    try:
+        echoed = client.get("/healthz", headers={"x-request-id": "cell-7-42"})
+    finally:
+        logging.getLogger("tandem.access").removeHandler(capture)
+    assert echoed.headers["x-request-id"] == "cell-7-42"
+    assert len(client.get("/healthz").headers["x-request-id"]) == 32
+    record = capture.records[-1]
+    assert record.fields["status"] == 200 and record.fields["path"] == "/healthz"
 
 
 def test_json_log_line_carries_the_request_id():
@@ -119,10 +125,9 @@ def test_json_log_line_carries_the_request_id():
     assert line["request_id"] == "abc" and line["status"] == 200 and line["msg"] == "request"
 
 
-def test_metrics_count_requests_and_plans():
-    with client_for() as client:
-        post_json(client, "/v1/plan", example("square_two_ur5"))
-        text = client.get("/metrics").text
+def test_metrics_count_requests_and_plans(client):
+    post_json(client, "/v1/plan", example("square_two_ur5"))
+    text = client.get("/metrics").text
     assert 'tandem_requests_total{method="POST",route="/v1/plan",status="200"}' in text
     assert 'tandem_plan_seconds_count{mode="pinv"}' in text
 
@@ -150,9 +155,8 @@ NUMERIC_FIELDS = [
 
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
 @pytest.mark.parametrize("path", NUMERIC_FIELDS, ids=lambda p: ".".join(map(str, p)))
-def test_non_finite_numbers_anywhere_are_422_naming_the_field(path, value):
-    with client_for() as client:
-        response = post_json(client, "/v1/plan", set_in(example("square_two_ur5"), path, value))
+def test_non_finite_numbers_anywhere_are_422_naming_the_field(client, path, value):
+    response = post_json(client, "/v1/plan", set_in(example("square_two_ur5"), path, value))
     assert response.status_code == 422
     assert any(e["loc"][1 : 1 + len(path)] == path for e in response.json()["errors"]), response.json()["errors"]
 
@@ -170,12 +174,30 @@ BAD = {
 
 
 @pytest.mark.parametrize("case", list(BAD))
-def test_bad_input_matrix_never_gives_a_500(case):
+def test_bad_input_matrix_never_gives_a_500(client, case):
     path, value, status = BAD[case]
-    with client_for() as client:
-        response = post_json(client, "/v1/plan", set_in(example("square_two_ur5"), path, value))
+    response = post_json(client, "/v1/plan", set_in(example("square_two_ur5"), path, value))
     assert response.status_code == status, response.text
     if status == 422:
         assert response.headers["content-type"] == "application/problem+json" and response.json()["errors"]
     if case == "unreachable target":
         assert response.json()["status"] == "failed"
+
+
+def test_answers_written_in_slices_are_the_models_json(monkeypatch):
+    """service.work writes points in slices (the deadline checked between them): the bytes
+    read back as pydantic's own model_dump_json, ROS 2 message and comparison included."""
+    import schemas
+    from service import work
+    from solver.errors import NO_DEADLINE
+    from solver.plan import compare
+
+    body = example("square_two_ur5")
+    body["timing"] = {**body.get("timing", {}), "ros2": True}
+    comparison = compare(schemas.PlanRequest.model_validate(body))
+    assert len(comparison.pinv.points) > 7 and comparison.pinv.ros2_joint_trajectory is not None
+    monkeypatch.setattr(work, "POINTS_PER_SLICE", 7)
+    assert json.loads(work.comparison_json(comparison, NO_DEADLINE)) == json.loads(comparison.model_dump_json())
+    comparison.hqp.ros2_joint_trajectory = None
+    comparison.hqp.points = []
+    assert json.loads(work.trajectory_json(comparison.hqp, NO_DEADLINE)) == json.loads(comparison.hqp.model_dump_json())

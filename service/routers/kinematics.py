@@ -4,9 +4,9 @@ plans."""
 from __future__ import annotations
 
 from fastapi import APIRouter, Request
+from starlette.responses import Response
 
 from schemas import KinematicsRequest, KinematicsResponse
-from solver.kinematics import evaluate_kinematics
 
 from ..body import OffLoopRoute
 from ..problems import problem_responses
@@ -18,4 +18,5 @@ router = APIRouter(prefix="/v1", tags=["kinematics"], route_class=OffLoopRoute)
 async def kinematics(body: KinematicsRequest, request: Request) -> KinematicsResponse:
     """Tool poses, T_R, J_R / J_RD / J_RP and J_R's singular values at one configuration."""
     urdf_limits = request.app.state.settings.urdf_limits()
-    return await request.app.state.kinematics.run(lambda deadline: evaluate_kinematics(body, deadline, urdf_limits))
+    payload = await request.app.state.kinematics.run("kinematics", body, urdf_limits)
+    return Response(payload, media_type="application/json")

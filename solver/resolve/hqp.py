@@ -26,6 +26,7 @@ from functools import cached_property
 import numpy as np
 import qpsolvers
 import scipy.sparse as sparse
+from proxsuite import proxqp
 
 from .. import kernels
 from ..errors import InfeasibleStep
@@ -39,7 +40,25 @@ ACTIVE_TOLERANCE = 1e-7  # a hard constraint within this (relative) of its bound
 POLISH_ACTIVE = 1e-6  # a constraint this close (relative) to its bound is taken as active by the polish
 POLISH_DUAL = 1e-6  # multipliers down to -this are a weakly active bound (solver tolerance), not a wrong one
 POLISH_STEPS = 6
+# Bounds on one proxqp solve. Its defaults, 10^4 outer x 1500 inner iterations, let one
+# ill-conditioned step (a schemathesis case: a 7-joint DH arm with 1e-300 lengths and 505 m
+# links) sit 6.7 s per solve inside a C call no deadline reaches; a well-posed step takes
+# under 20 outer iterations of one inner each (the examples).
+PROXQP_MAX_ITERATIONS = 1000
+PROXQP_MAX_INNER_ITERATIONS = 50
 REGULARISATION = 1e-6  # mu: each level minimises ||A x - b||^2 + mu ||x||^2 (positive definite)
+
+
+def _proxqp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, eps_abs: float) -> np.ndarray | None:
+    """min 1/2 z'Pz + q'z s.t. G z <= h with proxqp's dense solver, its iterations bounded
+    (qpsolvers' proxqp call, like proxsuite's functional one, cannot bound the inner ones)."""
+    qp = proxqp.dense.QP(q.size, 0, h.size)
+    qp.settings.eps_abs, qp.settings.eps_rel = eps_abs, 0.0
+    qp.settings.max_iter, qp.settings.max_iter_in = PROXQP_MAX_ITERATIONS, PROXQP_MAX_INNER_ITERATIONS
+    qp.settings.verbose = False
+    qp.init(P, q, None, None, G, np.full(h.size, -np.inf), h)
+    qp.solve()
+    return qp.results.x.copy() if qp.results.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED else None
 
 
 def _polished(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -232,7 +251,10 @@ class HierarchicalQP:
             options.update(max_iter=20000, eps_rel=self.tolerance)
 
         for attempt in range(3):  # an ADMM/ALM solver can misjudge a tight degenerate QP: loosen, retry
-            z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
+            if self.solver == "osqp":
+                z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
+            else:
+                z = _proxqp(P, q, G, h, options["eps_abs"])
             if z is not None:
                 return z if self.solver == "osqp" else _polished(P, q, G, h, z)
             options["eps_abs"] *= 10.0

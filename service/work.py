@@ -1,0 +1,127 @@
+"""What a worker process runs (service.runner): the raw body in, JSON bytes out.
+
+Each job validates the body itself, runs the solver under the request's deadline and
+serialises the answer in slices, checking the deadline between them: a 100k-sample
+trajectory is ~75 MB of JSON and a quarter of a second to write."""
+
+from __future__ import annotations
+
+import gc
+import logging.config
+import pickle
+import signal
+import traceback
+from typing import Callable
+
+from pydantic import BaseModel, TypeAdapter
+
+from schemas import Comparison, KinematicsRequest, PlanRequest, Trajectory
+from solver.errors import Deadline
+from solver.kinematics import evaluate_kinematics
+from solver.plan import PlanLimits, prepare
+from solver.plan import compare as compare_modes
+from solver.plan import plan as plan_trajectory
+from solver.urdf import URDFLimits
+
+from .body import validate_body
+from .observability import uvicorn_log_config
+from .warmup import warm_kinematics, warm_up
+
+POINTS_PER_SLICE = 2_000
+PlanRecord = tuple[str, float, str | None]  # mode, compute time (s), failure kind: the server's metrics
+
+
+class RemoteTraceback(Exception):
+    """The worker's traceback, as the cause of the error it raised."""
+
+
+def _points_json(points: list, deadline: Deadline) -> bytes:
+    if not points:
+        return b"[]"
+    adapter = TypeAdapter(list[type(points[0])])
+    slices = []
+    for start in range(0, len(points), POINTS_PER_SLICE):
+        deadline.check()
+        slices.append(adapter.dump_json(points[start:start + POINTS_PER_SLICE])[1:-1])
+    return b"[" + b",".join(slices) + b"]"
+
+
+def _with_points(model: BaseModel, deadline: Deadline) -> bytes:
+    """model_dump_json() of a model with a `points` list, the points written in slices."""
+    head = model.model_dump_json(exclude={"points"}).encode()
+    return head[:-1] + b',"points":' + _points_json(model.points, deadline) + b"}"
+
+
+def trajectory_json(trajectory: Trajectory, deadline: Deadline) -> bytes:
+    head = trajectory.model_dump_json(exclude={"points", "ros2_joint_trajectory"}).encode()
+    ros2 = trajectory.ros2_joint_trajectory
+    ros2_json = b"null" if ros2 is None else _with_points(ros2, deadline)
+    return head[:-1] + b',"points":' + _points_json(trajectory.points, deadline) + b',"ros2_joint_trajectory":' + ros2_json + b"}"
+
+
+def comparison_json(comparison: Comparison, deadline: Deadline) -> bytes:
+    head = comparison.model_dump_json(exclude={"pinv", "hqp"}).encode()
+    return (head[:-1] + b',"pinv":' + trajectory_json(comparison.pinv, deadline)
+            + b',"hqp":' + trajectory_json(comparison.hqp, deadline) + b"}")
+
+
+def _record(trajectory: Trajectory) -> PlanRecord:
+    return trajectory.mode, trajectory.metrics.compute_time, trajectory.failure.kind if trajectory.failure else None
+
+
+def check_plan(deadline: Deadline, raw: bytes, limits: PlanLimits) -> None:
+    """The refusals that need no planning (422 naming the field), so they never wait behind plans."""
+    prepare(validate_body(PlanRequest, raw), limits)
+    deadline.check()
+
+
+def plan(deadline: Deadline, raw: bytes, limits: PlanLimits) -> tuple[bytes, list[PlanRecord]]:
+    trajectory = plan_trajectory(validate_body(PlanRequest, raw), deadline, limits)
+    deadline.check()
+    return trajectory_json(trajectory, deadline), [_record(trajectory)]
+
+
+def compare(deadline: Deadline, raw: bytes, limits: PlanLimits) -> tuple[bytes, list[PlanRecord]]:
+    comparison = compare_modes(validate_body(PlanRequest, raw), deadline, limits)
+    deadline.check()
+    return comparison_json(comparison, deadline), [_record(comparison.pinv), _record(comparison.hqp)]
+
+
+def kinematics(deadline: Deadline, raw: bytes, urdf_limits: URDFLimits) -> bytes:
+    answer = evaluate_kinematics(validate_body(KinematicsRequest, raw), deadline, urdf_limits)
+    deadline.check()
+    return answer.model_dump_json().encode()
+
+
+JOBS: dict[str, Callable] = {"check_plan": check_plan, "plan": plan, "compare": compare, "kinematics": kinematics}
+WARM_UP: dict[str, Callable[[], None]] = {"plan": warm_up, "kinematics": warm_kinematics, "check": warm_kinematics}
+
+
+def _portable(error: BaseException) -> BaseException:
+    """The error itself if it survives pickling, else a RuntimeError that names it."""
+    try:
+        pickle.loads(pickle.dumps(error))
+        return error
+    except Exception:
+        return RuntimeError(f"{type(error).__name__}: {error}")
+
+
+def serve(connection, warm: str, log_level: str) -> None:
+    """A worker's life: warm up, say ready, then answer (job, expires, seconds, arguments)
+    messages until the server closes the pipe."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the server decides
+    logging.config.dictConfig(uvicorn_log_config(log_level))
+    WARM_UP[warm]()
+    gc.collect()
+    gc.freeze()  # what start-up built lives as long as the process
+    connection.send("ready")
+    while True:
+        try:
+            job, expires, seconds, arguments = connection.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            reply = ("ok", JOBS[job](Deadline.until(expires, seconds), *arguments))
+        except Exception as error:
+            reply = ("error", (_portable(error), traceback.format_exc()))
+        connection.send(reply)
