@@ -61,27 +61,34 @@ class ScrewTask(Strict):
 Task = Annotated[Union[ApproachTask, MoveTask, ScrewTask], Field(discriminator="type")]
 
 
-class AbsoluteConstraint(Strict):
-    """Eq. 16 on one arm's tool: a world pose, a world orientation, or keeping `axis` (in
-    the tool frame) parallel to `world_axis` (two rows)."""
-
+class _OnOneArm(Strict):
     robot: Union[Literal[1, 2], str] = Field(description="1, 2 or the robot's name.")
-    type: Literal["pose", "orientation", "pointing"]
-    target: Union[Pose, Quaternion, None] = None
-    axis: UnitVector3 | None = None
-    world_axis: UnitVector3 | None = None
 
-    @model_validator(mode="after")
-    def _fields_for_type(self) -> "AbsoluteConstraint":
-        if self.type == "pointing":
-            if self.axis is None or self.world_axis is None:
-                raise ValueError("a pointing constraint needs axis and world_axis")
-        elif self.type == "pose":
-            if not isinstance(self.target, Pose):
-                raise ValueError("a pose constraint needs target: Pose")
-        elif not isinstance(self.target, Quaternion):
-            raise ValueError("an orientation constraint needs target: Quaternion")
-        return self
+
+class AbsolutePoseConstraint(_OnOneArm):
+    """Eq. 16, six rows: the arm's tool at a world pose."""
+
+    type: Literal["pose"]
+    target: Pose
+
+
+class AbsoluteOrientationConstraint(_OnOneArm):
+    """Eq. 16, the three angular rows: the arm's tool at a world orientation."""
+
+    type: Literal["orientation"]
+    target: Quaternion
+
+
+class PointingConstraint(_OnOneArm):
+    """Eq. 16, two rows: keep `axis` (in the tool frame) parallel to `world_axis` (a washer
+    kept upright)."""
+
+    type: Literal["pointing"]
+    axis: UnitVector3
+    world_axis: UnitVector3
+
+
+AbsoluteConstraint = Annotated[Union[AbsolutePoseConstraint, AbsoluteOrientationConstraint, PointingConstraint], Field(discriminator="type")]
 
 
 class Secondary(Strict):

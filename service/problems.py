@@ -27,15 +27,19 @@ def problem_response(status: int, detail: str, errors: list[FieldError] | None =
 
 
 TASK_TYPES = {"approach", "move", "screw"}
+ABSOLUTE_TYPES = {"pose", "orientation", "pointing"}
 
 
 def _field_path(loc) -> list[str | int]:
     """The field's path in the request, without the union tag pydantic inserts after a
-    task's index ("tasks", 0, "move", "speed" -> "tasks", 0, "speed")."""
+    task's or an absolute constraint's index ("tasks", 0, "move", "speed" -> "tasks", 0,
+    "speed")."""
     path: list[str | int] = []
     for part in loc:
         if part in TASK_TYPES and len(path) >= 2 and path[-2] == "tasks" and isinstance(path[-1], int):
             continue
+        if part in ABSOLUTE_TYPES and len(path) >= 2 and path[-2] == "absolute" and isinstance(path[-1], int):
+            continue  # an absolute constraint's union tag
         if part in DESCRIPTION_KEYS and len(path) >= 2 and path[-2] == "description" and path[-1] == part:
             continue  # a description's union tag repeats its one key
         path.append(part if isinstance(part, int) else str(part))

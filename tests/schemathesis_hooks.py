@@ -12,7 +12,6 @@ cross-field rules the schema cannot state
   Schema), `base_link` / `tip_link` its links, a per-joint `acceleration` list 6 long;
 - `link_radius` as a list: one per link; the two robot names differ;
 - `timing.limits[].joint` and `secondary.absolute[].robot` name joints / robots that exist;
-  an absolute constraint carries the fields its `type` needs;
 
 size (the run must stay within minutes on 2 cores)
 - at most 2 tasks and 2 waypoints; task positions scaled into 0.3 m, robot bases and tools into
@@ -119,20 +118,6 @@ def _small_task(task: dict) -> None:
 def _fix_absolute(constraint: dict, names: list[str]) -> None:
     if isinstance(constraint.get("robot"), str) and constraint["robot"] not in names:
         constraint["robot"] = 1
-    kind = constraint["type"]
-    if kind == "pointing":
-        constraint.setdefault("axis", {"z": 1.0})
-        constraint.setdefault("world_axis", {"z": -1.0})
-        constraint["axis"] = constraint["axis"] or {"z": 1.0}
-        constraint["world_axis"] = constraint["world_axis"] or {"z": -1.0}
-    elif kind == "pose":
-        target = constraint.get("target")
-        if not isinstance(target, dict) or not set(target) <= {"position", "orientation"}:
-            constraint["target"] = {}
-    else:
-        target = constraint.get("target")
-        if not isinstance(target, dict) or not target or not set(target) <= {"x", "y", "z", "w"}:
-            constraint["target"] = {"w": 1.0}
 
 
 def _fix(body: dict, path: str) -> None:

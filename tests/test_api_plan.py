@@ -54,7 +54,7 @@ def test_unreachable_target_is_a_failed_trajectory_not_an_error(client):
         (lambda r: r["tasks"][0]["waypoints"][0]["orientation"].update(x=0, y=0, z=0, w=0), ["body", "tasks", 0, "waypoints", 0, "orientation"]),
         (lambda r: r.update(tasks=[{"type": "screw", "axis": {"x": 0, "y": 0, "z": 0}, "pitch": 0.001, "turns": 1}]), ["body", "tasks", 0, "axis"]),
         (lambda r: r["secondary"].update(absolute=[{"robot": "middle", "type": "pointing", "axis": {"z": 1}, "world_axis": {"z": 1}}]), ["body", "secondary", "absolute", 0, "robot"]),
-        (lambda r: r["secondary"].update(absolute=[{"robot": 1, "type": "pointing", "axis": {"z": 1}}]), ["body", "secondary", "absolute", 0]),
+        (lambda r: r["secondary"].update(absolute=[{"robot": 1, "type": "pointing", "axis": {"z": 1}}]), ["body", "secondary", "absolute", 0, "world_axis"]),
         (lambda r: r.update(mode="qp"), ["body", "mode"]),
         (lambda r: r["timing"].update(sample_period=0.0), ["body", "timing", "sample_period"]),
     ],
