@@ -32,7 +32,8 @@ RUN pip install --no-deps --no-build-isolation . \
 FROM ${BASE_IMAGE}
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PATH=/opt/venv/bin:$PATH \
     TANDEM_HOST=0.0.0.0 TANDEM_PORT=8000 \
-    NUMBA_CACHE_DIR=/opt/numba-cache NUMBA_CACHE_LOCATOR_CLASSES=service.numba_cache.ReadOnlyCacheLocator
+    NUMBA_CACHE_DIR=/opt/numba-cache NUMBA_CACHE_LOCATOR_CLASSES=service.numba_cache.ReadOnlyCacheLocator \
+    MPLCONFIGDIR=/tmp/matplotlib
 RUN if ! ldconfig -p | grep -q libgomp.so.1; then \
       apt-get update && apt-get install -y --no-install-recommends libgomp1 && rm -rf /var/lib/apt/lists/*; fi
 COPY --from=build /opt /opt

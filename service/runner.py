@@ -27,7 +27,7 @@ from typing import Any
 
 from solver.errors import DeadlineExceeded
 
-from . import work
+from . import worker
 
 GRACE = 0.5  # s past a job's deadline before its worker is killed
 START_TIMEOUT = 120.0  # s a new worker may take to import and warm up
@@ -51,7 +51,7 @@ class Worker:
     def _start(self) -> None:
         context = multiprocessing.get_context("spawn")
         self.connection, child = context.Pipe()
-        self.process = context.Process(target=work.serve, args=(child, self.warm, self.log_level), daemon=True,
+        self.process = context.Process(target=worker.serve, args=(child, self.warm, self.log_level), daemon=True,
                                        name=f"tandem-{self.warm}")
         self.process.start()
         child.close()
@@ -99,7 +99,7 @@ class Worker:
             raise
         if outcome == "error":
             error, remote_traceback = value
-            raise error from work.RemoteTraceback(remote_traceback)
+            raise error from worker.RemoteTraceback(remote_traceback)
         return value
 
     def stop(self) -> None:
@@ -143,7 +143,7 @@ class WorkPool:
         return self._in_flight
 
     async def run(self, job: str, *arguments) -> Any:
-        """work.<job>(deadline, *arguments) in a worker; QueueFull when the pool is full,
+        """service.work's <job>(deadline, *arguments) in a worker; QueueFull when the pool is full,
         DeadlineExceeded when the budget (queueing included) runs out."""
         if not self.capacity.acquire(blocking=False):
             raise QueueFull(f"{self._in_flight} {self.name} requests already running or queued")

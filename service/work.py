@@ -7,9 +7,7 @@ trajectory is ~75 MB of JSON and a quarter of a second to write."""
 from __future__ import annotations
 
 import gc
-import logging.config
 import pickle
-import signal
 import traceback
 from typing import Callable
 
@@ -24,15 +22,10 @@ from solver.plan import plan as plan_trajectory
 from solver.urdf import URDFLimits
 
 from .body import validate_body
-from .observability import uvicorn_log_config
 from .warmup import warm_kinematics, warm_up
+from .worker import PlanRecord
 
 POINTS_PER_SLICE = 2_000
-PlanRecord = tuple[str, float, str | None]  # mode, compute time (s), failure kind: the server's metrics
-
-
-class RemoteTraceback(Exception):
-    """The worker's traceback, as the cause of the error it raised."""
 
 
 def _points_json(points: list, deadline: Deadline) -> bytes:
@@ -106,11 +99,9 @@ def _portable(error: BaseException) -> BaseException:
         return RuntimeError(f"{type(error).__name__}: {error}")
 
 
-def serve(connection, warm: str, log_level: str) -> None:
-    """A worker's life: warm up, say ready, then answer (job, expires, seconds, arguments)
-    messages until the server closes the pipe."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the server decides
-    logging.config.dictConfig(uvicorn_log_config(log_level))
+def serve(connection, warm: str) -> None:
+    """A worker's life (after service.worker.serve): warm up, say ready, then answer (job,
+    expires, seconds, arguments) messages until the server closes the pipe."""
     WARM_UP[warm]()
     gc.collect()
     gc.freeze()  # what start-up built lives as long as the process

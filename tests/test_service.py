@@ -201,3 +201,9 @@ def test_answers_written_in_slices_are_the_models_json(monkeypatch):
     comparison.hqp.ros2_joint_trajectory = None
     comparison.hqp.points = []
     assert json.loads(work.trajectory_json(comparison.hqp, NO_DEADLINE)) == json.loads(comparison.hqp.model_dump_json())
+    from solver.errors import Deadline, DeadlineExceeded
+
+    expired = Deadline(0.0)
+    time.sleep(0.01)
+    with pytest.raises(DeadlineExceeded):  # checked between slices: a huge answer stops at the deadline
+        work.trajectory_json(comparison.pinv, expired)

@@ -12,7 +12,7 @@ from solver.plan import PlanLimits
 from ..body import OffLoopRoute, RawBody
 from ..observability import PLAN_FAILURES, PLAN_SECONDS
 from ..problems import problem_responses
-from ..work import PlanRecord
+from ..worker import PlanRecord
 
 router = APIRouter(prefix="/v1", tags=["plan"], route_class=OffLoopRoute)
 RESPONSES = problem_responses(400, 408, 413, 415, 422, 503, 504)
