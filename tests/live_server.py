@@ -14,6 +14,8 @@ from typing import Iterator
 
 import httpx
 
+from live import children
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -32,11 +34,14 @@ class LiveServer:
         return self.process.poll() is None
 
     def status_kb(self, field: str) -> int:
-        """A memory figure of the server process from /proc (VmHWM: peak RSS, VmRSS: now), kB."""
-        for line in Path(f"/proc/{self.process.pid}/status").read_text().splitlines():
-            if line.startswith(field + ":"):
-                return int(line.split()[1])
-        raise KeyError(field)
+        """A memory figure from /proc (VmHWM: peak RSS, VmRSS: now), kB: the server process and
+        its worker processes (where bodies are validated and models built), summed."""
+        total = 0
+        for pid in [self.process.pid, *children(self.process.pid)]:
+            for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+                if line.startswith(field + ":"):
+                    total += int(line.split()[1])
+        return total
 
 
 @contextmanager

@@ -9,7 +9,7 @@ import time
 
 import httpx
 
-from live import LiveServer, rss_kib
+from live import LiveServer, peak_rss_kib
 from planning import example
 
 DEADLINE = 3.0
@@ -30,7 +30,7 @@ def test_a_40_turn_screw_is_a_504_within_a_second_of_the_deadline_and_frees_its_
             square = client.post("/v1/plan", json=example("square_two_ur5"))
             assert square.status_code == 200 and square.json()["status"] == "succeeded"
             assert time.monotonic() - started < 5.0
-        print(f"504 {late:.2f} s past the {DEADLINE:g} s deadline; peak RSS {rss_kib(server.process.pid) / 1024:.0f} MiB")
+        print(f"504 {late:.2f} s past the {DEADLINE:g} s deadline; peak RSS (server and workers) {peak_rss_kib(server.process.pid)[1] / 1024:.0f} MiB")
 
 
 def test_a_trajectory_longer_than_the_point_cap_is_a_422_naming_the_sample_period():

@@ -86,7 +86,7 @@ def test_5000_joints_off_the_chain_cost_next_to_nothing(server_with_joint_caps_r
     seconds = time.perf_counter() - started
     peak = server.status_kb("VmHWM")
     print(f"5000 off-chain joints ({len(xml)} bytes): {response.status_code} in {seconds:.2f} s, "
-          f"server peak RSS {before / 1024:.0f} -> {peak / 1024:.0f} MB")
+          f"peak RSS (server and workers) {before / 1024:.0f} -> {peak / 1024:.0f} MB")
     assert response.status_code == 200, response.text[:500]
     assert len(response.json()["joint_names"]) == 12  # the chain's 6, not 5006
     assert seconds < 5.0
@@ -96,7 +96,7 @@ def test_5000_joints_off_the_chain_cost_next_to_nothing(server_with_joint_caps_r
     started = time.perf_counter()
     response = httpx.post(server.url + "/v1/plan", json=plan, timeout=30)
     seconds = time.perf_counter() - started
-    print(f"the same URDF in a plan: {response.status_code} in {seconds:.2f} s, peak RSS {server.status_kb('VmHWM') / 1024:.0f} MB")
+    print(f"the same URDF in a plan: {response.status_code} in {seconds:.2f} s, peak RSS (server and workers) {server.status_kb('VmHWM') / 1024:.0f} MB")
     assert response.status_code == 200 and response.json()["status"] in ("succeeded", "failed"), response.text[:500]
     assert server.status_kb("VmHWM") - before < 200 * 1024
     assert server.alive()
