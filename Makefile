@@ -24,7 +24,11 @@ $(BIN)/.dev: pyproject.toml constraints.txt | $(BIN)/python
 run: $(BIN)/.runtime
 	TANDEM_HOST=$(HOST) TANDEM_PORT=$(PORT) $(BIN)/python -m service
 
+# Lint and format (ruff, line length 100), types (mypy, pyproject's files), then the tests.
 test: $(BIN)/.dev
+	$(BIN)/ruff check solver schemas service
+	$(BIN)/ruff format --check solver schemas service
+	$(BIN)/mypy
 	$(BIN)/python -m pytest
 
 bench: $(BIN)/.dev

@@ -1,7 +1,43 @@
 """Pydantic v2 wire models of the HTTP contract (API.md)."""
 
-from .geometry import Point, PointOutput, Pose, PoseOutput, Quaternion, QuaternionOutput, UnitVector3, Vector3
+from .geometry import (
+    Point,
+    PointOutput,
+    Pose,
+    PoseOutput,
+    Quaternion,
+    QuaternionOutput,
+    UnitVector3,
+    Vector3,
+)
 from .kinematics import Jacobians, KinematicsRequest, KinematicsResponse
+from .plan import (
+    AbsoluteConstraint,
+    ActiveConstraint,
+    ApproachTask,
+    Comparison,
+    ComparisonRow,
+    Failure,
+    JointLimitOverride,
+    LevelDiagnostics,
+    Metrics,
+    MoveTask,
+    PathDeviation,
+    PathTolerance,
+    PlanRequest,
+    Ros2Duration,
+    Ros2JointTrajectory,
+    Ros2TrajectoryPoint,
+    ScrewTask,
+    Secondary,
+    Segment,
+    SegmentDiagnostics,
+    SegmentError,
+    Timing,
+    Tolerances,
+    Trajectory,
+    TrajectoryPoint,
+)
 from .problem import FieldError, Problem
 from .robot import (
     Box,
@@ -19,34 +55,6 @@ from .robot import (
     URDFChain,
     URDFDescription,
     Workcell,
-)
-
-from .plan import (
-    AbsoluteConstraint,
-    ActiveConstraint,
-    Comparison,
-    ComparisonRow,
-    Failure,
-    JointLimitOverride,
-    LevelDiagnostics,
-    Ros2Duration,
-    Ros2JointTrajectory,
-    Ros2TrajectoryPoint,
-    SegmentDiagnostics,
-    ApproachTask,
-    Metrics,
-    MoveTask,
-    PathDeviation,
-    PathTolerance,
-    PlanRequest,
-    ScrewTask,
-    Secondary,
-    Segment,
-    SegmentError,
-    Timing,
-    Tolerances,
-    Trajectory,
-    TrajectoryPoint,
 )
 
 __all__ = [name for name in dir() if not name.startswith("_")]

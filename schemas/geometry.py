@@ -17,7 +17,9 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
-Coordinate = Annotated[float, Field(ge=-MAX_DISTANCE, le=MAX_DISTANCE, description="m, within 1 km")]
+Coordinate = Annotated[
+    float, Field(ge=-MAX_DISTANCE, le=MAX_DISTANCE, description="m, within 1 km")
+]
 
 
 def _all_zero(*names: str, required: tuple[str, ...] = ()) -> dict:
@@ -58,7 +60,7 @@ class UnitVector3(Vector3):
     model_config = ConfigDict(json_schema_extra={"not": _all_zero("x", "y", "z")})
 
     @model_validator(mode="after")
-    def _normalise(self) -> "UnitVector3":
+    def _normalise(self) -> UnitVector3:
         unit = _unit((self.x, self.y, self.z))
         if unit is None:
             raise ValueError("direction must be a non-zero vector")
@@ -70,7 +72,9 @@ class Quaternion(Strict):
     """Orientation as a quaternion in ROS order; non-unit input is normalised (any non-zero
     scale works)."""
 
-    model_config = ConfigDict(json_schema_extra={"not": _all_zero("x", "y", "z", "w", required=("w",))})
+    model_config = ConfigDict(
+        json_schema_extra={"not": _all_zero("x", "y", "z", "w", required=("w",))}
+    )
 
     x: float = 0.0
     y: float = 0.0
@@ -78,10 +82,12 @@ class Quaternion(Strict):
     w: float = 1.0
 
     @model_validator(mode="after")
-    def _normalise(self) -> "Quaternion":
+    def _normalise(self) -> Quaternion:
         unit = _unit((self.x, self.y, self.z, self.w))
         if unit is None:
-            raise ValueError("quaternion must be non-zero (it is normalised, so any non-zero scale works)")
+            raise ValueError(
+                "quaternion must be non-zero (it is normalised, so any non-zero scale works)"
+            )
         self.x, self.y, self.z, self.w = unit
         return self
 
@@ -92,7 +98,8 @@ class Pose(Strict):
 
 
 class PointOutput(BaseModel):
-    """A computed position (a response): not held to the input bounds, a tool may reach past 1 km."""
+    """A computed position (a response): not held to the input bounds (a tool may reach past
+    1 km)."""
 
     x: float
     y: float

@@ -11,9 +11,12 @@ from .robot import JointPosition, Workcell
 class KinematicsRequest(Strict):
     workcell: Workcell
     positions: list[JointPosition] | None = Field(
-        default=None, max_length=128,
-        description="N joint positions, robot 1's joints first. Default: the home configuration (each joint at 0, "
-        "or at the middle of its range where 0 is outside it).")
+        default=None,
+        max_length=128,
+        description="N joint positions, robot 1's joints first. Default: the home configuration "
+        "(each joint at 0, "
+        "or at the middle of its range where 0 is outside it).",
+    )
 
 
 class Jacobians(BaseModel):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, Field, NonNegativeFloat, PositiveFloat, model_validator
 
@@ -15,11 +15,22 @@ DEFAULT_ANGULAR_SPEED = 0.5  # rad/s of the relative motion
 
 
 class SpeedFields(Strict):
-    linear_speed: float = Field(default=DEFAULT_LINEAR_SPEED, ge=MIN_LINEAR_SPEED, le=5.0, description="Relative linear speed, m/s.")
-    angular_speed: float = Field(default=DEFAULT_ANGULAR_SPEED, ge=MIN_ANGULAR_SPEED, le=10.0, description="Relative angular speed, rad/s.")
+    linear_speed: float = Field(
+        default=DEFAULT_LINEAR_SPEED,
+        ge=MIN_LINEAR_SPEED,
+        le=5.0,
+        description="Relative linear speed, m/s.",
+    )
+    angular_speed: float = Field(
+        default=DEFAULT_ANGULAR_SPEED,
+        ge=MIN_ANGULAR_SPEED,
+        le=10.0,
+        description="Relative angular speed, rad/s.",
+    )
     keep_speed: bool = Field(
         default=False,
-        description="Keep these speeds in the timed trajectory (an insertion at a set rate) instead of "
+        description="Keep these speeds in the timed trajectory (an insertion at a set rate) "
+        "instead of "
         "re-timing the segment as fast as the joint limits allow.",
     )
 
@@ -45,24 +56,41 @@ class ScrewTask(Strict):
     type: Literal["screw"]
     axis: UnitVector3
     point: Point = Field(default_factory=Point)
-    pitch: float = Field(ge=-1.0, le=1.0, description="Metres per turn; negative for a left-hand thread.")
-    turns: float = Field(ge=-100.0, le=100.0, json_schema_extra={"not": {"const": 0}}, description="Non-zero.")
-    angular_speed: float = Field(default=1.0, ge=MIN_ANGULAR_SPEED, le=10.0, description="Rotation rate about the axis, rad/s.")
-    linear_speed: float = Field(default=DEFAULT_LINEAR_SPEED, ge=MIN_LINEAR_SPEED, le=5.0, description="Cap on the relative linear speed, m/s.")
-    keep_speed: bool = Field(default=True, description="Keep the thread rate in the timed trajectory (default for a screw).")
+    pitch: float = Field(
+        ge=-1.0, le=1.0, description="Metres per turn; negative for a left-hand thread."
+    )
+    turns: float = Field(
+        ge=-100.0, le=100.0, json_schema_extra={"not": {"const": 0}}, description="Non-zero."
+    )
+    angular_speed: float = Field(
+        default=1.0,
+        ge=MIN_ANGULAR_SPEED,
+        le=10.0,
+        description="Rotation rate about the axis, rad/s.",
+    )
+    linear_speed: float = Field(
+        default=DEFAULT_LINEAR_SPEED,
+        ge=MIN_LINEAR_SPEED,
+        le=5.0,
+        description="Cap on the relative linear speed, m/s.",
+    )
+    keep_speed: bool = Field(
+        default=True,
+        description="Keep the thread rate in the timed trajectory (default for a screw).",
+    )
 
     @model_validator(mode="after")
-    def _moves(self) -> "ScrewTask":
+    def _moves(self) -> ScrewTask:
         if self.turns == 0.0:
             raise ValueError("turns must be non-zero")
         return self
 
 
-Task = Annotated[Union[ApproachTask, MoveTask, ScrewTask], Field(discriminator="type")]
+Task = Annotated[ApproachTask | MoveTask | ScrewTask, Field(discriminator="type")]
 
 
 class _OnOneArm(Strict):
-    robot: Union[Literal[1, 2], str] = Field(description="1, 2 or the robot's name.")
+    robot: Literal[1, 2] | str = Field(description="1, 2 or the robot's name.")
 
 
 class AbsolutePoseConstraint(_OnOneArm):
@@ -88,7 +116,10 @@ class PointingConstraint(_OnOneArm):
     world_axis: UnitVector3
 
 
-AbsoluteConstraint = Annotated[Union[AbsolutePoseConstraint, AbsoluteOrientationConstraint, PointingConstraint], Field(discriminator="type")]
+AbsoluteConstraint = Annotated[
+    AbsolutePoseConstraint | AbsoluteOrientationConstraint | PointingConstraint,
+    Field(discriminator="type"),
+]
 
 
 class Secondary(Strict):
@@ -96,14 +127,17 @@ class Secondary(Strict):
 
     joint_limit_avoidance: bool = False
     obstacle_avoidance: bool = False
-    arm_clearance: Union[bool, Annotated[NonNegativeFloat, Field(le=MAX_DISTANCE)]] = Field(
+    arm_clearance: bool | Annotated[NonNegativeFloat, Field(le=MAX_DISTANCE)] = Field(
         default=False, description="Keep the arms apart: true, or the clearance to keep in metres."
     )
     absolute: list[AbsoluteConstraint] = Field(default_factory=list, max_length=8)
-    posture: bool = Field(default=False, description="Return towards the start configuration (closed paths).")
+    posture: bool = Field(
+        default=False, description="Return towards the start configuration (closed paths)."
+    )
     self_motion: Literal["constrained", "projected"] = Field(
         default="constrained",
-        description="pinv mode: 'constrained' is section 4's least squares on the self-motion tangent "
+        description="pinv mode: 'constrained' is section 4's least squares on the self-motion "
+        "tangent "
         "plane, (J_C P_JR)^+ z_H; 'projected' is eq. 11 as printed, P_JR J_C^+ z_H.",
     )
 
@@ -115,31 +149,57 @@ class JointLimitOverride(Strict):
 
 
 class Timing(Strict):
-    sample_period: PositiveFloat = Field(default=0.01, ge=0.001, le=1.0,
-                                         description="Output sampling period, s; also the planner's integration step.")
+    sample_period: PositiveFloat = Field(
+        default=0.01,
+        ge=0.001,
+        le=1.0,
+        description="Output sampling period, s; also the planner's integration step.",
+    )
     velocity_scale: float = Field(default=1.0, ge=MIN_SCALE, le=1.0)
     acceleration_scale: float = Field(default=1.0, ge=MIN_SCALE, le=1.0)
     parameterization: Literal["time_optimal", "integration"] = Field(
         default="time_optimal",
-        description="'time_optimal': TOPP-RA over the whole 2-arm path under the limits (screws keep their "
+        description="'time_optimal': TOPP-RA over the whole 2-arm path under the limits (screws "
+        "keep their "
         "thread rate); 'integration': the planner's own steps, untouched.",
     )
-    limits: list[JointLimitOverride] = Field(default_factory=list, max_length=128,
-                                             description="Per-joint overrides of the descriptions' limits.")
-    ros2: bool = Field(default=False, description="Also return the trajectory as a ROS 2 trajectory_msgs/JointTrajectory.")
+    limits: list[JointLimitOverride] = Field(
+        default_factory=list,
+        max_length=128,
+        description="Per-joint overrides of the descriptions' limits.",
+    )
+    ros2: bool = Field(
+        default=False,
+        description="Also return the trajectory as a ROS 2 trajectory_msgs/JointTrajectory.",
+    )
 
 
 class PathTolerance(Strict):
-    position: PositiveFloat = Field(default=5e-4, description="Largest distance of the relative position from the commanded path, m.")
-    orientation: PositiveFloat = Field(default=1e-3, description="Largest angle of the relative orientation from the commanded path, rad.")
+    position: PositiveFloat = Field(
+        default=5e-4,
+        description="Largest distance of the relative position from the commanded path, m.",
+    )
+    orientation: PositiveFloat = Field(
+        default=1e-3,
+        description="Largest angle of the relative orientation from the commanded path, rad.",
+    )
 
 
 class Tolerances(Strict):
-    position: float = Field(default=1e-4, ge=MIN_TOLERANCE, description="Convergence threshold on the relative position, m.")
-    orientation: float = Field(default=1e-3, ge=MIN_TOLERANCE, description="Convergence threshold on the relative orientation, rad.")
+    position: float = Field(
+        default=1e-4,
+        ge=MIN_TOLERANCE,
+        description="Convergence threshold on the relative position, m.",
+    )
+    orientation: float = Field(
+        default=1e-3,
+        ge=MIN_TOLERANCE,
+        description="Convergence threshold on the relative orientation, rad.",
+    )
     path: PathTolerance = Field(
         default_factory=PathTolerance,
-        description="What 'succeeded' promises: every returned sample and a probe 10x denser between them stay this "
+        description="What 'succeeded' promises: every returned sample and a probe 10x denser "
+        "between them stay this "
         "close to the commanded relative path (move polylines and slerps, screw helices).",
     )
 
@@ -147,9 +207,12 @@ class Tolerances(Strict):
 class PlanRequest(Strict):
     workcell: Workcell
     start: list[JointPosition] | None = Field(
-        default=None, max_length=128,
-        description="N joint positions, robot 1's joints first. Default: the home configuration (each joint at 0, "
-        "or at the middle of its range where 0 is outside it).")
+        default=None,
+        max_length=128,
+        description="N joint positions, robot 1's joints first. Default: the home configuration "
+        "(each joint at 0, "
+        "or at the middle of its range where 0 is outside it).",
+    )
     tasks: list[Task] = Field(min_length=1, max_length=100)
     secondary: Secondary = Field(default_factory=Secondary)
     mode: Literal["pinv", "hqp"] = "pinv"
@@ -172,7 +235,9 @@ class SegmentError(BaseModel):
 
 class LevelDiagnostics(BaseModel):
     name: str
-    max_residual: float = Field(description="Largest ||A_k qdot - b_k|| this level was left with over the segment.")
+    max_residual: float = Field(
+        description="Largest ||A_k qdot - b_k|| this level was left with over the segment."
+    )
     final_residual: float
 
 
@@ -189,7 +254,10 @@ class SegmentDiagnostics(BaseModel):
 
 
 class Segment(BaseModel):
-    task: int = Field(description="Index into tasks; -1 for the recovery motion that brings a start outside its limits back inside (hqp).")
+    task: int = Field(
+        description="Index into tasks; -1 for the recovery motion that brings a start outside its "
+        "limits back inside (hqp)."
+    )
     type: str
     start_index: int
     end_index: int
@@ -205,16 +273,25 @@ class PathDeviation(BaseModel):
 
 class Metrics(BaseModel):
     duration: float
-    max_position_error: float | None = Field(description="Max tracking error of move/screw segments against their reference, m.")
+    max_position_error: float | None = Field(
+        description="Max tracking error of move/screw segments against their reference, m."
+    )
     max_orientation_error: float | None = Field(description="Same for orientation, rad.")
-    min_obstacle_distance: float | None = Field(description="Min link-to-obstacle distance, m; null without obstacles.")
-    min_arm_distance: float | None = Field(description="Min distance between the arms' bodies (links and grippers), except hand against hand (the bodies moving with the held parts, which meet by design), m.")
+    min_obstacle_distance: float | None = Field(
+        description="Min link-to-obstacle distance, m; null without obstacles."
+    )
+    min_arm_distance: float | None = Field(
+        description="Min distance between the arms' bodies (links and grippers), except hand "
+        "against hand (the bodies moving with the held parts, which meet by design), m."
+    )
     max_joint_limit_violation: float
     compute_time: float
     max_path_deviation: PathDeviation | None = Field(
         default=None,
-        description="Largest distance of T_R from the commanded relative path over the samples and a probe 10x denser "
-        "between them (the quintic a controller interpolates); null when no task commands a path (approach only).",
+        description="Largest distance of T_R from the commanded relative path over the samples and "
+        "a probe 10x denser "
+        "between them (the quintic a controller interpolates); null when no task commands a path "
+        "(approach only).",
     )
 
 
@@ -244,16 +321,30 @@ class Ros2JointTrajectory(BaseModel):
     points: list[Ros2TrajectoryPoint]
 
 
-FailureKind = Literal["unreachable", "stalled", "tracking", "joint_limits", "collision", "infeasible", "timing",
-                      "numerical", "step_limit", "deadline"]
+FailureKind = Literal[
+    "unreachable",
+    "stalled",
+    "tracking",
+    "joint_limits",
+    "collision",
+    "infeasible",
+    "timing",
+    "numerical",
+    "step_limit",
+    "deadline",
+]
 
 
 class Failure(BaseModel):
     """Why a plan failed, as a record: the returned points are the checked prefix, at rest."""
 
     kind: FailureKind
-    task: int | None = Field(description="Index into tasks (-1: the recovery motion); null when no task is to blame.")
-    time: float = Field(description="time_from_start where the returned trajectory stops because of it, s.")
+    task: int | None = Field(
+        description="Index into tasks (-1: the recovery motion); null when no task is to blame."
+    )
+    time: float = Field(
+        description="time_from_start where the returned trajectory stops because of it, s."
+    )
     detail: str
 
 

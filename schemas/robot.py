@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import Discriminator, Field, Tag, model_validator
 
@@ -18,13 +18,23 @@ from .bounds import (
 )
 from .geometry import Coordinate, Point, Pose, Strict, Vector3
 
-CATALOG_NAMES = ("ur5", "panda", "puma560")  # solver.catalog.CATALOG's keys (a test keeps them equal)
+CatalogName = Literal["ur5", "panda", "puma560"]  # solver.catalog.CATALOG's keys (a test checks)
+CATALOG_NAMES = get_args(CatalogName)
 
 Length = Annotated[float, Field(gt=0.0, le=MAX_DISTANCE, description="m, positive, at most 1 km")]
-DHAngle = Annotated[float, Field(ge=-MAX_DH_ANGLE, le=MAX_DH_ANGLE, description="rad, within two turns")]
-JointPosition = Annotated[float, Field(ge=-MAX_JOINT_POSITION, le=MAX_JOINT_POSITION, description="rad or m")]
-JointVelocity = Annotated[float, Field(ge=MIN_JOINT_VELOCITY, le=MAX_JOINT_VELOCITY, description="rad/s or m/s")]
-JointAcceleration = Annotated[float, Field(ge=MIN_JOINT_ACCELERATION, le=MAX_JOINT_ACCELERATION, description="rad/s^2 or m/s^2")]
+DHAngle = Annotated[
+    float, Field(ge=-MAX_DH_ANGLE, le=MAX_DH_ANGLE, description="rad, within two turns")
+]
+JointPosition = Annotated[
+    float, Field(ge=-MAX_JOINT_POSITION, le=MAX_JOINT_POSITION, description="rad or m")
+]
+JointVelocity = Annotated[
+    float, Field(ge=MIN_JOINT_VELOCITY, le=MAX_JOINT_VELOCITY, description="rad/s or m/s")
+]
+JointAcceleration = Annotated[
+    float,
+    Field(ge=MIN_JOINT_ACCELERATION, le=MAX_JOINT_ACCELERATION, description="rad/s^2 or m/s^2"),
+]
 
 
 class DHLink(Strict):
@@ -43,7 +53,7 @@ class DHLink(Strict):
     acceleration: JointAcceleration
 
     @model_validator(mode="after")
-    def _ordered_limits(self) -> "DHLink":
+    def _ordered_limits(self) -> DHLink:
         if not self.upper - self.lower >= MIN_JOINT_RANGE:
             raise ValueError(f"upper must exceed lower by at least {MIN_JOINT_RANGE:g}")
         return self
@@ -74,7 +84,7 @@ class URDFDescription(Strict):
 
 
 class CatalogDescription(Strict):
-    catalog: Literal[CATALOG_NAMES] = Field(description="A name listed by GET /v1/robots.")
+    catalog: CatalogName = Field(description="A name listed by GET /v1/robots.")
 
 
 DESCRIPTION_KEYS = ("dh", "urdf", "catalog")
@@ -83,7 +93,9 @@ DESCRIPTION_KEYS = ("dh", "urdf", "catalog")
 def _description_key(value: Any) -> str | None:
     """The one key of a description; None (an error) for none or several."""
     if isinstance(value, dict):
-        return next(iter(value)) if len(value) == 1 and next(iter(value)) in DESCRIPTION_KEYS else None
+        return (
+            next(iter(value)) if len(value) == 1 and next(iter(value)) in DESCRIPTION_KEYS else None
+        )
     for key, model in zip(DESCRIPTION_KEYS, (DHDescription, URDFDescription, CatalogDescription)):
         if isinstance(value, model):
             return key
@@ -91,11 +103,14 @@ def _description_key(value: Any) -> str | None:
 
 
 RobotDescription = Annotated[
-    Union[Annotated[DHDescription, Tag("dh")], Annotated[URDFDescription, Tag("urdf")], Annotated[CatalogDescription, Tag("catalog")]],
+    Annotated[DHDescription, Tag("dh")]
+    | Annotated[URDFDescription, Tag("urdf")]
+    | Annotated[CatalogDescription, Tag("catalog")],
     Discriminator(
         _description_key,
         custom_error_type="description_keys",
-        custom_error_message="description must have exactly one of the keys 'dh', 'urdf', 'catalog'",
+        custom_error_message="description must have exactly one of the keys 'dh', 'urdf', "
+        "'catalog'",
     ),
 ]
 
@@ -109,7 +124,9 @@ class Robot(Strict):
     )
     description: RobotDescription
     base: Pose = Field(default_factory=Pose, description="Base pose in the world (B1, B2).")
-    tool: Pose = Field(default_factory=Pose, description="Held part's frame in the arm's last frame (Tl1, Tl2).")
+    tool: Pose = Field(
+        default_factory=Pose, description="Held part's frame in the arm's last frame (Tl1, Tl2)."
+    )
     link_radius: Length | list[Length] = Field(
         default=0.05, description="Capsule radius of every link, or one per link."
     )
@@ -142,7 +159,7 @@ class Box(Strict):
     size: Size
 
 
-Obstacle = Annotated[Union[Sphere, Capsule, Box], Field(discriminator="type")]
+Obstacle = Annotated[Sphere | Capsule | Box, Field(discriminator="type")]
 
 
 class Workcell(Strict):

@@ -17,11 +17,14 @@ def uvicorn_options(settings: Settings) -> dict:
     """uvicorn's options for these settings: JSON logs, bounded keep-alive and header times,
     and a graceful shutdown (SIGTERM) that lets a request in flight finish within its deadline."""
     return dict(
-        host=settings.host, port=settings.port, workers=settings.workers,
+        host=settings.host,
+        port=settings.port,
+        workers=settings.workers,
         http=ProblemH11Protocol.with_header_timeout(settings.header_timeout),
         timeout_keep_alive=settings.keep_alive_timeout,
         timeout_graceful_shutdown=settings.deadline + 2,
-        log_config=uvicorn_log_config(settings.log_level), log_level=settings.log_level,
+        log_config=uvicorn_log_config(settings.log_level),
+        log_level=settings.log_level,
         access_log=False,  # tandem.access logs one line per request, with its request id
         server_header=False,
     )

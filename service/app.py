@@ -5,8 +5,8 @@ from __future__ import annotations
 import copy
 import gc
 import sys
-from http import HTTPStatus
 from contextlib import asynccontextmanager
+from http import HTTPStatus
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
@@ -23,10 +23,17 @@ from .settings import Settings
 def _require_bearer(schema: dict) -> dict:
     """With keys set, the document says so: a bearer scheme on every operation but the probes."""
     schema.setdefault("components", {}).setdefault("securitySchemes", {})["bearer"] = {
-        "type": "http", "scheme": "bearer", "description": "a key whose SHA-256 is in TANDEM_API_KEYS"}
-    refused = {str(status): {"description": HTTPStatus(status).phrase,
-                             "content": {PROBLEM_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}}}
-               for status in (401, 403)}
+        "type": "http",
+        "scheme": "bearer",
+        "description": "a key whose SHA-256 is in TANDEM_API_KEYS",
+    }
+    refused = {
+        str(status): {
+            "description": HTTPStatus(status).phrase,
+            "content": {PROBLEM_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}},
+        }
+        for status in (401, 403)
+    }
     for path, operations in schema.get("paths", {}).items():
         if path in BearerAuth.OPEN_PATHS:
             continue
@@ -48,9 +55,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        pools = (WorkPool(settings.plan_threads, settings.queue_size, settings.deadline, "plan", "plan", settings.log_level),
-                 WorkPool(settings.kinematics_threads, 16, settings.deadline, "kinematics", "kinematics", settings.log_level),
-                 WorkPool(settings.parse_threads, 16, settings.deadline, "check", "check", settings.log_level))
+        pools = (
+            WorkPool(
+                settings.plan_threads,
+                settings.queue_size,
+                settings.deadline,
+                "plan",
+                "plan",
+                settings.log_level,
+            ),
+            WorkPool(
+                settings.kinematics_threads,
+                16,
+                settings.deadline,
+                "kinematics",
+                "kinematics",
+                settings.log_level,
+            ),
+            WorkPool(
+                settings.parse_threads, 16, settings.deadline, "check", "check", settings.log_level
+            ),
+        )
         app.state.runner, app.state.kinematics, app.state.checker = pools
         for pool in pools:  # the workers warm up in parallel
             pool.wait_ready()
@@ -66,7 +91,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(
         title="Tandem",
         version="0.1.0",
-        description="Relative-motion trajectories for two cooperating robot arms (Lewis's relative Jacobian).",
+        description="Relative-motion trajectories for two cooperating robot arms (Lewis's relative "
+        "Jacobian).",
         lifespan=lifespan,
     )
     app.state.settings = settings
@@ -76,20 +102,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     def openapi() -> dict:
         if app.openapi_schema is None:
-            schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+            schema = get_openapi(
+                title=app.title, version=app.version, description=app.description, routes=app.routes
+            )
             schema = use_problem_media_type(schema)
             app.openapi_schema = _require_bearer(schema) if settings.api_keys else schema
         return app.openapi_schema
 
-    app.openapi = openapi
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way
     # add_middleware puts each outside the ones before it: listed innermost first.
     app.add_middleware(ServerErrors)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     app.add_middleware(BodyTimeout, seconds=settings.body_timeout)
     app.add_middleware(BearerAuth, digests=settings.api_key_digests)
     if settings.cors_origins:  # closed by default: no CORS headers, browsers keep to same-origin
-        app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins), allow_methods=["GET", "HEAD", "POST"],
-                           allow_headers=["authorization", "content-type", "x-request-id"], expose_headers=["x-request-id"])
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(settings.cors_origins),
+            allow_methods=["GET", "HEAD", "POST"],
+            allow_headers=["authorization", "content-type", "x-request-id"],
+            expose_headers=["x-request-id"],
+        )
     app.add_middleware(RequestContext)
     return app
 

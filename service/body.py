@@ -17,6 +17,7 @@ import gc
 import json
 import threading
 from contextlib import contextmanager
+from typing import Any, TypeVar
 
 import orjson
 import pydantic
@@ -25,12 +26,16 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.routing import APIRoute
 from starlette.responses import Response
 
+Model = TypeVar("Model", bound=pydantic.BaseModel)
+
 
 class UnsupportedMediaType(Exception):
     """A POST body that is not JSON (415)."""
 
     def __init__(self, content_type: str | None):
-        super().__init__(f"the body must be application/json, not {content_type or 'without a content-type'}")
+        super().__init__(
+            f"the body must be application/json, not {content_type or 'without a content-type'}"
+        )
 
 
 class BodyTimedOut(Exception):
@@ -39,7 +44,9 @@ class BodyTimedOut(Exception):
 
 def is_json(content_type: str | None) -> bool:
     media = (content_type or "").split(";", 1)[0].strip().lower()
-    return media == "application/json" or (media.startswith("application/") and media.endswith("+json"))
+    return media == "application/json" or (
+        media.startswith("application/") and media.endswith("+json")
+    )
 
 
 _paused = 0
@@ -62,7 +69,7 @@ def collector_paused():
                 gc.enable()
 
 
-def validate_body(model: type[pydantic.BaseModel], raw: bytes) -> pydantic.BaseModel:
+def validate_body(model: type[Model], raw: bytes) -> Model:
     """The model from the raw body; RequestValidationError (422, errors[] with `loc` from
     "body") for anything wrong, JSON syntax, depth and encoding included.
 
@@ -78,19 +85,30 @@ def validate_body(model: type[pydantic.BaseModel], raw: bytes) -> pydantic.BaseM
             except orjson.JSONDecodeError:
                 document = json.loads(raw)
     except (ValueError, RecursionError) as error:  # syntax, encoding (UnicodeDecodeError), depth
-        raise RequestValidationError([{"type": "json_invalid", "loc": ("body",), "msg": f"Invalid JSON: {error}"}]) from None
+        raise RequestValidationError(
+            [{"type": "json_invalid", "loc": ("body",), "msg": f"Invalid JSON: {error}"}]
+        ) from None
     try:
         with collector_paused():
             return model.model_validate(document)
     except pydantic.ValidationError as error:
         raise RequestValidationError(
-            [{"type": e["type"], "loc": ("body", *e["loc"]), "msg": e["msg"]} for e in error.errors(include_url=False)]
+            [
+                {"type": e["type"], "loc": ("body", *e["loc"]), "msg": e["msg"]}
+                for e in error.errors(include_url=False)
+            ]
         ) from None
 
 
 class RawBody(bytes):
     """A request body as it arrived. The route's declared model is what a worker validates
     it against, and what the OpenAPI document shows."""
+
+
+def raw(body: object) -> RawBody:
+    """The body an OffLoopRoute endpoint receives under its declared model's name."""
+    assert isinstance(body, RawBody), "an OffLoopRoute passes the body unparsed"
+    return body
 
 
 class OffLoopRoute(APIRoute):
@@ -107,7 +125,7 @@ class OffLoopRoute(APIRoute):
             content_type = request.headers.get("content-type")
             if not is_json(content_type):
                 raise UnsupportedMediaType(content_type)
-            arguments = {body_name: RawBody(await request.body())}
+            arguments: dict[str, Any] = {body_name: RawBody(await request.body())}
             if request_name:
                 arguments[request_name] = request
             return await endpoint(**arguments)

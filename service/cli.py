@@ -1,6 +1,6 @@
 """tandem-plan: read a plan request (JSON), write the trajectory (JSON), optionally plot it.
 
-    tandem-plan examples/square_two_ur5.json -o square.json --plot out/
+tandem-plan examples/square_two_ur5.json -o square.json --plot out/
 """
 
 from __future__ import annotations
@@ -19,7 +19,9 @@ from solver.jacobians import KinematicState
 from solver.plan import plan
 
 
-def plot(request: schemas.PlanRequest, trajectory: schemas.Trajectory, directory: Path) -> list[Path]:
+def plot(
+    request: schemas.PlanRequest, trajectory: schemas.Trajectory, directory: Path
+) -> list[Path]:
     """The paper's figs. 4 and 5 (tool 2's path in tool 1's frame and in the world) and the
     joint positions over time, as PNGs."""
     try:
@@ -35,11 +37,17 @@ def plot(request: schemas.PlanRequest, trajectory: schemas.Trajectory, directory
     t = np.array([p.time_from_start for p in trajectory.points])
     states = [KinematicState(workcell, x) for x in q]
     relative = np.array([s.relative_pose.translation for s in states])
-    world = np.array([[s.tool_poses[0].translation.copy(), s.tool_poses[1].translation.copy()] for s in states])
+    world = np.array(
+        [[s.tool_poses[0].translation.copy(), s.tool_poses[1].translation.copy()] for s in states]
+    )
     written = []
     for name, title, paths in (
         ("relative_path.png", "Tool 2 in tool 1's frame (fig. 4)", [("tool 2", relative)]),
-        ("world_path.png", "Tools in the world frame (fig. 5)", [("tool 1", world[:, 0]), ("tool 2", world[:, 1])]),
+        (
+            "world_path.png",
+            "Tools in the world frame (fig. 5)",
+            [("tool 1", world[:, 0]), ("tool 2", world[:, 1])],
+        ),
     ):
         figure = plt.figure(figsize=(6, 5))
         axes = figure.add_subplot(projection="3d")
@@ -47,9 +55,15 @@ def plot(request: schemas.PlanRequest, trajectory: schemas.Trajectory, directory
             axes.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], label=label)
             axes.scatter(*xyz[0], marker="o")
         everything = np.vstack([xyz for _, xyz in paths])
-        center, half = everything.mean(axis=0), max(np.ptp(everything, axis=0).max() / 2, 1e-3) * 1.1
-        axes.set(xlim=(center[0] - half, center[0] + half), ylim=(center[1] - half, center[1] + half),
-                 zlim=(center[2] - half, center[2] + half))  # equal scales: a square looks square
+        center, half = (
+            everything.mean(axis=0),
+            max(np.ptp(everything, axis=0).max() / 2, 1e-3) * 1.1,
+        )
+        axes.set(
+            xlim=(center[0] - half, center[0] + half),
+            ylim=(center[1] - half, center[1] + half),
+            zlim=(center[2] - half, center[2] + half),
+        )  # equal scales: a square looks square
         axes.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title=title)
         axes.legend()
         figure.tight_layout()
@@ -75,8 +89,15 @@ def plot(request: schemas.PlanRequest, trajectory: schemas.Trajectory, directory
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="tandem-plan", description=__doc__.splitlines()[0])
     parser.add_argument("request", type=Path, help="plan request JSON (the body of POST /v1/plan)")
-    parser.add_argument("-o", "--output", type=Path, help="trajectory JSON (default: standard output)")
-    parser.add_argument("--plot", type=Path, metavar="DIR", help="write relative_path.png, world_path.png, joints.png here")
+    parser.add_argument(
+        "-o", "--output", type=Path, help="trajectory JSON (default: standard output)"
+    )
+    parser.add_argument(
+        "--plot",
+        type=Path,
+        metavar="DIR",
+        help="write relative_path.png, world_path.png, joints.png here",
+    )
     args = parser.parse_args(argv)
     try:
         request = schemas.PlanRequest.model_validate_json(args.request.read_text())
@@ -95,7 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.plot:
         for path in plot(request, trajectory, args.plot):
             print(f"wrote {path}", file=sys.stderr)
-    summary = f"{trajectory.status}: {len(trajectory.points)} points, {trajectory.metrics.duration:.2f} s"
+    summary = (
+        f"{trajectory.status}: {len(trajectory.points)} points, {trajectory.metrics.duration:.2f} s"
+    )
     print(summary + (f" ({trajectory.reason})" if trajectory.reason else ""), file=sys.stderr)
     return 0 if trajectory.status == "succeeded" else 1
 

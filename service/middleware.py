@@ -37,7 +37,9 @@ class RequestContext:
         async def send_with_id(message):
             if message["type"] == "http.response.start":
                 status["code"] = message["status"]
-                message["headers"] = list(message.get("headers", [])) + [(b"x-request-id", rid.encode("latin-1"))]
+                message["headers"] = list(message.get("headers", [])) + [
+                    (b"x-request-id", rid.encode("latin-1"))
+                ]
             await send(message)
 
         try:
@@ -47,8 +49,18 @@ class RequestContext:
             method, path = metric_labels(scope)
             REQUESTS.labels(method, path, str(status["code"])).inc()
             LATENCY.labels(method, path).observe(elapsed)
-            log.info("request", extra={"fields": {"method": scope["method"][:16], "path": scope["path"][:256], "route": path,
-                                                  "status": status["code"], "duration_ms": round(elapsed * 1e3, 2)}})
+            log.info(
+                "request",
+                extra={
+                    "fields": {
+                        "method": scope["method"][:16],
+                        "path": scope["path"][:256],
+                        "route": path,
+                        "status": status["code"],
+                        "duration_ms": round(elapsed * 1e3, 2),
+                    }
+                },
+            )
             request_id.reset(token)
 
 
@@ -66,7 +78,9 @@ class BodyLimit:
         declared = headers.get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.limit:
             REJECTIONS.labels("body_too_large").inc()
-            return await problem_response(413, f"request body is {int(declared)} bytes; the limit is {self.limit}")(scope, receive, send)
+            return await problem_response(
+                413, f"request body is {int(declared)} bytes; the limit is {self.limit}"
+            )(scope, receive, send)
         received = 0
         too_large = False
 
@@ -89,7 +103,9 @@ class BodyLimit:
                 if not replaced:
                     replaced = True
                     REJECTIONS.labels("body_too_large").inc()
-                    await problem_response(413, f"request body is over the {self.limit} byte limit")(scope, receive, send)
+                    await problem_response(
+                        413, f"request body is over the {self.limit} byte limit"
+                    )(scope, receive, send)
                 return
             await send(message)
 
@@ -115,7 +131,9 @@ class BodyTimeout:
                     return await receive()
             except TimeoutError:
                 REJECTIONS.labels("body_timeout").inc()
-                raise BodyTimedOut(f"the request body did not arrive within {self.seconds:g} s") from None
+                raise BodyTimedOut(
+                    f"the request body did not arrive within {self.seconds:g} s"
+                ) from None
 
         await self.app(scope, timed_receive, send)
 
@@ -141,9 +159,14 @@ class ServerErrors:
         try:
             await self.app(scope, receive, watched_send)
         except Exception:
-            errors_log.exception("unhandled error", extra={"fields": {"method": scope["method"][:16], "path": scope["path"][:256]}})
+            errors_log.exception(
+                "unhandled error",
+                extra={"fields": {"method": scope["method"][:16], "path": scope["path"][:256]}},
+            )
             if not started:  # else the response is cut short; uvicorn closes the connection
-                await problem_response(500, "internal error; it has been logged")(scope, receive, send)
+                await problem_response(500, "internal error; it has been logged")(
+                    scope, receive, send
+                )
 
 
 class BearerAuth:
@@ -171,12 +194,18 @@ class BearerAuth:
         scheme, _, token = authorization.partition(b" ")
         if scheme.lower() != b"bearer" or not token.strip():
             REJECTIONS.labels("unauthenticated").inc()
-            response = problem_response(401, "this service needs `Authorization: Bearer <key>`",
-                                        headers={"WWW-Authenticate": 'Bearer realm="tandem"'})
+            response = problem_response(
+                401,
+                "this service needs `Authorization: Bearer <key>`",
+                headers={"WWW-Authenticate": 'Bearer realm="tandem"'},
+            )
         elif not self._known(token.strip()):
             REJECTIONS.labels("forbidden").inc()
-            response = problem_response(403, "the bearer token is not one of this service's keys",
-                                        headers={"WWW-Authenticate": 'Bearer realm="tandem", error="invalid_token"'})
+            response = problem_response(
+                403,
+                "the bearer token is not one of this service's keys",
+                headers={"WWW-Authenticate": 'Bearer realm="tandem", error="invalid_token"'},
+            )
         else:
             return await self.app(scope, receive, send)
         await response(scope, receive, send)

@@ -9,17 +9,35 @@ import os
 import sys
 import time
 
-from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
-from prometheus_client import multiprocess
+from prometheus_client import (
+    CONTENT_TYPE_LATEST,
+    CollectorRegistry,
+    Counter,
+    Histogram,
+    generate_latest,
+    multiprocess,
+)
 
 request_id: contextvars.ContextVar[str] = contextvars.ContextVar("request_id", default="-")
 
 REQUESTS = Counter("tandem_requests_total", "HTTP requests", ["method", "route", "status"])
-LATENCY = Histogram("tandem_request_seconds", "HTTP request latency", ["method", "route"],
-                    buckets=(0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30, 60))
-PLAN_SECONDS = Histogram("tandem_plan_seconds", "Planning time per request", ["mode"],
-                         buckets=(0.05, 0.1, 0.25, 0.5, 1, 2, 5, 10, 30, 60))
-PLAN_FAILURES = Counter("tandem_plan_failures_total", "Plans that ended as status failed, by failure kind", ["mode", "reason"])
+LATENCY = Histogram(
+    "tandem_request_seconds",
+    "HTTP request latency",
+    ["method", "route"],
+    buckets=(0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30, 60),
+)
+PLAN_SECONDS = Histogram(
+    "tandem_plan_seconds",
+    "Planning time per request",
+    ["mode"],
+    buckets=(0.05, 0.1, 0.25, 0.5, 1, 2, 5, 10, 30, 60),
+)
+PLAN_FAILURES = Counter(
+    "tandem_plan_failures_total",
+    "Plans that ended as status failed, by failure kind",
+    ["mode", "reason"],
+)
 REJECTIONS = Counter("tandem_rejections_total", "Requests refused before planning", ["reason"])
 
 
@@ -31,13 +49,14 @@ def metric_labels(scope) -> tuple[str, str]:
     else "other" (a made-up method or path must not mint a new time series)."""
     method = scope["method"] if scope["method"] in KNOWN_METHODS else "other"
     route = getattr(scope.get("route"), "path", None)  # FastAPI's routes: the template
-    if route is None and "endpoint" in scope:  # Starlette's own (/docs, /openapi.json): no parameters
-        route = scope["path"]
+    if route is None and "endpoint" in scope:
+        route = scope["path"]  # Starlette's own (/docs, /openapi.json): no parameters
     return method, route or "other"
 
 
 def metrics_payload() -> tuple[bytes, str]:
-    """The exposition text; aggregated over worker processes when PROMETHEUS_MULTIPROC_DIR is set."""
+    """The exposition text; aggregated over uvicorn's worker processes when
+    PROMETHEUS_MULTIPROC_DIR is set."""
     if os.environ.get("PROMETHEUS_MULTIPROC_DIR"):
         registry = CollectorRegistry()
         multiprocess.MultiProcessCollector(registry)
@@ -47,8 +66,13 @@ def metrics_payload() -> tuple[bytes, str]:
 
 class JsonFormatter(logging.Formatter):
     def format(self, record: logging.LogRecord) -> str:
-        line = {"ts": round(time.time(), 3), "level": record.levelname.lower(), "logger": record.name,
-                "msg": record.getMessage(), "request_id": request_id.get()}
+        line = {
+            "ts": round(time.time(), 3),
+            "level": record.levelname.lower(),
+            "logger": record.name,
+            "msg": record.getMessage(),
+            "request_id": request_id.get(),
+        }
         line.update(getattr(record, "fields", {}))
         if record.exc_info:
             line["exception"] = self.formatException(record.exc_info)
@@ -73,7 +97,18 @@ def uvicorn_log_config(level: str = "info") -> dict:
         "version": 1,
         "disable_existing_loggers": False,
         "formatters": {"json": {"()": "service.observability.JsonFormatter"}},
-        "handlers": {"json": {"class": "logging.StreamHandler", "formatter": "json", "stream": "ext://sys.stdout"}},
-        "loggers": {"uvicorn": json_out, "uvicorn.error": {"level": level}, "uvicorn.access": json_out, "tandem": json_out},
+        "handlers": {
+            "json": {
+                "class": "logging.StreamHandler",
+                "formatter": "json",
+                "stream": "ext://sys.stdout",
+            }
+        },
+        "loggers": {
+            "uvicorn": json_out,
+            "uvicorn.error": {"level": level},
+            "uvicorn.access": json_out,
+            "tandem": json_out,
+        },
         "root": {"handlers": ["json"], "level": "WARNING"},
     }

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Awaitable, Callable
 from http import HTTPStatus
+from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.responses import Response
 
 from schemas import FieldError, Problem
 from schemas.robot import DESCRIPTION_KEYS
@@ -20,10 +23,17 @@ from .runner import QueueFull
 PROBLEM_MEDIA_TYPE = "application/problem+json"
 
 
-def problem_response(status: int, detail: str, errors: list[FieldError] | None = None, headers: dict | None = None) -> JSONResponse:
+def problem_response(
+    status: int, detail: str, errors: list[FieldError] | None = None, headers: dict | None = None
+) -> JSONResponse:
     title = HTTPStatus(status).phrase
     body = Problem(title=title, status=status, detail=detail, errors=errors)
-    return JSONResponse(body.model_dump(exclude_none=True), status_code=status, media_type=PROBLEM_MEDIA_TYPE, headers=headers)
+    return JSONResponse(
+        body.model_dump(exclude_none=True),
+        status_code=status,
+        media_type=PROBLEM_MEDIA_TYPE,
+        headers=headers,
+    )
 
 
 TASK_TYPES = {"approach", "move", "screw"}
@@ -36,11 +46,26 @@ def _field_path(loc) -> list[str | int]:
     "speed")."""
     path: list[str | int] = []
     for part in loc:
-        if part in TASK_TYPES and len(path) >= 2 and path[-2] == "tasks" and isinstance(path[-1], int):
+        if (
+            part in TASK_TYPES
+            and len(path) >= 2
+            and path[-2] == "tasks"
+            and isinstance(path[-1], int)
+        ):
             continue
-        if part in ABSOLUTE_TYPES and len(path) >= 2 and path[-2] == "absolute" and isinstance(path[-1], int):
+        if (
+            part in ABSOLUTE_TYPES
+            and len(path) >= 2
+            and path[-2] == "absolute"
+            and isinstance(path[-1], int)
+        ):
             continue  # an absolute constraint's union tag
-        if part in DESCRIPTION_KEYS and len(path) >= 2 and path[-2] == "description" and path[-1] == part:
+        if (
+            part in DESCRIPTION_KEYS
+            and len(path) >= 2
+            and path[-2] == "description"
+            and path[-1] == part
+        ):
             continue  # a description's union tag repeats its one key
         path.append(part if isinstance(part, int) else str(part))
     return path
@@ -53,13 +78,21 @@ def _field_errors(errors) -> list[FieldError]:
 async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
     errors = _field_errors(exc.errors())
     first = errors[0] if errors else None
-    detail = f"invalid input at {'.'.join(map(str, first.loc))}: {first.msg}" if first else "invalid input"
+    detail = (
+        f"invalid input at {'.'.join(map(str, first.loc))}: {first.msg}"
+        if first
+        else "invalid input"
+    )
     return problem_response(422, detail, errors)
 
 
 async def _invalid_input(request: Request, exc: InvalidInput) -> JSONResponse:
     loc = ["body", *exc.loc]
-    return problem_response(422, f"invalid input at {'.'.join(map(str, loc))}: {exc.msg}", [FieldError(loc=loc, msg=exc.msg)])
+    return problem_response(
+        422,
+        f"invalid input at {'.'.join(map(str, loc))}: {exc.msg}",
+        [FieldError(loc=loc, msg=exc.msg)],
+    )
 
 
 async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
@@ -69,7 +102,9 @@ async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResp
 
 async def _queue_full(request: Request, exc: QueueFull) -> JSONResponse:
     REJECTIONS.labels("queue_full").inc()
-    return problem_response(503, f"the planner is busy ({exc}); retry shortly", headers={"Retry-After": "1"})
+    return problem_response(
+        503, f"the planner is busy ({exc}); retry shortly", headers={"Retry-After": "1"}
+    )
 
 
 async def _deadline(request: Request, exc: DeadlineExceeded) -> JSONResponse:
@@ -79,8 +114,12 @@ async def _deadline(request: Request, exc: DeadlineExceeded) -> JSONResponse:
 
 async def _unsupported_media_type(request: Request, exc: UnsupportedMediaType) -> JSONResponse:
     REJECTIONS.labels("media_type").inc()
-    return problem_response(415, str(exc), [FieldError(loc=["header", "content-type"], msg=str(exc))],
-                            headers={"Accept": "application/json"})
+    return problem_response(
+        415,
+        str(exc),
+        [FieldError(loc=["header", "content-type"], msg=str(exc))],
+        headers={"Accept": "application/json"},
+    )
 
 
 async def _body_timed_out(request: Request, exc: BodyTimedOut) -> JSONResponse:
@@ -92,18 +131,24 @@ def install_problem_handlers(app: FastAPI) -> None:
     """Handlers for the errors routes raise. Anything else is middleware.ServerErrors' (a
     handler for Exception here would sit in Starlette's ServerErrorMiddleware, which
     re-raises after answering: a second, plain-text traceback and a closed connection)."""
-    app.add_exception_handler(RequestValidationError, _validation_error)
-    app.add_exception_handler(InvalidInput, _invalid_input)
-    app.add_exception_handler(StarletteHTTPException, _http_error)
-    app.add_exception_handler(QueueFull, _queue_full)
-    app.add_exception_handler(DeadlineExceeded, _deadline)
-    app.add_exception_handler(UnsupportedMediaType, _unsupported_media_type)
-    app.add_exception_handler(BodyTimedOut, _body_timed_out)
+    handlers: dict[type[Exception], Callable[[Request, Any], Awaitable[Response]]] = {
+        RequestValidationError: _validation_error,
+        InvalidInput: _invalid_input,
+        StarletteHTTPException: _http_error,
+        QueueFull: _queue_full,
+        DeadlineExceeded: _deadline,
+        UnsupportedMediaType: _unsupported_media_type,
+        BodyTimedOut: _body_timed_out,
+    }
+    for error_type, handler in handlers.items():
+        app.add_exception_handler(error_type, handler)
 
 
 def problem_responses(*statuses: int) -> dict:
     """OpenAPI entries for a route's error responses (rewritten to problem+json)."""
-    return {status: {"model": Problem, "description": HTTPStatus(status).phrase} for status in statuses}
+    return {
+        status: {"model": Problem, "description": HTTPStatus(status).phrase} for status in statuses
+    }
 
 
 def use_problem_media_type(schema: dict) -> dict:
@@ -113,7 +158,9 @@ def use_problem_media_type(schema: dict) -> dict:
             for status, response in operation.get("responses", {}).items():
                 content = response.get("content", {})
                 if str(status)[0] in "45" and "application/json" in content:
-                    content[PROBLEM_MEDIA_TYPE] = {"schema": {"$ref": "#/components/schemas/Problem"}}
+                    content[PROBLEM_MEDIA_TYPE] = {
+                        "schema": {"$ref": "#/components/schemas/Problem"}
+                    }
                     del content["application/json"]
     schema.get("components", {}).get("schemas", {}).pop("HTTPValidationError", None)
     schema.get("components", {}).get("schemas", {}).pop("ValidationError", None)

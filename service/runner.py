@@ -51,8 +51,12 @@ class Worker:
     def _start(self) -> None:
         context = multiprocessing.get_context("spawn")
         self.connection, child = context.Pipe()
-        self.process = context.Process(target=worker.serve, args=(child, self.warm, self.log_level), daemon=True,
-                                       name=f"tandem-{self.warm}")
+        self.process = context.Process(
+            target=worker.serve,
+            args=(child, self.warm, self.log_level),
+            daemon=True,
+            name=f"tandem-{self.warm}",
+        )
         self.process.start()
         child.close()
         self.ready = False
@@ -85,12 +89,18 @@ class Worker:
         if not self.process.is_alive():  # it died between jobs: this job goes to its replacement
             self.replace()
         try:
-            self.wait_ready(START_TIMEOUT if expires is None else max(expires - time.monotonic(), 0.0) + GRACE)
+            self.wait_ready(
+                START_TIMEOUT if expires is None else max(expires - time.monotonic(), 0.0) + GRACE
+            )
             try:
                 self.connection.send((job, expires, seconds, arguments))
             except OSError:
-                raise WorkerStopped(f"the worker process stopped (exit code {self._reap()})") from None
-            outcome, value = self._receive(None if expires is None else max(expires - time.monotonic(), 0.0) + GRACE)
+                raise WorkerStopped(
+                    f"the worker process stopped (exit code {self._reap()})"
+                ) from None
+            outcome, value = self._receive(
+                None if expires is None else max(expires - time.monotonic(), 0.0) + GRACE
+            )
         except TimeoutError:
             self.replace()
             raise DeadlineExceeded(f"the {seconds:g} s deadline was exceeded") from None
@@ -110,7 +120,15 @@ class Worker:
 
 
 class WorkPool:
-    def __init__(self, processes: int, queue_size: int, deadline: float | None, name: str, warm: str, log_level: str = "info"):
+    def __init__(
+        self,
+        processes: int,
+        queue_size: int,
+        deadline: float | None,
+        name: str,
+        warm: str,
+        log_level: str = "info",
+    ):
         self.name = name
         self.deadline = deadline
         self.capacity = threading.BoundedSemaphore(processes + queue_size)
@@ -124,12 +142,16 @@ class WorkPool:
             with self._lock:
                 self._workers.append(self._local.worker)
 
-        self.pool = ThreadPoolExecutor(max_workers=processes, thread_name_prefix=name, initializer=own_worker)
+        self.pool = ThreadPoolExecutor(
+            max_workers=processes, thread_name_prefix=name, initializer=own_worker
+        )
         # Every thread and its process started now, warming up in parallel (wait_ready); a
         # thread started on demand would wait for the GIL, and the event loop with it.
         started = threading.Barrier(processes + 1)
-        self._ready = [self.pool.submit(lambda: (started.wait(), self._local.worker.wait_ready(START_TIMEOUT)))
-                       for _ in range(processes)]
+        self._ready = [
+            self.pool.submit(lambda: (started.wait(), self._local.worker.wait_ready(START_TIMEOUT)))
+            for _ in range(processes)
+        ]
         started.wait(timeout=START_TIMEOUT)
 
     def wait_ready(self) -> None:
@@ -156,11 +178,13 @@ class WorkPool:
                 self._in_flight -= 1
             self.capacity.release()
 
-        future = self.pool.submit(lambda: self._local.worker.call(job, expires, self.deadline, arguments))
+        future = self.pool.submit(
+            lambda: self._local.worker.call(job, expires, self.deadline, arguments)
+        )
         future.add_done_callback(done)
         return await asyncio.wrap_future(future)
 
     def shutdown(self) -> None:
         self.pool.shutdown(wait=False, cancel_futures=True)
-        for worker in self._workers:
-            worker.stop()
+        for each in self._workers:
+            each.stop()

@@ -16,7 +16,9 @@ from .problems import PROBLEM_MEDIA_TYPE
 
 
 def _problem_bytes(status: int, title: str, detail: str) -> bytes:
-    return json.dumps({"type": "about:blank", "title": title, "status": status, "detail": detail}).encode()
+    return json.dumps(
+        {"type": "about:blank", "title": title, "status": status, "detail": detail}
+    ).encode()
 
 
 class ProblemH11Protocol(H11Protocol):
@@ -60,25 +62,38 @@ class ProblemH11Protocol(H11Protocol):
 
     def _headers_timed_out(self) -> None:
         self._header_timer = None
-        if self.transport.is_closing() or (self.cycle is not None and not self.cycle.response_complete):
+        if self.transport.is_closing() or (
+            self.cycle is not None and not self.cycle.response_complete
+        ):
             return
         if self.conn.their_state is h11.IDLE and not self.conn.trailing_data[0]:
             self.transport.close()  # nothing sent: an idle connection, closed quietly
             return
-        self._send_problem(408, "Request Timeout", f"the request headers did not arrive within {self.header_timeout:g} s")
+        self._send_problem(
+            408,
+            "Request Timeout",
+            f"the request headers did not arrive within {self.header_timeout:g} s",
+        )
 
     def send_400_response(self, msg: str) -> None:
         self._send_problem(400, "Bad Request", msg)
 
     def _send_problem(self, status: int, title: str, detail: str) -> None:
         body = _problem_bytes(status, title, detail)
-        headers = [(b"content-type", PROBLEM_MEDIA_TYPE.encode()), (b"content-length", str(len(body)).encode()),
-                   (b"connection", b"close")]
+        headers = [
+            (b"content-type", PROBLEM_MEDIA_TYPE.encode()),
+            (b"content-length", str(len(body)).encode()),
+            (b"connection", b"close"),
+        ]
         try:
-            self.transport.write(self.conn.send(h11.Response(status_code=status, headers=headers, reason=title)))
+            self.transport.write(
+                self.conn.send(h11.Response(status_code=status, headers=headers, reason=title))
+            )
             self.transport.write(self.conn.send(h11.Data(data=body)))
             self.transport.write(self.conn.send(h11.EndOfMessage()))
         except h11.LocalProtocolError:  # h11 will not send in this state: write the bytes
-            head = f"HTTP/1.1 {status} {title}\r\n".encode() + b"".join(k + b": " + v + b"\r\n" for k, v in headers)
+            head = f"HTTP/1.1 {status} {title}\r\n".encode() + b"".join(
+                k + b": " + v + b"\r\n" for k, v in headers
+            )
             self.transport.write(head + b"\r\n" + body)
         self.transport.close()

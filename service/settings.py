@@ -20,29 +20,63 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=1, le=65535)
     workers: int = Field(default=1, ge=1, description="uvicorn worker processes")
-    plan_threads: int = Field(default=1, ge=1, description="planning worker processes per server process")
-    queue_size: int = Field(default=8, ge=0, description="plan requests waiting for a planning thread")
-    kinematics_threads: int = Field(default=1, ge=1, description="worker processes for /v1/kinematics (not behind plans)")
-    parse_threads: int = Field(default=1, ge=1, description="worker processes that validate plan bodies and answer "
-                               "the refusals that need no planning, before the planning queue")
+    plan_threads: int = Field(
+        default=1, ge=1, description="planning worker processes per server process"
+    )
+    queue_size: int = Field(
+        default=8, ge=0, description="plan requests waiting for a planning thread"
+    )
+    kinematics_threads: int = Field(
+        default=1, ge=1, description="worker processes for /v1/kinematics (not behind plans)"
+    )
+    parse_threads: int = Field(
+        default=1,
+        ge=1,
+        description="worker processes that validate plan bodies and answer "
+        "the refusals that need no planning, before the planning queue",
+    )
     deadline: float = Field(default=30.0, gt=0, description="s per planning request (504 past it)")
     max_body_bytes: int = Field(default=8 * 1024 * 1024, ge=1)
-    body_timeout: float = Field(default=10.0, gt=0, description="s a client has to send a request's body (408 past it)")
-    header_timeout: float = Field(default=10.0, gt=0, description="s a client has to send a request's headers")
-    keep_alive_timeout: float = Field(default=5.0, gt=0, description="s an idle keep-alive connection stays open")
+    body_timeout: float = Field(
+        default=10.0, gt=0, description="s a client has to send a request's body (408 past it)"
+    )
+    header_timeout: float = Field(
+        default=10.0, gt=0, description="s a client has to send a request's headers"
+    )
+    keep_alive_timeout: float = Field(
+        default=5.0, gt=0, description="s an idle keep-alive connection stays open"
+    )
     max_steps: int = Field(default=60_000, ge=1, description="integration steps a plan may take")
-    max_path_length: float = Field(default=20.0, gt=0, description="m of relative path per move task")
-    max_step_joints: int = Field(default=1_000_000, ge=1, description="integration steps x joints a plan may take")
-    max_points: int = Field(default=100_000, ge=2, description="samples a timed trajectory may have")
-    urdf_max_bytes: int = Field(default=URDFLimits.max_bytes, ge=1, description="UTF-8 bytes of one URDF description")
+    max_path_length: float = Field(
+        default=20.0, gt=0, description="m of relative path per move task"
+    )
+    max_step_joints: int = Field(
+        default=1_000_000, ge=1, description="integration steps x joints a plan may take"
+    )
+    max_points: int = Field(
+        default=100_000, ge=2, description="samples a timed trajectory may have"
+    )
+    urdf_max_bytes: int = Field(
+        default=URDFLimits.max_bytes, ge=1, description="UTF-8 bytes of one URDF description"
+    )
     urdf_max_links: int = Field(default=URDFLimits.max_links, ge=1, description="links in one URDF")
-    urdf_max_joints: int = Field(default=URDFLimits.max_joints, ge=1, description="joints in one URDF")
-    urdf_max_depth: int = Field(default=URDFLimits.max_depth, ge=1, description="joints from a URDF's root to its deepest link")
+    urdf_max_joints: int = Field(
+        default=URDFLimits.max_joints, ge=1, description="joints in one URDF"
+    )
+    urdf_max_depth: int = Field(
+        default=URDFLimits.max_depth,
+        ge=1,
+        description="joints from a URDF's root to its deepest link",
+    )
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
     api_keys: Annotated[tuple[str, ...], NoDecode] = Field(
-        default=(), description="sha256:<hex of a key's SHA-256>, comma-separated; empty: no authentication")
+        default=(),
+        description="sha256:<hex of a key's SHA-256>, comma-separated; empty: no authentication",
+    )
     cors_origins: Annotated[tuple[str, ...], NoDecode] = Field(
-        default=(), description="origins allowed to call from a browser, comma-separated; empty: none")
+        default=(),
+        description="origins allowed to call from a browser, comma-separated; empty: none",
+    )
 
     @field_validator("log_level", mode="before")
     @classmethod
@@ -61,7 +95,10 @@ class Settings(BaseSettings):
     def _key_hashes(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         for item in value:
             if not KEY_HASH.fullmatch(item.lower()):
-                raise ValueError("each key is sha256:<64 hex digits> (the SHA-256 of the key, never the key itself)")
+                raise ValueError(
+                    "each key is sha256:<64 hex digits> (the SHA-256 of the key, never the key "
+                    "itself)"
+                )
         return tuple(item.lower() for item in value)
 
     @property
@@ -69,11 +106,15 @@ class Settings(BaseSettings):
         return tuple(bytes.fromhex(item.removeprefix("sha256:")) for item in self.api_keys)
 
     def urdf_limits(self) -> URDFLimits:
-        return URDFLimits(max_bytes=self.urdf_max_bytes, max_links=self.urdf_max_links,
-                          max_joints=self.urdf_max_joints, max_depth=self.urdf_max_depth)
+        return URDFLimits(
+            max_bytes=self.urdf_max_bytes,
+            max_links=self.urdf_max_links,
+            max_joints=self.urdf_max_joints,
+            max_depth=self.urdf_max_depth,
+        )
 
     @classmethod
-    def from_env(cls) -> "Settings":
+    def from_env(cls) -> Settings:
         """The settings, or SystemExit with one line per bad variable."""
         try:
             return cls()
@@ -82,5 +123,7 @@ class Settings(BaseSettings):
             for e in error.errors(include_url=False):
                 name = "_".join(map(str, e["loc"])).upper()
                 shown = name != "API_KEYS" and isinstance(e.get("input"), str)  # never echo a key
-                lines.append(f"TANDEM_{name}: {e['msg']}" + (f" (got {e['input']!r})" if shown else ""))
+                lines.append(
+                    f"TANDEM_{name}: {e['msg']}" + (f" (got {e['input']!r})" if shown else "")
+                )
             raise SystemExit("invalid settings:\n  " + "\n  ".join(lines)) from None

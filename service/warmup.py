@@ -12,31 +12,81 @@ from solver.plan import plan
 
 _UR5_PAIR = [
     {"name": "left", "description": {"catalog": "ur5"}, "tool": {"position": {"z": 0.1}}},
-    {"name": "right", "description": {"catalog": "ur5"}, "tool": {"position": {"z": 0.1}},
-     "base": {"position": {"x": 1.0}, "orientation": {"x": 0, "y": 0, "z": 1, "w": 0}}},
+    {
+        "name": "right",
+        "description": {"catalog": "ur5"},
+        "tool": {"position": {"z": 0.1}},
+        "base": {"position": {"x": 1.0}, "orientation": {"x": 0, "y": 0, "z": 1, "w": 0}},
+    },
 ]
-_START = [-0.5849, -2.1354, 2.1444, -0.0091, 0.9859, -1.5708, -0.5849, -2.1354, 2.1444, -0.0091, 0.9859, 1.5708]
+_START = [
+    -0.5849,
+    -2.1354,
+    2.1444,
+    -0.0091,
+    0.9859,
+    -1.5708,
+    -0.5849,
+    -2.1354,
+    2.1444,
+    -0.0091,
+    0.9859,
+    1.5708,
+]
 _FLIPPED = {"x": 0.0, "y": 1.0, "z": 0.0, "w": 0.0}
 
 
 def _warm_plans() -> list[schemas.PlanRequest]:
-    workcell = {"robots": _UR5_PAIR, "obstacles": [{"type": "sphere", "center": {"x": 0.5, "y": 0.4, "z": 0.5}, "radius": 0.05}]}
+    workcell = {
+        "robots": _UR5_PAIR,
+        "obstacles": [{"type": "sphere", "center": {"x": 0.5, "y": 0.4, "z": 0.5}, "radius": 0.05}],
+    }
     tasks = [
-        {"type": "approach", "target": {"position": {"x": 0.0, "y": 0.0, "z": 0.23}, "orientation": _FLIPPED}},
-        {"type": "move", "waypoints": [{"position": {"x": 0.0, "y": 0.01, "z": 0.23}, "orientation": _FLIPPED}]},
+        {
+            "type": "approach",
+            "target": {"position": {"x": 0.0, "y": 0.0, "z": 0.23}, "orientation": _FLIPPED},
+        },
+        {
+            "type": "move",
+            "waypoints": [{"position": {"x": 0.0, "y": 0.01, "z": 0.23}, "orientation": _FLIPPED}],
+        },
     ]
-    secondary = {"joint_limit_avoidance": True, "obstacle_avoidance": True, "arm_clearance": True, "posture": True,
-                 "absolute": [{"robot": 2, "type": "pointing", "axis": {"x": 1.0}, "world_axis": {"z": 1.0}}]}
-    return [schemas.PlanRequest.model_validate({"workcell": workcell, "start": _START, "tasks": tasks, "mode": mode,
-                                                "solver": "daqp", "secondary": secondary})
-            for mode in ("pinv", "hqp")]
+    secondary = {
+        "joint_limit_avoidance": True,
+        "obstacle_avoidance": True,
+        "arm_clearance": True,
+        "posture": True,
+        "absolute": [
+            {"robot": 2, "type": "pointing", "axis": {"x": 1.0}, "world_axis": {"z": 1.0}}
+        ],
+    }
+    return [
+        schemas.PlanRequest.model_validate(
+            {
+                "workcell": workcell,
+                "start": _START,
+                "tasks": tasks,
+                "mode": mode,
+                "solver": "daqp",
+                "secondary": secondary,
+            }
+        )
+        for mode in ("pinv", "hqp")
+    ]
 
 
 def warm_kinematics() -> None:
     for name in CATALOG:
         catalog_chain(name)
-    robots = [{"name": "a", "description": {"catalog": "ur5"}}, {"name": "b", "description": {"catalog": "ur5"}, "base": {"position": {"x": 1.0}}}]
-    evaluate_kinematics(schemas.KinematicsRequest(workcell={"robots": robots}, positions=[0.1] * 12))
+    robots = [
+        {"name": "a", "description": {"catalog": "ur5"}},
+        {"name": "b", "description": {"catalog": "ur5"}, "base": {"position": {"x": 1.0}}},
+    ]
+    evaluate_kinematics(
+        schemas.KinematicsRequest.model_validate(
+            {"workcell": {"robots": robots}, "positions": [0.1] * 12}
+        )
+    )
 
 
 def warm_up() -> None:

@@ -9,11 +9,20 @@ from __future__ import annotations
 import gc
 import pickle
 import traceback
-from typing import Callable
+from collections.abc import Callable
+from typing import Any
 
-from pydantic import BaseModel, TypeAdapter
+from pydantic import TypeAdapter
 
-from schemas import Comparison, KinematicsRequest, PlanRequest, Trajectory
+from schemas import (
+    Comparison,
+    KinematicsRequest,
+    PlanRequest,
+    Ros2JointTrajectory,
+    Ros2TrajectoryPoint,
+    Trajectory,
+    TrajectoryPoint,
+)
 from solver.errors import Deadline
 from solver.kinematics import evaluate_kinematics
 from solver.plan import PlanLimits, prepare
@@ -28,42 +37,60 @@ from .worker import PlanRecord
 POINTS_PER_SLICE = 2_000
 
 
-def _points_json(points: list, deadline: Deadline) -> bytes:
-    if not points:
-        return b"[]"
-    adapter = TypeAdapter(list[type(points[0])])
+_POINTS = TypeAdapter(list[TrajectoryPoint])
+_ROS2_POINTS = TypeAdapter(list[Ros2TrajectoryPoint])
+
+
+def _points_json(points: list[Any], adapter: TypeAdapter[list[Any]], deadline: Deadline) -> bytes:
     slices = []
     for start in range(0, len(points), POINTS_PER_SLICE):
         deadline.check()
-        slices.append(adapter.dump_json(points[start:start + POINTS_PER_SLICE])[1:-1])
-    return b"[" + b",".join(slices) + b"]"
+        slices.append(adapter.dump_json(points[start : start + POINTS_PER_SLICE])[1:-1])
+    return b"[" + b",".join(slice for slice in slices if slice) + b"]"
 
 
-def _with_points(model: BaseModel, deadline: Deadline) -> bytes:
-    """model_dump_json() of a model with a `points` list, the points written in slices."""
-    head = model.model_dump_json(exclude={"points"}).encode()
-    return head[:-1] + b',"points":' + _points_json(model.points, deadline) + b"}"
+def _ros2_json(message: Ros2JointTrajectory, deadline: Deadline) -> bytes:
+    head = message.model_dump_json(exclude={"points"}).encode()
+    return head[:-1] + b',"points":' + _points_json(message.points, _ROS2_POINTS, deadline) + b"}"
 
 
 def trajectory_json(trajectory: Trajectory, deadline: Deadline) -> bytes:
     head = trajectory.model_dump_json(exclude={"points", "ros2_joint_trajectory"}).encode()
     ros2 = trajectory.ros2_joint_trajectory
-    ros2_json = b"null" if ros2 is None else _with_points(ros2, deadline)
-    return head[:-1] + b',"points":' + _points_json(trajectory.points, deadline) + b',"ros2_joint_trajectory":' + ros2_json + b"}"
+    ros2_json = b"null" if ros2 is None else _ros2_json(ros2, deadline)
+    return (
+        head[:-1]
+        + b',"points":'
+        + _points_json(trajectory.points, _POINTS, deadline)
+        + b',"ros2_joint_trajectory":'
+        + ros2_json
+        + b"}"
+    )
 
 
 def comparison_json(comparison: Comparison, deadline: Deadline) -> bytes:
     head = comparison.model_dump_json(exclude={"pinv", "hqp"}).encode()
-    return (head[:-1] + b',"pinv":' + trajectory_json(comparison.pinv, deadline)
-            + b',"hqp":' + trajectory_json(comparison.hqp, deadline) + b"}")
+    return (
+        head[:-1]
+        + b',"pinv":'
+        + trajectory_json(comparison.pinv, deadline)
+        + b',"hqp":'
+        + trajectory_json(comparison.hqp, deadline)
+        + b"}"
+    )
 
 
 def _record(trajectory: Trajectory) -> PlanRecord:
-    return trajectory.mode, trajectory.metrics.compute_time, trajectory.failure.kind if trajectory.failure else None
+    return (
+        trajectory.mode,
+        trajectory.metrics.compute_time,
+        trajectory.failure.kind if trajectory.failure else None,
+    )
 
 
 def check_plan(deadline: Deadline, raw: bytes, limits: PlanLimits) -> None:
-    """The refusals that need no planning (422 naming the field), so they never wait behind plans."""
+    """The refusals that need no planning (422 naming the field), answered before the
+    planning queue."""
     prepare(validate_body(PlanRequest, raw), limits)
     deadline.check()
 
@@ -77,7 +104,10 @@ def plan(deadline: Deadline, raw: bytes, limits: PlanLimits) -> tuple[bytes, lis
 def compare(deadline: Deadline, raw: bytes, limits: PlanLimits) -> tuple[bytes, list[PlanRecord]]:
     comparison = compare_modes(validate_body(PlanRequest, raw), deadline, limits)
     deadline.check()
-    return comparison_json(comparison, deadline), [_record(comparison.pinv), _record(comparison.hqp)]
+    return comparison_json(comparison, deadline), [
+        _record(comparison.pinv),
+        _record(comparison.hqp),
+    ]
 
 
 def kinematics(deadline: Deadline, raw: bytes, urdf_limits: URDFLimits) -> bytes:
@@ -86,8 +116,17 @@ def kinematics(deadline: Deadline, raw: bytes, urdf_limits: URDFLimits) -> bytes
     return answer.model_dump_json().encode()
 
 
-JOBS: dict[str, Callable] = {"check_plan": check_plan, "plan": plan, "compare": compare, "kinematics": kinematics}
-WARM_UP: dict[str, Callable[[], None]] = {"plan": warm_up, "kinematics": warm_kinematics, "check": warm_kinematics}
+JOBS: dict[str, Callable] = {
+    "check_plan": check_plan,
+    "plan": plan,
+    "compare": compare,
+    "kinematics": kinematics,
+}
+WARM_UP: dict[str, Callable[[], None]] = {
+    "plan": warm_up,
+    "kinematics": warm_kinematics,
+    "check": warm_kinematics,
+}
 
 
 def _portable(error: BaseException) -> BaseException:

@@ -10,7 +10,9 @@ import signal
 
 from .observability import uvicorn_log_config
 
-PlanRecord = tuple[str, float, "str | None"]  # mode, compute time (s), failure kind: the server's metrics
+PlanRecord = tuple[
+    str, float, "str | None"
+]  # mode, compute time (s), failure kind: the server's metrics
 
 
 class RemoteTraceback(Exception):
@@ -18,7 +20,9 @@ class RemoteTraceback(Exception):
 
 
 def serve(connection, warm: str, log_level: str) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the server decides
+    signal.signal(
+        signal.SIGINT, signal.SIG_IGN
+    )  # Ctrl-C reaches the whole group: the server decides
     logging.config.dictConfig(uvicorn_log_config(log_level))
     from . import work
 

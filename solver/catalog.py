@@ -9,10 +9,10 @@ PUMA 560 robot", 1994), as in Corke's Robotics Toolbox.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from importlib import resources
-from typing import Callable
 
 from .chain import Chain, DHRow, chain_from_dh, chain_from_urdf
 
@@ -63,8 +63,11 @@ CATALOG: dict[str, CatalogModel] = {
         ),
         CatalogModel(
             "panda",
-            "Franka Emika Panda (example-robot-data panda.urdf, panda_link0 to the flange panda_link8)",
-            lambda: chain_from_urdf(model_urdf("panda.urdf"), "panda_link0", "panda_link8", PANDA_ACCELERATION),
+            "Franka Emika Panda (example-robot-data panda.urdf, panda_link0 to the flange "
+            "panda_link8)",
+            lambda: chain_from_urdf(
+                model_urdf("panda.urdf"), "panda_link0", "panda_link8", PANDA_ACCELERATION
+            ),
         ),
         CatalogModel(
             "puma560",
@@ -75,7 +78,7 @@ CATALOG: dict[str, CatalogModel] = {
 }
 
 
-@lru_cache(maxsize=None)
+@cache
 def catalog_chain(name: str) -> Chain:
     """The chain of a catalog model (built once; Chain is immutable)."""
     return CATALOG[name].build()

@@ -10,8 +10,9 @@ Continuous URDF joints become plain angles (one coordinate, unbounded), not pino
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 import pinocchio as pin
@@ -126,7 +127,9 @@ def chain_from_urdf(
     joint_id = tip_frame.parentJoint
     while joint_id != base_frame.parentJoint:
         if joint_id == 0:
-            raise InvalidInput(("tip_link",), f"'{tip_link}' is not downstream of base_link '{base_link}'")
+            raise InvalidInput(
+                ("tip_link",), f"'{tip_link}' is not downstream of base_link '{base_link}'"
+            )
         path.append(joint_id)
         joint_id = model.parents[joint_id]
     path.reverse()
@@ -140,7 +143,10 @@ def chain_from_urdf(
     elif len(acceleration) == len(path):
         accelerations = [float(a) for a in acceleration]
     else:
-        raise InvalidInput(("acceleration",), f"expected 1 or {len(path)} values (one per chain joint), got {len(acceleration)}")
+        raise InvalidInput(
+            ("acceleration",),
+            f"expected 1 or {len(path)} values (one per chain joint), got {len(acceleration)}",
+        )
 
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
@@ -149,7 +155,11 @@ def chain_from_urdf(
         joint_model = model.joints[joint_id]
         name = model.names[joint_id]
         if joint_model.nv != 1:
-            raise InvalidInput(("xml",), f"joint '{name}' ({joint_model.shortname()}) is not revolute, continuous or prismatic")
+            raise InvalidInput(
+                ("xml",),
+                f"joint '{name}' ({joint_model.shortname()}) is not revolute, continuous or "
+                "prismatic",
+            )
         motion = np.asarray(data.joints[joint_id].S).ravel()  # [v; w] motion subspace
         linear, angular = motion[:3], motion[3:]
         if np.linalg.norm(angular) > 1e-9:
@@ -161,13 +171,21 @@ def chain_from_urdf(
         upper = math.inf if continuous else float(model.upperPositionLimit[joint_model.idx_q])
         velocity = float(model.velocityLimit[joint_model.idx_v])
         if not upper - lower >= MIN_JOINT_RANGE:
-            raise InvalidInput(("xml",), f"joint '{name}' has the position range [{lower:g}, {upper:g}]; "
-                               f"upper must exceed lower by at least {MIN_JOINT_RANGE:g}")
+            raise InvalidInput(
+                ("xml",),
+                f"joint '{name}' has the position range [{lower:g}, {upper:g}]; "
+                f"upper must exceed lower by at least {MIN_JOINT_RANGE:g}",
+            )
         if not MIN_JOINT_VELOCITY <= velocity <= MAX_JOINT_VELOCITY:
-            raise InvalidInput(("xml",), f"joint '{name}' has velocity limit {velocity:g}; it must be within "
-                               f"[{MIN_JOINT_VELOCITY:g}, {MAX_JOINT_VELOCITY:g}]")
+            raise InvalidInput(
+                ("xml",),
+                f"joint '{name}' has velocity limit {velocity:g}; it must be within "
+                f"[{MIN_JOINT_VELOCITY:g}, {MAX_JOINT_VELOCITY:g}]",
+            )
         placement = model.jointPlacements[joint_id]
         if k == 0:
             placement = base_frame.placement.actInv(placement)
-        joints.append(ChainJoint(name, kind, axis, placement.copy(), lower, upper, velocity, accelerations[k]))
+        joints.append(
+            ChainJoint(name, kind, axis, placement.copy(), lower, upper, velocity, accelerations[k])
+        )
     return Chain(tuple(joints), tip_frame.placement.copy())

@@ -52,12 +52,16 @@ class Proximity:
     normal: np.ndarray
 
 
-def _capsule_body(arm: int, joint_id: int, a: np.ndarray, b: np.ndarray, radius: float, hand: bool = False) -> Body:
+def _capsule_body(
+    arm: int, joint_id: int, a: np.ndarray, b: np.ndarray, radius: float, hand: bool = False
+) -> Body:
     axis = b - a
     length = float(np.linalg.norm(axis))
     center = (a + b) / 2
     if length < 1e-9:
-        return Body(arm, joint_id, coal.Sphere(radius), pin.SE3(np.eye(3), center), 0.0, radius, hand)
+        return Body(
+            arm, joint_id, coal.Sphere(radius), pin.SE3(np.eye(3), center), 0.0, radius, hand
+        )
     local = pin.SE3(_rotation_z_to(axis / length), center)
     return Body(arm, joint_id, coal.Capsule(radius, length), local, length / 2, radius, hand)
 
@@ -66,7 +70,14 @@ def obstacle_body(kind: str, params: dict) -> Body:
     """An obstacle from plain parameters: sphere (center, radius), capsule (a, b, radius),
     box (pose: SE3, size)."""
     if kind == "sphere":
-        return Body(-1, 0, coal.Sphere(params["radius"]), pin.SE3(np.eye(3), params["center"]), 0.0, params["radius"])
+        return Body(
+            -1,
+            0,
+            coal.Sphere(params["radius"]),
+            pin.SE3(np.eye(3), params["center"]),
+            0.0,
+            params["radius"],
+        )
     if kind == "capsule":
         return _capsule_body(-1, 0, params["a"], params["b"], params["radius"])
     size = params["size"]
@@ -81,11 +92,21 @@ class Clearance:
         self.workcell = workcell
         last_joints = [ids[-1] for ids in workcell.arm_joint_ids]
         self.links: list[Body] = [
-            _capsule_body(c.arm, c.joint_id, c.a, c.b, c.radius, hand=c.joint_id in last_joints) for c in workcell.capsules
+            _capsule_body(c.arm, c.joint_id, c.a, c.b, c.radius, hand=c.joint_id in last_joints)
+            for c in workcell.capsules
         ]
         for arm_index, arm in enumerate(workcell.arms):
             flange, tool = arm.chain.tip, arm.chain.tip * arm.tool
-            self.links.append(_capsule_body(arm_index, last_joints[arm_index], flange.translation, tool.translation, arm.link_radius[-1], hand=True))
+            self.links.append(
+                _capsule_body(
+                    arm_index,
+                    last_joints[arm_index],
+                    flange.translation,
+                    tool.translation,
+                    arm.link_radius[-1],
+                    hand=True,
+                )
+            )
         self.obstacles = obstacles
         self._request = coal.DistanceRequest()
         self._result = coal.DistanceResult()
@@ -94,28 +115,39 @@ class Clearance:
         # Arm pairs: every body of arm 1 against every body of arm 2, except hand against hand:
         # their distance is fixed by T_R alone (the parts meet by design).
         self.arm_pairs = [
-            (i, j) for i in np.flatnonzero(arms == 0) for j in np.flatnonzero(arms == 1)
+            (i, j)
+            for i in np.flatnonzero(arms == 0)
+            for j in np.flatnonzero(arms == 1)
             if not (hands[i] and hands[j])
         ]
-        self._obstacle_transforms = [coal.Transform3s(o.local.rotation, o.local.translation) for o in obstacles]
+        self._obstacle_transforms = [
+            coal.Transform3s(o.local.rotation, o.local.translation) for o in obstacles
+        ]
         self._obstacle_centers = np.array([o.local.translation for o in obstacles]).reshape(-1, 3)
         self._obstacle_extent = np.array([o.half_length + o.radius for o in obstacles])
         self._link_extent = np.array([b.half_length + b.radius for b in self.links])
         # Two index arrays (empty when every pair is hand against hand, e.g. one-link arms).
-        self._arm_pair_index = (np.array([i for i, _ in self.arm_pairs], dtype=int), np.array([j for _, j in self.arm_pairs], dtype=int))
+        self._arm_pair_index = (
+            np.array([i for i, _ in self.arm_pairs], dtype=int),
+            np.array([j for _, j in self.arm_pairs], dtype=int),
+        )
 
     def _placements(self) -> list[pin.SE3]:
         oMi = self.workcell.data.oMi
         return [oMi[b.joint_id] * b.local for b in self.links]
 
-    def _distance(self, body_a: Body, tf_a: coal.Transform3s, body_b: Body, tf_b: coal.Transform3s) -> tuple[float, np.ndarray, np.ndarray]:
+    def _distance(
+        self, body_a: Body, tf_a: coal.Transform3s, body_b: Body, tf_b: coal.Transform3s
+    ) -> tuple[float, np.ndarray, np.ndarray]:
         result = self._result
         result.clear()
         coal.distance(body_a.shape, tf_a, body_b.shape, tf_b, self._request, result)
         return result.min_distance, result.getNearestPoint1(), result.getNearestPoint2()
 
     @staticmethod
-    def _normal(point_a: np.ndarray, point_b: np.ndarray, center_a: np.ndarray, center_b: np.ndarray) -> np.ndarray:
+    def _normal(
+        point_a: np.ndarray, point_b: np.ndarray, center_a: np.ndarray, center_b: np.ndarray
+    ) -> np.ndarray:
         gap = point_b - point_a
         norm = math.sqrt(gap @ gap)
         if norm < 1e-9:  # touching or overlapping: fall back to the centre line
@@ -125,10 +157,17 @@ class Clearance:
 
     def _bounds(self, centers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lower bounds of every link-obstacle and arm pair distance (bounding spheres)."""
-        obstacle = (np.linalg.norm(centers[:, None, :] - self._obstacle_centers[None], axis=2)
-                    - self._link_extent[:, None] - self._obstacle_extent[None])
+        obstacle = (
+            np.linalg.norm(centers[:, None, :] - self._obstacle_centers[None], axis=2)
+            - self._link_extent[:, None]
+            - self._obstacle_extent[None]
+        )
         i, j = self._arm_pair_index
-        arm = np.linalg.norm(centers[i] - centers[j], axis=1) - self._link_extent[i] - self._link_extent[j]
+        arm = (
+            np.linalg.norm(centers[i] - centers[j], axis=1)
+            - self._link_extent[i]
+            - self._link_extent[j]
+        )
         return obstacle, arm
 
     def evaluate(self, within: float = np.inf) -> tuple[list[Proximity], list[Proximity]]:
@@ -146,7 +185,9 @@ class Clearance:
 
         obstacle_hits: list[Proximity] = []
         for i, k in zip(*np.nonzero(obstacle_bound < within)):
-            d, pa, pb = self._distance(self.links[i], transform(i), self.obstacles[k], self._obstacle_transforms[k])
+            d, pa, pb = self._distance(
+                self.links[i], transform(i), self.obstacles[k], self._obstacle_transforms[k]
+            )
             if d < within:
                 normal = self._normal(pa, pb, centers[i], self._obstacle_centers[k])
                 obstacle_hits.append(Proximity(int(i), int(k), d, pa, pb, normal))
@@ -155,7 +196,9 @@ class Clearance:
             i, j = self.arm_pairs[pair]
             d, pa, pb = self._distance(self.links[i], transform(i), self.links[j], transform(j))
             if d < within:
-                arm_hits.append(Proximity(i, j, d, pa, pb, self._normal(pa, pb, centers[i], centers[j])))
+                arm_hits.append(
+                    Proximity(i, j, d, pa, pb, self._normal(pa, pb, centers[i], centers[j]))
+                )
         return obstacle_hits, arm_hits
 
     def minimum_distances(self) -> tuple[float | None, float]:
@@ -173,7 +216,12 @@ class Clearance:
                 if flat[index] >= best:
                     break
                 i, k = divmod(int(index), len(self.obstacles))
-                best = min(best, self._distance(self.links[i], tf[i], self.obstacles[k], self._obstacle_transforms[k])[0])
+                best = min(
+                    best,
+                    self._distance(
+                        self.links[i], tf[i], self.obstacles[k], self._obstacle_transforms[k]
+                    )[0],
+                )
             min_obstacle = float(best)
         best = np.inf
         for pair in np.argsort(arm_bound):

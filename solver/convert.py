@@ -30,7 +30,9 @@ def pose_from_se3(placement: pin.SE3) -> schemas.PoseOutput:
     )
 
 
-def chain_from_description(description: schemas.RobotDescription, urdf_limits: URDFLimits = URDFLimits()) -> Chain:
+def chain_from_description(
+    description: schemas.RobotDescription, urdf_limits: URDFLimits = URDFLimits()
+) -> Chain:
     """Errors are located relative to the description."""
     if isinstance(description, schemas.DHDescription):
         rows = [DHRow(**link.model_dump()) for link in description.dh.links]
@@ -38,11 +40,17 @@ def chain_from_description(description: schemas.RobotDescription, urdf_limits: U
     if isinstance(description, schemas.URDFDescription):
         urdf = description.urdf
         try:
-            return chain_from_urdf(urdf.xml, urdf.base_link, urdf.tip_link, urdf.acceleration, urdf_limits)
+            return chain_from_urdf(
+                urdf.xml, urdf.base_link, urdf.tip_link, urdf.acceleration, urdf_limits
+            )
         except InvalidInput as error:
             raise error.under("urdf") from None
-    if description.catalog not in CATALOG:  # the schema's enum and the catalog agree (a test checks)
-        raise InvalidInput(("catalog",), f"unknown catalog robot '{description.catalog}'; known: {', '.join(CATALOG)}")
+    # The schema's enum and the catalog agree (a test checks).
+    if description.catalog not in CATALOG:
+        raise InvalidInput(
+            ("catalog",),
+            f"unknown catalog robot '{description.catalog}'; known: {', '.join(CATALOG)}",
+        )
     return catalog_chain(description.catalog)
 
 
@@ -60,7 +68,9 @@ def arm_from_robot(robot: schemas.Robot, index: int, urdf_limits: URDFLimits = U
     )
 
 
-def workcell_from_schema(workcell: schemas.Workcell, urdf_limits: URDFLimits = URDFLimits()) -> Workcell:
+def workcell_from_schema(
+    workcell: schemas.Workcell, urdf_limits: URDFLimits = URDFLimits()
+) -> Workcell:
     """Errors are located relative to the workcell; urdf_limits caps each URDF (solver.urdf)."""
     arms = []
     for index, robot in enumerate(workcell.robots):

@@ -18,7 +18,7 @@ class InvalidInput(ValueError):
     def __reduce__(self):  # picklable: it crosses from a worker process to the server
         return InvalidInput, (self.loc, self.msg)
 
-    def under(self, *prefix: str | int) -> "InvalidInput":
+    def under(self, *prefix: str | int) -> InvalidInput:
         """The same error, its location prefixed (a caller knows where its input sits)."""
         return InvalidInput(tuple(prefix) + self.loc, self.msg)
 
@@ -42,7 +42,7 @@ class Deadline:
         self.seconds = seconds
 
     @classmethod
-    def until(cls, expires: float | None, seconds: float | None) -> "Deadline":
+    def until(cls, expires: float | None, seconds: float | None) -> Deadline:
         """The budget that ends at `expires` (time.monotonic(), which every process shares)."""
         deadline = cls(None)
         deadline.expires, deadline.seconds = expires, seconds

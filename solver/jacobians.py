@@ -4,8 +4,9 @@ Conventions (API.md): T_R = T_tool1^-1 T_tool2; Jacobian rows [v; w]; J_R maps j
 to the velocity of tool 2's origin relative to tool 1 and the relative angular velocity,
 both expressed in tool 1's frame.
 
-Two constructions of J_R are kept: the fast path from pinocchio's local frame Jacobians (`KinematicState.relative_jacobian`), used in the planner, and the paper's
-U_i chain of eqs. 1-6 (`relative_jacobian_from_u_chain`), kept as the reference.
+Two constructions of J_R are kept: the fast path from pinocchio's local frame Jacobians
+(`KinematicState.relative_jacobian`), used in the planner, and the paper's U_i chain of
+eqs. 1-6 (`relative_jacobian_from_u_chain`), kept as the reference.
 """
 
 from __future__ import annotations
@@ -27,7 +28,9 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for 3-vectors (numpy's cross costs tens of microseconds in the step loop)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 class KinematicState:
@@ -39,7 +42,9 @@ class KinematicState:
         self.q = q
         model, data = workcell.model, workcell.data
         pin.computeJointJacobians(model, data, q)
-        self.tool_poses = tuple(pin.updateFramePlacement(model, data, f) for f in workcell.tool_frame_ids)
+        self.tool_poses = tuple(
+            pin.updateFramePlacement(model, data, f) for f in workcell.tool_frame_ids
+        )
         self.relative_pose = self.tool_poses[0].actInv(self.tool_poses[1])  # T_R
 
     def absolute_jacobian(self, arm: int) -> np.ndarray:
@@ -55,9 +60,12 @@ class KinematicState:
         wc = self.workcell
         model, data = wc.model, wc.data
         T_R = self.relative_pose
-        return kernels.relative_jacobian(T_R.rotation, T_R.translation,
-                                         pin.getFrameJacobian(model, data, wc.tool_frame_ids[0], _LOCAL),
-                                         pin.getFrameJacobian(model, data, wc.tool_frame_ids[1], _LOCAL))
+        return kernels.relative_jacobian(
+            T_R.rotation,
+            T_R.translation,
+            pin.getFrameJacobian(model, data, wc.tool_frame_ids[0], _LOCAL),
+            pin.getFrameJacobian(model, data, wc.tool_frame_ids[1], _LOCAL),
+        )
 
     def point_jacobian(self, joint_id: int, point: np.ndarray) -> np.ndarray:
         """Eq. 13: the 3xN world linear-velocity Jacobian of a point (world coordinates)

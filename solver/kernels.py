@@ -50,8 +50,18 @@ def velocity_bounds(q, qdot, lower, upper, velocity, acceleration, h):
     for i in range(n):
         v, a = velocity[i], acceleration[i]
         room_up, room_down = max(upper[i] - q[i], 0.0), max(q[i] - lower[i], 0.0)
-        candidates_up = (v, room_up / h, a * (math.sqrt(h * h + 2.0 * room_up / a) - h), qdot[i] + a * h)
-        candidates_down = (v, room_down / h, a * (math.sqrt(h * h + 2.0 * room_down / a) - h), a * h - qdot[i])
+        candidates_up = (
+            v,
+            room_up / h,
+            a * (math.sqrt(h * h + 2.0 * room_up / a) - h),
+            qdot[i] + a * h,
+        )
+        candidates_down = (
+            v,
+            room_down / h,
+            a * (math.sqrt(h * h + 2.0 * room_down / a) - h),
+            a * h - qdot[i],
+        )
         best_up, best_down = 0, 0
         for k in range(1, 4):
             if candidates_up[k] < candidates_up[best_up]:
@@ -76,18 +86,18 @@ def joint_limit_requests(q, lower, upper, gain, threshold, cap):
     indices, z = np.empty(n, np.int64), np.empty(n)
     count = 0
     for i in range(n):
-        l, u, x = lower[i], upper[i], q[i]
-        if not (math.isfinite(l) and math.isfinite(u)):
+        lo, hi, x = lower[i], upper[i], q[i]
+        if not (math.isfinite(lo) and math.isfinite(hi)):
             continue
-        if x >= u:
+        if x >= hi:
             value = -cap
-        elif x <= l:
+        elif x <= lo:
             value = cap
         else:
-            to_upper, to_lower = u - x, x - l
+            to_upper, to_lower = hi - x, x - lo
             denominator = 4.0 * to_upper * to_upper * to_lower * to_lower
             if denominator > 0.0:
-                gradient = (u - l) ** 2 * (to_lower - to_upper) / denominator
+                gradient = (hi - lo) ** 2 * (to_lower - to_upper) / denominator
                 value = min(max(-gain * gradient, -cap), cap)
             else:  # within ~1e-80 of a limit (the product underflows): pushed back as at it
                 value = cap if to_lower < to_upper else -cap
@@ -163,10 +173,10 @@ def level_qp(A, b, damping, equal_A, equal_b, lower, upper, G, g):
     total = n + m_G + m_E
     bupper, blower = np.empty(total), np.empty(total)
     bupper[:n], blower[:n] = upper, lower
-    bupper[n:n + m_G], blower[n:n + m_G] = g, -1e30
-    bupper[n + m_G:], blower[n + m_G:] = equal_b, equal_b
+    bupper[n : n + m_G], blower[n : n + m_G] = g, -1e30
+    bupper[n + m_G :], blower[n + m_G :] = equal_b, equal_b
     sense = np.zeros(total, np.int32)
-    sense[n + m_G:] = EQUALITY
+    sense[n + m_G :] = EQUALITY
     return H, f, M, bupper, blower, sense
 
 
@@ -301,7 +311,9 @@ def equality_hierarchy(A, b, starts, damping, lower, upper, G, g, tolerance):
     k = 1
     while True:
         if k < levels:
-            H, f = _normal_equations(A[starts[k]:starts[k + 1]], b[starts[k]:starts[k + 1]], damping[k])
+            H, f = _normal_equations(
+                A[starts[k] : starts[k + 1]], b[starts[k] : starts[k + 1]], damping[k]
+            )
         else:
             H, f = np.eye(n), np.zeros(n)
         x = _equality_constrained_minimum(H, f, A[:frozen], values)
@@ -321,10 +333,12 @@ def equality_hierarchy(A, b, starts, damping, lower, upper, G, g, tolerance):
             break
         grown = np.empty(frozen + rows)
         grown[:frozen] = values
-        grown[frozen:] = A[starts[k]:starts[k + 1]] @ x
+        grown[frozen:] = A[starts[k] : starts[k + 1]] @ x
         values, frozen, k = grown, frozen + rows, k + 1
     for i in range(n):
-        if x[i] > upper[i] + tolerance * (1.0 + abs(upper[i])) or x[i] < lower[i] - tolerance * (1.0 + abs(lower[i])):
+        if x[i] > upper[i] + tolerance * (1.0 + abs(upper[i])) or x[i] < lower[i] - tolerance * (
+            1.0 + abs(lower[i])
+        ):
             return x, False
     if G.shape[0]:
         Gx = G @ x

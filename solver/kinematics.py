@@ -13,7 +13,9 @@ from .urdf import URDFLimits
 
 
 def evaluate_kinematics(
-    request: schemas.KinematicsRequest, deadline: Deadline = NO_DEADLINE, urdf_limits: URDFLimits = URDFLimits()
+    request: schemas.KinematicsRequest,
+    deadline: Deadline = NO_DEADLINE,
+    urdf_limits: URDFLimits = URDFLimits(),
 ) -> schemas.KinematicsResponse:
     deadline.check()
     try:

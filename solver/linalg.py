@@ -55,8 +55,12 @@ def damped_pseudo_inverse(
     # has no rank in (more rows than rank, as a composite J_C P_JR always has) are no
     # singularity: they get no gain at all, and no damping.
     s_min = s[r - 1] if r else 0.0
-    damping2 = 0.0 if s_min >= singular_region else (1.0 - (s_min / singular_region) ** 2) * max_damping**2
+    damping2 = (
+        0.0 if s_min >= singular_region else (1.0 - (s_min / singular_region) ** 2) * max_damping**2
+    )
     within_rank = np.arange(s.size) < r
-    gains = np.where(within_rank, s / (s**2 + damping2) if damping2 > 0.0 else 1.0 / np.maximum(s, 1e-300), 0.0)
+    gains = np.where(
+        within_rank, s / (s**2 + damping2) if damping2 > 0.0 else 1.0 / np.maximum(s, 1e-300), 0.0
+    )
     pinv = (Vt.T * gains) @ U.T
     return PseudoInverse(pinv, Vt[:r], s, r)

@@ -17,8 +17,12 @@ from .timing import Timed
 from .verify import Verdict
 
 
-def tracking_errors(relative_poses: list[pin.SE3], tau: np.ndarray, segments: list[SegmentOutcome],
-                    bounds: list[tuple[int, int]]) -> tuple[float | None, float | None]:
+def tracking_errors(
+    relative_poses: list[pin.SE3],
+    tau: np.ndarray,
+    segments: list[SegmentOutcome],
+    bounds: list[tuple[int, int]],
+) -> tuple[float | None, float | None]:
     """Max distance of T_R from the move/screw reference at each sample's reference time."""
     worst_position = worst_orientation = None
     for segment, (first, last) in zip(segments, bounds):
@@ -38,18 +42,26 @@ def tracking_errors(relative_poses: list[pin.SE3], tau: np.ndarray, segments: li
     return worst_position, worst_orientation
 
 
-def trajectory_metrics(timed: Timed, verdict: Verdict, segments: list[SegmentOutcome], compute_started: float) -> schemas.Metrics:
+def trajectory_metrics(
+    timed: Timed, verdict: Verdict, segments: list[SegmentOutcome], compute_started: float
+) -> schemas.Metrics:
     """The verifier's measurements of the returned trajectory, and the tracking errors."""
     bounds = [(s.start_index, s.end_index) for s in segments]
-    max_position, max_orientation = tracking_errors(verdict.sample_relative_poses, timed.tau, segments, bounds)
+    max_position, max_orientation = tracking_errors(
+        verdict.sample_relative_poses, timed.tau, segments, bounds
+    )
     deviation = verdict.max_path_deviation
     return schemas.Metrics(
         duration=float(timed.times[-1]),
         max_position_error=max_position,
         max_orientation_error=max_orientation,
-        min_obstacle_distance=None if verdict.min_obstacle_distance in (None, float("inf")) else verdict.min_obstacle_distance,
+        min_obstacle_distance=None
+        if verdict.min_obstacle_distance in (None, float("inf"))
+        else verdict.min_obstacle_distance,
         min_arm_distance=verdict.min_arm_distance,
         max_joint_limit_violation=verdict.max_joint_limit_violation,
         compute_time=time.perf_counter() - compute_started,
-        max_path_deviation=None if deviation is None else schemas.PathDeviation(position=deviation[0], orientation=deviation[1]),
+        max_path_deviation=None
+        if deviation is None
+        else schemas.PathDeviation(position=deviation[0], orientation=deviation[1]),
     )

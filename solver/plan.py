@@ -14,15 +14,32 @@ import schemas
 
 from .clearance import Clearance, obstacle_body
 from .convert import se3_from_pose, workcell_from_schema
+from .deliver import deliver
 from .errors import NO_DEADLINE, Deadline, InvalidInput
 from .jacobians import KinematicState
 from .metrics import trajectory_metrics
-from .timing import Timed
-from .deliver import deliver
-from .planner import ApproachSpec, HardLimits, MoveSpec, Planner, PlannerSettings, ScrewSpec, SecondaryCriteria, TaskSpec
+from .planner import (
+    ApproachSpec,
+    HardLimits,
+    MoveSpec,
+    Planner,
+    PlannerSettings,
+    ScrewSpec,
+    SecondaryCriteria,
+    TaskSpec,
+)
 from .resolve import pinv
 from .resolve.hqp import HQPResolver
-from .tasks import AbsoluteOrientation, AbsolutePose, ArmClearance, JointLimitAvoidance, ObstacleAvoidance, Pointing, Posture
+from .tasks import (
+    AbsoluteOrientation,
+    AbsolutePose,
+    ArmClearance,
+    JointLimitAvoidance,
+    ObstacleAvoidance,
+    Pointing,
+    Posture,
+)
+from .timing import Timed
 from .urdf import URDFLimits
 from .verify import LIMIT_ROUNDING
 from .workcell import Workcell
@@ -36,11 +53,17 @@ def _obstacles(workcell: schemas.Workcell):
     bodies = []
     for o in workcell.obstacles:
         if o.type == "sphere":
-            bodies.append(obstacle_body("sphere", {"center": _vector(o.center), "radius": o.radius}))
+            bodies.append(
+                obstacle_body("sphere", {"center": _vector(o.center), "radius": o.radius})
+            )
         elif o.type == "capsule":
-            bodies.append(obstacle_body("capsule", {"a": _vector(o.a), "b": _vector(o.b), "radius": o.radius}))
+            bodies.append(
+                obstacle_body("capsule", {"a": _vector(o.a), "b": _vector(o.b), "radius": o.radius})
+            )
         else:
-            bodies.append(obstacle_body("box", {"pose": se3_from_pose(o.pose), "size": _vector(o.size)}))
+            bodies.append(
+                obstacle_body("box", {"pose": se3_from_pose(o.pose), "size": _vector(o.size)})
+            )
     return bodies
 
 
@@ -48,8 +71,17 @@ def _task_spec(task) -> TaskSpec:
     if task.type == "approach":
         return ApproachSpec(se3_from_pose(task.target), task.linear_speed, task.angular_speed)
     if task.type == "move":
-        return MoveSpec(tuple(se3_from_pose(w) for w in task.waypoints), task.linear_speed, task.angular_speed)
-    return ScrewSpec(_vector(task.axis), _vector(task.point), task.pitch, task.turns, task.angular_speed, task.linear_speed)
+        return MoveSpec(
+            tuple(se3_from_pose(w) for w in task.waypoints), task.linear_speed, task.angular_speed
+        )
+    return ScrewSpec(
+        _vector(task.axis),
+        _vector(task.point),
+        task.pitch,
+        task.turns,
+        task.angular_speed,
+        task.linear_speed,
+    )
 
 
 def _arm_index(workcell: Workcell, robot: int | str, loc: tuple) -> int:
@@ -61,7 +93,9 @@ def _arm_index(workcell: Workcell, robot: int | str, loc: tuple) -> int:
     raise InvalidInput(loc, f"unknown robot {robot!r}; use 1, 2, {names[0]!r} or {names[1]!r}")
 
 
-def _criteria(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray) -> SecondaryCriteria:
+def _criteria(
+    request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray
+) -> SecondaryCriteria:
     secondary = request.secondary
     criteria = SecondaryCriteria()
     if secondary.joint_limit_avoidance:
@@ -77,9 +111,13 @@ def _criteria(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray) 
             criteria.absolute.append(AbsolutePose(arm, se3_from_pose(constraint.target)))
         elif constraint.type == "orientation":
             t = constraint.target
-            criteria.absolute.append(AbsoluteOrientation(arm, pin.Quaternion(t.w, t.x, t.y, t.z).toRotationMatrix()))
+            criteria.absolute.append(
+                AbsoluteOrientation(arm, pin.Quaternion(t.w, t.x, t.y, t.z).toRotationMatrix())
+            )
         else:
-            criteria.absolute.append(Pointing(arm, _vector(constraint.axis), _vector(constraint.world_axis)))
+            criteria.absolute.append(
+                Pointing(arm, _vector(constraint.axis), _vector(constraint.world_axis))
+            )
     if secondary.posture:
         criteria.posture = Posture(q0.copy())
     return criteria
@@ -89,19 +127,38 @@ def _segment(s) -> schemas.Segment:
     diagnostics = None
     if s.diagnostics is not None:
         diagnostics = schemas.SegmentDiagnostics(
-            levels=[schemas.LevelDiagnostics(name=r.name, max_residual=r.max_residual, final_residual=r.final_residual)
-                    for r in s.diagnostics.levels.values()],
-            active_constraints=[schemas.ActiveConstraint(name=name, steps=steps)
-                                for name, steps in sorted(s.diagnostics.active.items(), key=lambda kv: -kv[1])],
+            levels=[
+                schemas.LevelDiagnostics(
+                    name=r.name, max_residual=r.max_residual, final_residual=r.final_residual
+                )
+                for r in s.diagnostics.levels.values()
+            ],
+            active_constraints=[
+                schemas.ActiveConstraint(name=name, steps=steps)
+                for name, steps in sorted(s.diagnostics.active.items(), key=lambda kv: -kv[1])
+            ],
         )
-    return schemas.Segment(task=s.task, type=s.type, start_index=s.start_index, end_index=s.end_index, converged=s.converged,
-                           final_error=schemas.SegmentError(position=s.final_position_error, orientation=s.final_orientation_error),
-                           diagnostics=diagnostics)
+    return schemas.Segment(
+        task=s.task,
+        type=s.type,
+        start_index=s.start_index,
+        end_index=s.end_index,
+        converged=s.converged,
+        final_error=schemas.SegmentError(
+            position=s.final_position_error, orientation=s.final_orientation_error
+        ),
+        diagnostics=diagnostics,
+    )
 
 
-def compare(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None) -> schemas.Comparison:
+def compare(
+    request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None
+) -> schemas.Comparison:
     """The same request in both modes, and their metrics side by side."""
-    runs = {mode: plan(request.model_copy(update={"mode": mode}), deadline, limits) for mode in ("pinv", "hqp")}
+    runs = {
+        mode: plan(request.model_copy(update={"mode": mode}), deadline, limits)
+        for mode in ("pinv", "hqp")
+    }
 
     def path_length(t: schemas.Trajectory) -> float:
         q = np.array([p.positions for p in t.points])
@@ -110,8 +167,14 @@ def compare(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limi
     rows = [
         ("task_position_error", lambda t: t.metrics.max_position_error),
         ("task_orientation_error", lambda t: t.metrics.max_orientation_error),
-        ("path_position_deviation", lambda t: t.metrics.max_path_deviation and t.metrics.max_path_deviation.position),
-        ("path_orientation_deviation", lambda t: t.metrics.max_path_deviation and t.metrics.max_path_deviation.orientation),
+        (
+            "path_position_deviation",
+            lambda t: t.metrics.max_path_deviation and t.metrics.max_path_deviation.position,
+        ),
+        (
+            "path_orientation_deviation",
+            lambda t: t.metrics.max_path_deviation and t.metrics.max_path_deviation.orientation,
+        ),
         ("max_joint_limit_violation", lambda t: t.metrics.max_joint_limit_violation),
         ("min_obstacle_distance", lambda t: t.metrics.min_obstacle_distance),
         ("min_arm_distance", lambda t: t.metrics.min_arm_distance),
@@ -120,14 +183,20 @@ def compare(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limi
         ("compute_time", lambda t: t.metrics.compute_time),
         ("succeeded", lambda t: 1.0 if t.status == "succeeded" else 0.0),
     ]
-    table = [schemas.ComparisonRow(metric=name, pinv=value(runs["pinv"]), hqp=value(runs["hqp"])) for name, value in rows]
+    table = [
+        schemas.ComparisonRow(metric=name, pinv=value(runs["pinv"]), hqp=value(runs["hqp"]))
+        for name, value in rows
+    ]
     return schemas.Comparison(pinv=runs["pinv"], hqp=runs["hqp"], table=table)
 
 
 def _apply_limit_overrides(workcell: Workcell, overrides: list[schemas.JointLimitOverride]) -> None:
     for i, override in enumerate(overrides):
         if override.joint not in workcell.joint_names:
-            raise InvalidInput(("timing", "limits", i, "joint"), f"unknown joint {override.joint!r}; joints are {', '.join(workcell.joint_names)}")
+            raise InvalidInput(
+                ("timing", "limits", i, "joint"),
+                f"unknown joint {override.joint!r}; joints are {', '.join(workcell.joint_names)}",
+            )
         k = workcell.joint_names.index(override.joint)
         if override.velocity is not None:
             workcell.velocity_limit[k] = override.velocity
@@ -139,8 +208,16 @@ def _ros2(joint_names: list[str], timed: Timed) -> schemas.Ros2JointTrajectory:
     points = []
     for t, q, v, a in zip(timed.times, timed.positions, timed.velocities, timed.accelerations):
         nanoseconds = int(round(t * 1e9))
-        points.append(schemas.Ros2TrajectoryPoint(positions=q.tolist(), velocities=v.tolist(), accelerations=a.tolist(),
-                                                  time_from_start=schemas.Ros2Duration(sec=nanoseconds // 10**9, nanosec=nanoseconds % 10**9)))
+        points.append(
+            schemas.Ros2TrajectoryPoint(
+                positions=q.tolist(),
+                velocities=v.tolist(),
+                accelerations=a.tolist(),
+                time_from_start=schemas.Ros2Duration(
+                    sec=nanoseconds // 10**9, nanosec=nanoseconds % 10**9
+                ),
+            )
+        )
     return schemas.Ros2JointTrajectory(joint_names=joint_names, points=points)
 
 
@@ -155,7 +232,9 @@ class PlanLimits:
     urdf: URDFLimits = URDFLimits()
 
 
-def _check_size(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray, limits: PlanLimits) -> None:
+def _check_size(
+    request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray, limits: PlanLimits
+) -> None:
     """Refuse (422, naming the field) what would run past the limits, before running it."""
     step = request.timing.sample_period
     start_pose, dof = KinematicState(workcell, q0).relative_pose, workcell.dof
@@ -164,35 +243,58 @@ def _check_size(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray
         excess = np.maximum(np.maximum(q0 - workcell.upper, workcell.lower - q0), 0.0)
         velocity = workcell.velocity_limit * request.timing.velocity_scale
         acceleration = workcell.acceleration_limit * request.timing.acceleration_scale
-        # Rest to rest over the excess e: e / v + v / a once cruising is reached, else 2 sqrt(e / a).
+        # Rest to rest over the excess e: e / v + v / a once cruising is reached,
+        # else 2 sqrt(e / a).
         cruising = excess >= velocity**2 / acceleration
-        rest_to_rest = np.where(cruising, excess / velocity + velocity / acceleration, 2.0 * np.sqrt(excess / acceleration))
+        rest_to_rest = np.where(
+            cruising,
+            excess / velocity + velocity / acceleration,
+            2.0 * np.sqrt(excess / acceleration),
+        )
         seconds += float(rest_to_rest.max(initial=0.0))
         if seconds / step > limits.max_steps:
-            raise InvalidInput(("start",), f"joints start up to {excess.max():.3g} outside their limits: bringing them back "
-                               f"takes about {seconds / step:.3g} integration steps; the limit is {limits.max_steps}")
+            raise InvalidInput(
+                ("start",),
+                f"joints start up to {excess.max():.3g} outside their limits: bringing them back "
+                f"takes about {seconds / step:.3g} integration steps; the limit is "
+                f"{limits.max_steps}",
+            )
     previous = start_pose.translation
     for i, task in enumerate(request.tasks):
         if task.type == "move":
             points = [previous] + [_vector(w.position) for w in task.waypoints]
             length = float(sum(np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:])))
             if length > limits.max_path_length:
-                raise InvalidInput(("tasks", i, "waypoints"), f"the relative path is {length:.3g} m long; the limit is {limits.max_path_length:g} m")
-            seconds += length / task.linear_speed + np.pi * len(task.waypoints) / task.angular_speed / 4
+                raise InvalidInput(
+                    ("tasks", i, "waypoints"),
+                    f"the relative path is {length:.3g} m long; the limit is "
+                    f"{limits.max_path_length:g} m",
+                )
+            seconds += (
+                length / task.linear_speed + np.pi * len(task.waypoints) / task.angular_speed / 4
+            )
             previous = points[-1]
         elif task.type == "screw":
             seconds += 2 * np.pi * abs(task.turns) / task.angular_speed
         else:
             target = _vector(task.target.position)
-            seconds += np.linalg.norm(target - previous) / task.linear_speed + np.pi / task.angular_speed
+            seconds += (
+                np.linalg.norm(target - previous) / task.linear_speed + np.pi / task.angular_speed
+            )
             previous = target
     steps = seconds / step
     if not math.isfinite(steps) or steps > limits.max_steps:
-        raise InvalidInput(("timing", "sample_period"), f"the tasks need about {steps:.3g} integration steps of {step:g} s; "
-                           f"the limit is {limits.max_steps}: use a longer sample_period or fewer, shorter tasks")
+        raise InvalidInput(
+            ("timing", "sample_period"),
+            f"the tasks need about {steps:.3g} integration steps of {step:g} s; "
+            f"the limit is {limits.max_steps}: use a longer sample_period or fewer, shorter tasks",
+        )
     if steps * dof > limits.max_step_joints:
-        raise InvalidInput(("timing", "sample_period"), f"the tasks need about {steps:.3g} integration steps of {dof} joints; "
-                           f"the limit is {limits.max_step_joints} steps x joints")
+        raise InvalidInput(
+            ("timing", "sample_period"),
+            f"the tasks need about {steps:.3g} integration steps of {dof} joints; "
+            f"the limit is {limits.max_step_joints} steps x joints",
+        )
 
 
 def prepare(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell, np.ndarray]:
@@ -208,7 +310,9 @@ def prepare(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell,
     return workcell, q0
 
 
-def plan(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None) -> schemas.Trajectory:
+def plan(
+    request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None
+) -> schemas.Trajectory:
     started = time.perf_counter()
     limits = limits or PlanLimits()
     workcell, q0 = prepare(request, limits)
@@ -220,7 +324,9 @@ def plan(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits:
             acceleration_scale=request.timing.acceleration_scale,
             obstacles=secondary.obstacle_avoidance and bool(request.workcell.obstacles),
             arms=secondary.arm_clearance is not False,
-            arm_safety=0.0 if secondary.arm_clearance in (True, False) else float(secondary.arm_clearance),
+            arm_safety=0.0
+            if secondary.arm_clearance in (True, False)
+            else float(secondary.arm_clearance),
         )
         resolve = HQPResolver(request.solver)
     else:
@@ -244,16 +350,30 @@ def plan(request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits:
     metrics = trajectory_metrics(timed, verdict, delivered.segments, compute_started=started)
     warnings = list(delivered.warnings)
     if request.mode == "pinv" and metrics.max_joint_limit_violation > LIMIT_ROUNDING:
-        warnings.append(f"joint limits exceeded by up to {metrics.max_joint_limit_violation:.3g} (pinv mode has no hard limits; hqp has)")
+        warnings.append(
+            f"joint limits exceeded by up to {metrics.max_joint_limit_violation:.3g} (pinv mode "
+            "has no hard limits; hqp has)"
+        )
     return schemas.Trajectory(
         status="failed" if failure else "succeeded",
         reason=failure.detail if failure else None,
-        failure=schemas.Failure(kind=failure.kind, task=failure.task, time=failure.time, detail=failure.detail) if failure else None,
+        failure=schemas.Failure(
+            kind=failure.kind, task=failure.task, time=failure.time, detail=failure.detail
+        )
+        if failure
+        else None,
         mode=request.mode,
         joint_names=workcell.joint_names,
         points=[
-            schemas.TrajectoryPoint(positions=p.tolist(), velocities=v.tolist(), accelerations=a.tolist(), time_from_start=float(t))
-            for p, v, a, t in zip(timed.positions, timed.velocities, timed.accelerations, timed.times)
+            schemas.TrajectoryPoint(
+                positions=p.tolist(),
+                velocities=v.tolist(),
+                accelerations=a.tolist(),
+                time_from_start=float(t),
+            )
+            for p, v, a, t in zip(
+                timed.positions, timed.velocities, timed.accelerations, timed.times
+            )
         ],
         segments=[_segment(s) for s in delivered.segments],
         metrics=metrics,

@@ -9,8 +9,8 @@ time advances by the same scale.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -147,7 +147,9 @@ class SegmentOutcome:
 class PathOutcome:
     path: np.ndarray  # (K, N)
     tau: np.ndarray  # (K,) reference time of each point within its segment
-    segment_of_point: np.ndarray  # (K,) segment index of each point (a segment's first point is the previous end)
+    segment_of_point: (
+        np.ndarray
+    )  # (K,) segment index of each point (a segment's first point is the previous end)
     segments: list[SegmentOutcome]
     failure: Failure | None
 
@@ -156,8 +158,12 @@ class BoundNames:
     """What sets each joint's bound, named only when asked (diagnostics of active bounds):
     the smallest of the velocity, position, braking-distance and acceleration candidates."""
 
-    KINDS = {kernels.VELOCITY: "velocity", kernels.POSITION: "position", kernels.BRAKING: "position",
-             kernels.ACCELERATION: "acceleration"}
+    KINDS = {
+        kernels.VELOCITY: "velocity",
+        kernels.POSITION: "position",
+        kernels.BRAKING: "position",
+        kernels.ACCELERATION: "acceleration",
+    }
 
     def __init__(self, joint_names: list[str], kinds: np.ndarray, side: str):
         self.joint_names, self.kinds, self.side = joint_names, kinds, side
@@ -178,8 +184,14 @@ def _blocking(active: list[str]) -> str:
 class Planner:
     """`resolve(stack)` returns (qdot, diagnostics or None): the pinv chain, or the HQP."""
 
-    def __init__(self, workcell: Workcell, clearance: Clearance, criteria: SecondaryCriteria,
-                 resolve: Callable[[StepStack], tuple[np.ndarray, object]], settings: PlannerSettings):
+    def __init__(
+        self,
+        workcell: Workcell,
+        clearance: Clearance,
+        criteria: SecondaryCriteria,
+        resolve: Callable[[StepStack], tuple[np.ndarray, object]],
+        settings: PlannerSettings,
+    ):
         self.workcell = workcell
         self.clearance = clearance
         self.criteria = criteria
@@ -187,9 +199,14 @@ class Planner:
         self.settings = settings
         self.link_joint_ids = [body.joint_id for body in clearance.links]
         # The planner's own speed cap: the limit, and no more than max_joint_step per step.
-        self.velocity_limit = np.minimum(workcell.velocity_limit * settings.velocity_scale, settings.max_joint_step / settings.step)
+        self.velocity_limit = np.minimum(
+            workcell.velocity_limit * settings.velocity_scale,
+            settings.max_joint_step / settings.step,
+        )
         hard = settings.hard
-        self.acceleration_limit = workcell.acceleration_limit * (hard.acceleration_scale if hard else 1.0)
+        self.acceleration_limit = workcell.acceleration_limit * (
+            hard.acceleration_scale if hard else 1.0
+        )
         influences = []
         if criteria.obstacles:
             influences.append(criteria.obstacles.influence)
@@ -220,22 +237,29 @@ class Planner:
             rows += c.posture.rows(state.q)
         return rows
 
-    def hard_constraints(self, state: KinematicState, h: float, obstacle_hits, arm_hits) -> HardConstraints:
+    def hard_constraints(
+        self, state: KinematicState, h: float, obstacle_hits, arm_hits
+    ) -> HardConstraints:
         """Bounds on qdot for a step of h seconds, and the distance dampers."""
         wc, hard = self.workcell, self.settings.hard
         lower, upper, lower_kind, upper_kind = kernels.velocity_bounds(
-            state.q, self.qdot, wc.lower, wc.upper, self.velocity_limit, self.acceleration_limit, h)
+            state.q, self.qdot, wc.lower, wc.upper, self.velocity_limit, self.acceleration_limit, h
+        )
         upper_names = BoundNames(wc.joint_names, upper_kind, "upper")
         lower_names = BoundNames(wc.joint_names, lower_kind, "lower")
         if not (obstacle_hits or arm_hits):
-            return HardConstraints(lower, upper, lower_names, upper_names, self._no_rows, self._no_bounds, [])
+            return HardConstraints(
+                lower, upper, lower_names, upper_names, self._no_rows, self._no_bounds, []
+            )
         rows, bounds, row_names = [], [], []
         if hard.obstacles:
             for hit in obstacle_hits:
                 gap = hit.distance - hard.obstacle_safety
                 if gap < hard.damper_influence:
                     # d_dot = -n^T J_a qdot >= -xi gap / d_i
-                    rows.append(hit.normal @ state.point_jacobian(self.link_joint_ids[hit.a], hit.point_a))
+                    rows.append(
+                        hit.normal @ state.point_jacobian(self.link_joint_ids[hit.a], hit.point_a)
+                    )
                     bounds.append(hard.damper_speed * gap / hard.damper_influence)
                     row_names.append(f"obstacle {hit.b} / link {hit.a}")
         if hard.arms:
@@ -248,20 +272,39 @@ class Planner:
                     bounds.append(hard.damper_speed * gap / hard.damper_influence)
                     row_names.append(f"arms {hit.a} / {hit.b}")
         G = np.vstack(rows) if rows else np.zeros((0, wc.dof))
-        return HardConstraints(lower, upper, lower_names, upper_names, G, np.array(bounds), row_names)
+        return HardConstraints(
+            lower, upper, lower_names, upper_names, G, np.array(bounds), row_names
+        )
 
-    def _time_scale(self, J_R: np.ndarray, feedforward: np.ndarray, feedback: np.ndarray, hard: HardConstraints,
-                    h: float) -> float:
+    def _time_scale(
+        self,
+        J_R: np.ndarray,
+        feedforward: np.ndarray,
+        feedback: np.ndarray,
+        hard: HardConstraints,
+        h: float,
+    ) -> float:
         """The largest s in [0, 1] keeping x = x_prev + J_R^+ (s ff + fb - J_R x_prev) (the
         step closest to the last one that does the task) within the speed bounds (velocity,
         acceleration) and the distance dampers: how fast the reference may advance (the path
         keeps its shape). Position limits are the redundancy's to get around, not a reason
         to slow down."""
-        return kernels.time_scale(J_R, feedforward, feedback, self.qdot, self.velocity_limit, self.acceleration_limit,
-                                  h, hard.G, hard.h)
+        return kernels.time_scale(
+            J_R,
+            feedforward,
+            feedback,
+            self.qdot,
+            self.velocity_limit,
+            self.acceleration_limit,
+            h,
+            hard.G,
+            hard.h,
+        )
 
     # -- planning -----------------------------------------------------------------------
-    def plan(self, q0: np.ndarray, tasks: Sequence[TaskSpec], deadline: Deadline = NO_DEADLINE) -> PathOutcome:
+    def plan(
+        self, q0: np.ndarray, tasks: Sequence[TaskSpec], deadline: Deadline = NO_DEADLINE
+    ) -> PathOutcome:
         self.deadline = deadline
         self._path = [q0.copy()]
         self._tau = [0.0]
@@ -278,7 +321,13 @@ class Planner:
                 break
             outcome, failure = self._run_segment(index, task)
             segments.append(outcome)
-        return PathOutcome(np.array(self._path), np.array(self._tau), np.array(self._segment_of_point), segments, failure)
+        return PathOutcome(
+            np.array(self._path),
+            np.array(self._tau),
+            np.array(self._segment_of_point),
+            segments,
+            failure,
+        )
 
     def _append(self, q: np.ndarray, tau: float, segment: int) -> None:
         self._path.append(q)
@@ -305,34 +354,78 @@ class Planner:
             q = np.where(inside & (np.abs(self.qdot) < a * h), np.clip(q, wc.lower, wc.upper), q)
             self.qdot = np.where(inside & (np.abs(self.qdot) < a * h), 0.0, self.qdot)
             self._append(q.copy(), 0.0, -1)
-        outside = [n for n, x, lo, hi in zip(wc.joint_names, q, wc.lower, wc.upper) if x > hi or x < lo]
-        failure = Failure("joint_limits", -1, f"recovery: {', '.join(outside)} still outside their limits") if outside else None
-        return SegmentOutcome(-1, "recovery", start_index, len(self._path) - 1, failure is None, 0.0, 0.0, None), failure
+        outside = [
+            n for n, x, lo, hi in zip(wc.joint_names, q, wc.lower, wc.upper) if x > hi or x < lo
+        ]
+        failure = (
+            Failure(
+                "joint_limits", -1, f"recovery: {', '.join(outside)} still outside their limits"
+            )
+            if outside
+            else None
+        )
+        return SegmentOutcome(
+            -1, "recovery", start_index, len(self._path) - 1, failure is None, 0.0, 0.0, None
+        ), failure
 
     def _reference(self, task: TaskSpec, start: pin.SE3) -> MoveReference | ScrewReference | None:
         """The reference of a move or screw from where the last task ended (None: approach)."""
         if isinstance(task, MoveSpec):
-            return MoveReference(start, list(task.waypoints), task.linear_speed, task.angular_speed, self.settings.step)
+            return MoveReference(
+                start,
+                list(task.waypoints),
+                task.linear_speed,
+                task.angular_speed,
+                self.settings.step,
+            )
         if isinstance(task, ScrewSpec):
-            return ScrewReference(start, task.axis, task.point, task.pitch, task.turns, task.angular_speed, task.linear_speed)
+            return ScrewReference(
+                start,
+                task.axis,
+                task.point,
+                task.pitch,
+                task.turns,
+                task.angular_speed,
+                task.linear_speed,
+            )
         return None
 
-    def _approach_task(self, task: ApproachSpec, goal: pin.SE3, error: np.ndarray, T_R: pin.SE3, J_R: np.ndarray,
-                       last_rotation: np.ndarray | None) -> tuple[ApproachTask, np.ndarray]:
+    def _approach_task(
+        self,
+        task: ApproachSpec,
+        goal: pin.SE3,
+        error: np.ndarray,
+        T_R: pin.SE3,
+        J_R: np.ndarray,
+        last_rotation: np.ndarray | None,
+    ) -> tuple[ApproachTask, np.ndarray]:
         """Eq. 10's rates: distance, rotation and position errors closed at one common rate so
         they finish together. A half turn has two directions: keep the one under way."""
         s = self.settings
         error = error.copy()
-        if last_rotation is not None and np.linalg.norm(error[3:]) > math.pi - 0.05 and error[3:] @ last_rotation < 0:
+        if (
+            last_rotation is not None
+            and np.linalg.norm(error[3:]) > math.pi - 0.05
+            and error[3:] @ last_rotation < 0
+        ):
             error[3:] = -error[3:]
-        distance, target_distance = np.linalg.norm(T_R.translation), np.linalg.norm(goal.translation)
+        distance, target_distance = (
+            np.linalg.norm(T_R.translation),
+            np.linalg.norm(goal.translation),
+        )
         d_dot = s.position_gain * (target_distance - distance)
         omega = s.orientation_gain * error[3:]
         linear = s.position_gain * error[:3]
-        demand = max(abs(d_dot) / task.linear_speed, np.linalg.norm(linear) / task.linear_speed,
-                     np.linalg.norm(omega) / task.angular_speed, 1.0)
+        demand = max(
+            abs(d_dot) / task.linear_speed,
+            np.linalg.norm(linear) / task.linear_speed,
+            np.linalg.norm(omega) / task.angular_speed,
+            1.0,
+        )
         rates = np.concatenate([[d_dot], omega]) / demand
-        return ApproachTask(J_R, relative_distance_jacobian(T_R, J_R), rates, linear / demand), error[3:]
+        return ApproachTask(
+            J_R, relative_distance_jacobian(T_R, J_R), rates, linear / demand
+        ), error[3:]
 
     def _run_segment(self, index: int, task: TaskSpec) -> tuple[SegmentOutcome, Failure | None]:
         s = self.settings
@@ -363,7 +456,10 @@ class Planner:
             if not tracking:  # converging on the goal: measure how far it is
                 goal_error = pose_error(goal, T_R)
                 position_error, orientation_error = norm3(goal_error[:3]), norm3(goal_error[3:])
-                if position_error <= s.position_tolerance and orientation_error <= s.orientation_tolerance:
+                if (
+                    position_error <= s.position_tolerance
+                    and orientation_error <= s.orientation_tolerance
+                ):
                     break
             J_R = state.relative_jacobian()
             # pinv lands each step on the next waypoint (and the end) instead of cutting past
@@ -378,7 +474,9 @@ class Planner:
             hard = self.hard_constraints(state, h, obstacle_hits, arm_hits) if s.hard else None
             time_scale = 1.0
             if reference is None:
-                primary, last_rotation = self._approach_task(task, goal, goal_error, T_R, J_R, last_rotation)
+                primary, last_rotation = self._approach_task(
+                    task, goal, goal_error, T_R, J_R, last_rotation
+                )
             else:
                 # The sample ahead of the last step is this step's target when the step
                 # advanced the reference by a whole h (most steps).
@@ -389,11 +487,19 @@ class Planner:
                 ahead = reference.at(tau_ahead)[0]
                 feedforward = pose_error(ahead, target) / h
                 error = pose_error(target, T_R)
-                if tracking and (norm3(error[:3]) > s.max_position_tracking or norm3(error[3:]) > s.max_orientation_tracking):
-                    failure = Failure("joint_limits" if _blocking(recent_active) else "tracking", index,
-                                      f"{label}: could not follow the relative path (error {norm3(error[:3]):.3g} m, "
-                                      f"{norm3(error[3:]):.3g} rad at t = {tau:.2f} s of {reference.duration:.2f} s)"
-                                      f"{_blocking(recent_active)}")
+                if tracking and (
+                    norm3(error[:3]) > s.max_position_tracking
+                    or norm3(error[3:]) > s.max_orientation_tracking
+                ):
+                    failure = Failure(
+                        "joint_limits" if _blocking(recent_active) else "tracking",
+                        index,
+                        f"{label}: could not follow the relative path (error "
+                        f"{norm3(error[:3]):.3g} m, "
+                        f"{norm3(error[3:]):.3g} rad at t = {tau:.2f} s of "
+                        f"{reference.duration:.2f} s)"
+                        f"{_blocking(recent_active)}",
+                    )
                     break
                 feedback = gains * error
                 if hard is not None and tracking:
@@ -403,10 +509,18 @@ class Planner:
             try:
                 qdot, solution = self.resolve(stack)
             except InfeasibleStep as error:
-                failure = Failure("infeasible", index, f"{label}: the hard constraints cannot all hold at t = {tau:.2f} s ({error})")
+                failure = Failure(
+                    "infeasible",
+                    index,
+                    f"{label}: the hard constraints cannot all hold at t = {tau:.2f} s ({error})",
+                )
                 break
             if not np.all(np.isfinite(qdot)):
-                failure = Failure("numerical", index, f"{label}: the resolver returned a non-finite joint velocity")
+                failure = Failure(
+                    "numerical",
+                    index,
+                    f"{label}: the resolver returned a non-finite joint velocity",
+                )
                 break
             if hard is None:  # pinv: scale the whole step to the velocity limits
                 peak = np.max(np.abs(qdot) / self.velocity_limit)
@@ -436,22 +550,47 @@ class Planner:
             if step - best_step > stall_steps:
                 blocked = _blocking(recent_active)
                 if tracking:  # the reference itself could not advance
-                    failure = Failure("joint_limits" if blocked else "stalled", index,
-                                      f"{label}: stopped at t = {tau:.2f} s of its {reference.duration:.2f} s relative path "
-                                      f"({position_error:.3g} m / {orientation_error:.3g} rad from the final waypoint)"
-                                      f"{blocked or '; no joint motion could follow it further'}")
+                    failure = Failure(
+                        "joint_limits" if blocked else "stalled",
+                        index,
+                        f"{label}: stopped at t = {tau:.2f} s of its {reference.duration:.2f} s "
+                        "relative path "
+                        f"({position_error:.3g} m / {orientation_error:.3g} rad from the final "
+                        "waypoint)"
+                        f"{blocked or '; no joint motion could follow it further'}",
+                    )
                 else:
-                    failure = Failure("joint_limits" if blocked else "unreachable", index,
-                                      f"{label}: stalled {position_error:.3g} m / {orientation_error:.3g} rad from its "
-                                      f"{'target' if reference is None else 'final waypoint'}"
-                                      f"{blocked or '; the target may be out of reach'}")
+                    failure = Failure(
+                        "joint_limits" if blocked else "unreachable",
+                        index,
+                        f"{label}: stalled {position_error:.3g} m / {orientation_error:.3g} rad "
+                        "from its "
+                        f"{'target' if reference is None else 'final waypoint'}"
+                        f"{blocked or '; the target may be out of reach'}",
+                    )
                 break
             if len(self._path) > s.max_steps:
-                failure = Failure("step_limit", index, f"{label}: step limit ({s.max_steps}) reached {position_error:.3g} m from the target")
+                failure = Failure(
+                    "step_limit",
+                    index,
+                    f"{label}: step limit ({s.max_steps}) reached {position_error:.3g} m from the "
+                    "target",
+                )
                 break
         if failure and tracking:  # stopped on the way: the distance left to the goal
-            position_error, orientation_error = error_norms(goal, KinematicState(wc, q).relative_pose)
+            position_error, orientation_error = error_norms(
+                goal, KinematicState(wc, q).relative_pose
+            )
         end_index = len(self._path) - 1
-        outcome = SegmentOutcome(index, task.type, start_index, end_index, failure is None,
-                                 position_error, orientation_error, reference, diagnostics)
+        outcome = SegmentOutcome(
+            index,
+            task.type,
+            start_index,
+            end_index,
+            failure is None,
+            position_error,
+            orientation_error,
+            reference,
+            diagnostics,
+        )
         return outcome, failure

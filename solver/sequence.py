@@ -19,7 +19,9 @@ from .jacobians import cross
 
 def pose_error(target: pin.SE3, current: pin.SE3) -> np.ndarray:
     """[p_t - p; log3(R_t R^T)]: the relative twist that closes the gap in unit time."""
-    return np.concatenate([target.translation - current.translation, pin.log3(target.rotation @ current.rotation.T)])
+    return np.concatenate(
+        [target.translation - current.translation, pin.log3(target.rotation @ current.rotation.T)]
+    )
 
 
 def norm3(v: np.ndarray) -> float:
@@ -82,15 +84,24 @@ class MoveReference:
     waypoint with a trapezoidal time law (`acceleration`: how many times the cruise speed
     per second it gains), so corners are exact and no joint is asked to jump."""
 
-    def __init__(self, start: pin.SE3, waypoints: list[pin.SE3], linear_speed: float, angular_speed: float,
-                 min_duration: float, acceleration: float = 5.0):
+    def __init__(
+        self,
+        start: pin.SE3,
+        waypoints: list[pin.SE3],
+        linear_speed: float,
+        angular_speed: float,
+        min_duration: float,
+        acceleration: float = 5.0,
+    ):
         self.pieces: list[_Piece] = []
         t0 = 0.0
         previous = start
         for waypoint in waypoints:
             phi = pin.log3(previous.rotation.T @ waypoint.rotation)
             length = float(np.linalg.norm(waypoint.translation - previous.translation))
-            cruise_time = max(length / linear_speed, float(np.linalg.norm(phi)) / angular_speed, min_duration)
+            cruise_time = max(
+                length / linear_speed, float(np.linalg.norm(phi)) / angular_speed, min_duration
+            )
             law = TimeLaw(cruise_time, acceleration)
             self.pieces.append(_Piece(previous, waypoint, phi, t0, law.duration, law))
             t0 += law.duration
@@ -115,7 +126,10 @@ class MoveReference:
         u, rate = piece.law.at(tau - piece.t0)
         s, s_dot = u / piece.law.length, rate / piece.law.length
         delta = piece.end.translation - piece.start.translation
-        pose = pin.SE3(piece.start.rotation @ pin.exp3(s * piece.rotation_vector), piece.start.translation + s * delta)
+        pose = pin.SE3(
+            piece.start.rotation @ pin.exp3(s * piece.rotation_vector),
+            piece.start.translation + s * delta,
+        )
         twist = np.concatenate([delta, piece.start.rotation @ piece.rotation_vector]) * s_dot
         return pose, twist
 
@@ -124,15 +138,28 @@ class ScrewReference:
     """Rotation by theta about `axis` through `point`, advancing pitch * theta / 2pi along
     the axis (right-handed for positive turns and pitch): T(theta) = H(theta) T_start."""
 
-    def __init__(self, start: pin.SE3, axis: np.ndarray, point: np.ndarray, pitch: float, turns: float,
-                 angular_speed: float, linear_speed: float, acceleration: float = 5.0):
+    def __init__(
+        self,
+        start: pin.SE3,
+        axis: np.ndarray,
+        point: np.ndarray,
+        pitch: float,
+        turns: float,
+        angular_speed: float,
+        linear_speed: float,
+        acceleration: float = 5.0,
+    ):
         self.start, self.axis, self.point = start, axis, point
         self.lead = pitch / (2.0 * math.pi)  # advance per radian
         self.total_angle = 2.0 * math.pi * turns
         # Fastest rate keeping both the turning and the origin's speed within their caps.
         radius = float(np.linalg.norm(cross(axis, start.translation - point)))
         origin_speed_per_rad = math.hypot(radius, self.lead)
-        rate = min(angular_speed, linear_speed / origin_speed_per_rad) if origin_speed_per_rad > 0 else angular_speed
+        rate = (
+            min(angular_speed, linear_speed / origin_speed_per_rad)
+            if origin_speed_per_rad > 0
+            else angular_speed
+        )
         self.rate = math.copysign(rate, self.total_angle)  # the thread rate, kept between the ramps
         self.law = TimeLaw(abs(self.total_angle) / rate, acceleration)
         self.duration = self.law.duration

@@ -55,4 +55,6 @@ class StepStack:
         """Eq. 12: J_C and z_H stacked from every secondary criterion."""
         if not self.secondary:
             return None
-        return np.vstack([r.J for r in self.secondary]), np.concatenate([r.z for r in self.secondary])
+        return np.vstack([r.J for r in self.secondary]), np.concatenate(
+            [r.z for r in self.secondary]
+        )

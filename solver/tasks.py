@@ -32,7 +32,9 @@ class ObstacleAvoidance:
     influence: float = 0.25  # m
     cap: float = 0.3  # m/s, the most asked of one link
 
-    def rows(self, state: KinematicState, link_joint_ids: list[int], hits: list[Proximity]) -> list[Rows]:
+    def rows(
+        self, state: KinematicState, link_joint_ids: list[int], hits: list[Proximity]
+    ) -> list[Rows]:
         by_link: dict[int, list[Proximity]] = {}
         for hit in hits:
             if hit.distance < self.influence:
@@ -41,10 +43,18 @@ class ObstacleAvoidance:
         for link, link_hits in by_link.items():
             nearest = min(link_hits, key=lambda h: h.distance)
             # Eq. 14's -n/d, less its value at the influence distance so it fades in smoothly.
-            z = self.gain * sum(-h.normal * (1.0 / max(h.distance, 1e-6) - 1.0 / self.influence) for h in link_hits)
+            z = self.gain * sum(
+                -h.normal * (1.0 / max(h.distance, 1e-6) - 1.0 / self.influence) for h in link_hits
+            )
             norm = np.linalg.norm(z)
             z = z * (self.cap / norm) if norm > self.cap else z
-            out.append(Rows(f"obstacle/link{link}", state.point_jacobian(link_joint_ids[link], nearest.point_a), z))
+            out.append(
+                Rows(
+                    f"obstacle/link{link}",
+                    state.point_jacobian(link_joint_ids[link], nearest.point_a),
+                    z,
+                )
+            )
         return out
 
 
@@ -59,7 +69,9 @@ class ArmClearance:
     influence: float = 0.15
     cap: float = 0.3
 
-    def rows(self, state: KinematicState, link_joint_ids: list[int], hits: list[Proximity]) -> list[Rows]:
+    def rows(
+        self, state: KinematicState, link_joint_ids: list[int], hits: list[Proximity]
+    ) -> list[Rows]:
         out = []
         for hit in hits:
             gap = hit.distance - self.clearance
@@ -67,8 +79,15 @@ class ArmClearance:
                 continue
             J_a = state.point_jacobian(link_joint_ids[hit.a], hit.point_a)
             J_b = state.point_jacobian(link_joint_ids[hit.b], hit.point_b)
-            out.append(Rows(f"arms/{hit.a}-{hit.b}", (hit.normal @ (J_b - J_a))[None, :],
-                            np.array([min(self.gain * (1.0 / max(gap, 1e-6) - 1.0 / self.influence), self.cap)])))
+            out.append(
+                Rows(
+                    f"arms/{hit.a}-{hit.b}",
+                    (hit.normal @ (J_b - J_a))[None, :],
+                    np.array(
+                        [min(self.gain * (1.0 / max(gap, 1e-6) - 1.0 / self.influence), self.cap)]
+                    ),
+                )
+            )
         return out
 
 
@@ -98,8 +117,12 @@ class AbsolutePose:
 
     def rows(self, state: KinematicState) -> list[Rows]:
         T = state.tool_poses[self.arm]
-        error = np.concatenate([self.target.translation - T.translation, pin.log3(self.target.rotation @ T.rotation.T)])
-        return [Rows(f"absolute_pose/{self.arm}", state.absolute_jacobian(self.arm), self.gain * error)]
+        error = np.concatenate(
+            [self.target.translation - T.translation, pin.log3(self.target.rotation @ T.rotation.T)]
+        )
+        return [
+            Rows(f"absolute_pose/{self.arm}", state.absolute_jacobian(self.arm), self.gain * error)
+        ]
 
 
 @dataclass(frozen=True)
@@ -112,7 +135,13 @@ class AbsoluteOrientation:
 
     def rows(self, state: KinematicState) -> list[Rows]:
         R = state.tool_poses[self.arm].rotation
-        return [Rows(f"absolute_orientation/{self.arm}", state.absolute_jacobian(self.arm)[3:], self.gain * pin.log3(self.target @ R.T))]
+        return [
+            Rows(
+                f"absolute_orientation/{self.arm}",
+                state.absolute_jacobian(self.arm)[3:],
+                self.gain * pin.log3(self.target @ R.T),
+            )
+        ]
 
 
 @dataclass(frozen=True)
@@ -131,8 +160,13 @@ class Pointing:
         return math.acos(float(np.clip(u @ self.world_axis, -1.0, 1.0)))
 
     def rows(self, state: KinematicState) -> list[Rows]:
-        J, z = kernels.pointing_rows(state.tool_poses[self.arm].rotation, self.axis, self.world_axis,
-                                     state.absolute_jacobian(self.arm)[3:], self.gain)
+        J, z = kernels.pointing_rows(
+            state.tool_poses[self.arm].rotation,
+            self.axis,
+            self.world_axis,
+            state.absolute_jacobian(self.arm)[3:],
+            self.gain,
+        )
         return [Rows(f"pointing/{self.arm}", J, z)]
 
 

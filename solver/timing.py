@@ -89,7 +89,9 @@ class TooManyPoints(ValueError):
     """The timed trajectory would have more samples than a request may return."""
 
     def __init__(self, count: int, duration: float, limit: int):
-        super().__init__(f"the timed trajectory lasts {duration:.4g} s: {count} samples; the limit is {limit}")
+        super().__init__(
+            f"the timed trajectory lasts {duration:.4g} s: {count} samples; the limit is {limit}"
+        )
         self.count, self.duration, self.limit = count, duration, limit
 
 
@@ -152,12 +154,26 @@ def path_state(trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
 
 def rest_piece(q: np.ndarray, tau: float, index: int) -> _Piece:
     n = q.size
-    return _Piece(0.0, lambda t: (np.tile(q, (len(t), 1)), np.zeros((len(t), n)), np.zeros((len(t), n)), np.full(len(t), tau)),
-                  lambda t: index)
+    return _Piece(
+        0.0,
+        lambda t: (
+            np.tile(q, (len(t), 1)),
+            np.zeros((len(t), n)),
+            np.zeros((len(t), n)),
+            np.full(len(t), tau),
+        ),
+        lambda t: index,
+    )
 
 
-def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray, grid: int,
-                  monotone: bool = False, deadline: Deadline = NO_DEADLINE) -> _Piece | None:
+def _toppra_piece(
+    segment: SegmentPath,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    grid: int,
+    monotone: bool = False,
+    deadline: Deadline = NO_DEADLINE,
+) -> _Piece | None:
     """TOPP-RA over the segment's path, parameterised by joint-space arc length. A
     keep-speed segment carries the reference time tau(s) as a virtual coordinate with a rate
     limit of 1: the path speed never exceeds the planned rate, and stretches where tau stood
@@ -180,10 +196,16 @@ def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.n
     path = MonotonePath(s, points) if monotone else toppra.SplineInterpolator(s, points)
     constraints = [
         toppra_constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
-        toppra_constraint.JointAccelerationConstraint(np.column_stack([-acceleration, acceleration])),
+        toppra_constraint.JointAccelerationConstraint(
+            np.column_stack([-acceleration, acceleration])
+        ),
     ]
-    gridpoints = np.unique(np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]]))
-    instance = toppra_algorithm.TOPPRA(constraints, path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel")
+    gridpoints = np.unique(
+        np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]])
+    )
+    instance = toppra_algorithm.TOPPRA(
+        constraints, path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel"
+    )
     instance.solver_wrapper = _DeadlineSolver(instance.solver_wrapper, deadline)
     trajectory = instance.compute_trajectory(0.0, 0.0)
     if trajectory is None:
@@ -195,9 +217,12 @@ def _toppra_piece(segment: SegmentPath, velocity: np.ndarray, acceleration: np.n
         # The path parameter at each time, to map samples back to reference time.
         path_s, path_speed, path_acceleration = path_state(trajectory, t)
         first = path(path_s, 1)[:, :n]
-        return (path(path_s, 0)[:, :n], first * path_speed[:, None],
-                path(path_s, 2)[:, :n] * (path_speed**2)[:, None] + first * path_acceleration[:, None],
-                np.interp(path_s, s, tau))
+        return (
+            path(path_s, 0)[:, :n],
+            first * path_speed[:, None],
+            path(path_s, 2)[:, :n] * (path_speed**2)[:, None] + first * path_acceleration[:, None],
+            np.interp(path_s, s, tau),
+        )
 
     def index_at(t: float) -> int:
         path_s = path_state(trajectory, np.array([min(max(t, 0.0), trajectory.duration)]))[0][0]
@@ -214,13 +239,17 @@ def _stretched(piece: _Piece, factor: float) -> _Piece:
     return _Piece(piece.duration * factor, evaluate, lambda t: piece.index_at(t / factor))
 
 
-def _worst_ratios(piece: _Piece, velocity: np.ndarray, acceleration: np.ndarray, period: float) -> tuple[float, float]:
+def _worst_ratios(
+    piece: _Piece, velocity: np.ndarray, acceleration: np.ndarray, period: float
+) -> tuple[float, float]:
     """Worst |qd|/limit and |qdd|/limit on a probe ten times denser than the samples, with a
     0.1% margin for what can lie between probe points."""
     t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 10)) + 1))
     _, qd, qdd, _ = piece.evaluate(t)
     margin = 1.0 + 1e-3
-    return float((np.abs(qd) / velocity).max()) * margin, float((np.abs(qdd) / acceleration).max()) * margin
+    return float((np.abs(qd) / velocity).max()) * margin, float(
+        (np.abs(qdd) / acceleration).max()
+    ) * margin
 
 
 def _inset(segment: SegmentPath, lower: np.ndarray, upper: np.ndarray, inset: float) -> SegmentPath:
@@ -239,8 +268,15 @@ def _leaves_range(piece: _Piece, lower: np.ndarray, upper: np.ndarray, period: f
     return bool(np.any(q > upper) or np.any(q < lower))
 
 
-def time_segment(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray, period: float,
-                 limits_lower: np.ndarray, limits_upper: np.ndarray, deadline: Deadline = NO_DEADLINE) -> _Piece | None:
+def time_segment(
+    segment: SegmentPath,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    period: float,
+    limits_lower: np.ndarray,
+    limits_upper: np.ndarray,
+    deadline: Deadline = NO_DEADLINE,
+) -> _Piece | None:
     """One segment timed, or None when TOPP-RA finds no parameterisation. The interpolated
     path must stay within the joint limits (widened to the segment's own points where a pinv
     path, or a start, is already outside): the C2 spline first; where it would overshoot a
@@ -251,7 +287,9 @@ def time_segment(segment: SegmentPath, velocity: np.ndarray, acceleration: np.nd
     piece = None
     for monotone, inset in [(False, inset) for inset in (0.0, 1e-5, 1e-4, 1e-3)] + [(True, 0.0)]:
         deadline.check()
-        piece = _verified_timing(_inset(segment, lower, upper, inset), velocity, acceleration, period, monotone, deadline)
+        piece = _verified_timing(
+            _inset(segment, lower, upper, inset), velocity, acceleration, period, monotone, deadline
+        )
         if piece is None or not _leaves_range(piece, lower, upper, period):
             break
     return piece
@@ -260,13 +298,21 @@ def time_segment(segment: SegmentPath, velocity: np.ndarray, acceleration: np.nd
 def slowdown_warning(segment: SegmentPath, piece: _Piece, label: str) -> str | None:
     planned = float(segment.tau[-1] - segment.tau[0])
     if segment.keep_speed and piece.duration > 1.01 * planned:
-        return (f"{label}: {piece.duration:.3g} s instead of the planned {planned:.3g} s, "
-                "slowed where the joint limits require it")
+        return (
+            f"{label}: {piece.duration:.3g} s instead of the planned {planned:.3g} s, "
+            "slowed where the joint limits require it"
+        )
     return None
 
 
-def _verified_timing(segment: SegmentPath, velocity: np.ndarray, acceleration: np.ndarray, period: float,
-                     monotone: bool, deadline: Deadline) -> _Piece | None:
+def _verified_timing(
+    segment: SegmentPath,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    period: float,
+    monotone: bool,
+    deadline: Deadline,
+) -> _Piece | None:
     """TOPP-RA, then verified on a dense probe: where the limits slipped between its grid
     points, tightened and densified (a few times), and what is left stretched away."""
     grid = int(np.clip(2 * len(segment.points), 200, 2000))
@@ -305,8 +351,13 @@ def sample_count(pieces: list[_Piece], period: float) -> int:
     return 1 + sum(len(_segment_times(p.duration, period)) - 1 for p in pieces)
 
 
-def sample(pieces: list[_Piece], n: int, period: float, max_points: int | None = None,
-           deadline: Deadline = NO_DEADLINE) -> Timed:
+def sample(
+    pieces: list[_Piece],
+    n: int,
+    period: float,
+    max_points: int | None = None,
+    deadline: Deadline = NO_DEADLINE,
+) -> Timed:
     """Every piece on its own uniform grid with its exact end: each segment starts and ends
     on a sample (at rest), and consecutive segments share that sample."""
     count = sample_count(pieces, period)

@@ -40,8 +40,18 @@ class URDFLimits:
 _NUMBERS: dict[str, dict[str, tuple[int, float | None]]] = {
     "origin": {"xyz": (3, MAX_DISTANCE), "rpy": (3, None)},
     "axis": {"xyz": (3, MAX_DISTANCE)},
-    "limit": {"lower": (1, MAX_JOINT_POSITION), "upper": (1, MAX_JOINT_POSITION), "velocity": (1, None), "effort": (1, None)},
-    "safety_controller": {"soft_lower_limit": (1, None), "soft_upper_limit": (1, None), "k_position": (1, None), "k_velocity": (1, None)},
+    "limit": {
+        "lower": (1, MAX_JOINT_POSITION),
+        "upper": (1, MAX_JOINT_POSITION),
+        "velocity": (1, None),
+        "effort": (1, None),
+    },
+    "safety_controller": {
+        "soft_lower_limit": (1, None),
+        "soft_upper_limit": (1, None),
+        "k_position": (1, None),
+        "k_velocity": (1, None),
+    },
     "dynamics": {"damping": (1, None), "friction": (1, None)},
     "calibration": {"rising": (1, None), "falling": (1, None), "reference_position": (1, None)},
     "mimic": {"multiplier": (1, None), "offset": (1, None)},
@@ -71,7 +81,9 @@ class _NestingBound:
     def start(self, tag, attrs):
         self._depth += 1
         if self._depth > MAX_ELEMENT_NESTING:
-            raise _xml_error(f"elements nest more than {MAX_ELEMENT_NESTING} deep; a URDF's nest about 6 deep")
+            raise _xml_error(
+                f"elements nest more than {MAX_ELEMENT_NESTING} deep; a URDF's nest about 6 deep"
+            )
         return self._builder.start(tag, attrs)
 
     def end(self, tag):
@@ -96,20 +108,24 @@ def _parse(xml: str, limits: URDFLimits) -> Element:
     except ParseError as error:
         raise _xml_error(f"malformed XML: {error}") from None
     except DefusedXmlException as error:
-        raise _xml_error(f"DTDs, entities and external references are not accepted in a URDF ({type(error).__name__})") from None
+        raise _xml_error(
+            f"DTDs, entities and external references are not accepted in a URDF "
+            f"({type(error).__name__})"
+        ) from None
     if root.tag != "robot":
         raise _xml_error(f"root element is <{root.tag}>, a URDF's is <robot>")
     return root
 
 
 def _check_numbers(owner: str, element: Element) -> None:
-    """Every number urdfdom would read below a <link> or <joint>: well formed, finite, within bounds."""
+    """Every number urdfdom would read below a <link> or <joint>: well formed, finite and
+    within bounds."""
     for node in element.iter():
         for attribute, (count, bound) in _NUMBERS.get(node.tag, {}).items():
             text = node.get(attribute)
             if text is None:
                 continue
-            where = f"{owner}: <{node.tag} {attribute}=\"{text[:60]}\">"
+            where = f'{owner}: <{node.tag} {attribute}="{text[:60]}">'
             try:
                 values = [float(part) for part in text.split()]
             except ValueError:
@@ -127,7 +143,10 @@ def _check_axis(name: str, joint: Element) -> None:
     if axis is None or axis.get("xyz") is None:
         return  # urdfdom's default, 1 0 0
     if not math.hypot(*(float(v) for v in axis.get("xyz").split())) > MIN_NORM:
-        raise _xml_error(f"joint '{name}': <axis xyz=\"{axis.get('xyz')}\"> is zero; a moving joint needs a direction")
+        raise _xml_error(
+            f"joint '{name}': <axis xyz=\"{axis.get('xyz')}\"> is zero; a moving joint needs a "
+            "direction"
+        )
 
 
 @dataclass
@@ -155,7 +174,9 @@ def _tree(root: Element, limits: URDFLimits) -> _Tree:
         raise _xml_error(f"the URDF has {len(joints)} joints; the limit is {limits.max_joints}")
     link_elements = root.findall("link")
     if len(link_elements) > limits.max_links:
-        raise _xml_error(f"the URDF has {len(link_elements)} links; the limit is {limits.max_links}")
+        raise _xml_error(
+            f"the URDF has {len(link_elements)} links; the limit is {limits.max_links}"
+        )
     for link in link_elements:
         links[_unique_name(link, "link", links)] = link
     tree = _Tree(links, {}, {})
@@ -171,7 +192,10 @@ def _tree(root: Element, limits: URDFLimits) -> _Tree:
             if end not in links:
                 raise _xml_error(f"joint '{name}' names link '{end}', which is not defined")
         if child_name in tree.parent_joint:
-            raise _xml_error(f"link '{child_name}' is the child of two joints ('{tree.parent_joint[child_name].get('name')}', '{name}')")
+            raise _xml_error(
+                f"link '{child_name}' is the child of two joints "
+                f"('{tree.parent_joint[child_name].get('name')}', '{name}')"
+            )
         tree.parent_joint[child_name] = joint
         tree.parent_link[child_name] = parent_name
     _check_depth(tree, limits)
@@ -197,7 +221,10 @@ def _check_depth(tree: _Tree, limits: URDFLimits) -> None:
             level += 1
             depth[name] = level
         if level > limits.max_depth:
-            raise _xml_error(f"the kinematic tree is {level} joints deep (at link '{start}'); the limit is {limits.max_depth}")
+            raise _xml_error(
+                f"the kinematic tree is {level} joints deep (at link '{start}'); the limit is "
+                f"{limits.max_depth}"
+            )
 
 
 def chain_urdf(xml: str, base_link: str, tip_link: str, limits: URDFLimits = URDFLimits()) -> str:
@@ -213,7 +240,9 @@ def chain_urdf(xml: str, base_link: str, tip_link: str, limits: URDFLimits = URD
     node = tip_link
     while node != base_link:
         if node not in tree.parent_joint:
-            raise InvalidInput(("tip_link",), f"'{tip_link}' is not downstream of base_link '{base_link}'")
+            raise InvalidInput(
+                ("tip_link",), f"'{tip_link}' is not downstream of base_link '{base_link}'"
+            )
         chain.append(tree.parent_joint[node])
         node = tree.parent_link[node]
     chain.reverse()

@@ -25,7 +25,9 @@ from .workcell import Workcell
 
 PROBE_DENSITY = 10  # probe points per sample interval
 SAMPLE_CHUNK = 64  # samples read at a time (a collision stops the reading)
-LIMIT_ROUNDING = 1e-9  # rad (or m): what a joint may sit past its limit by rounding alone, at a sample
+LIMIT_ROUNDING = (
+    1e-9  # rad (or m): what a joint may sit past its limit by rounding alone, at a sample
+)
 # Between samples: what the controller's quintic may swing past a limit a joint arrives on
 # (its end accelerations are the samples' mean accelerations); far below encoder resolution.
 INTERPOLATION_ALLOWANCE = 1e-6
@@ -40,12 +42,18 @@ def _skew(u: np.ndarray) -> np.ndarray:
 def _rotations_about(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """exp([axis]x angle) for each angle (axis a unit vector): Rodrigues' formula."""
     K = _skew(axis)
-    return np.eye(3) + np.sin(angles)[:, None, None] * K + (1.0 - np.cos(angles))[:, None, None] * (K @ K)
+    return (
+        np.eye(3)
+        + np.sin(angles)[:, None, None] * K
+        + (1.0 - np.cos(angles))[:, None, None] * (K @ K)
+    )
 
 
 def _vee_and_cosine(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For rotations M = exp([u]x theta): sin(theta) u and cos(theta)."""
-    vee = 0.5 * np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], axis=1)
+    vee = 0.5 * np.stack(
+        [M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], axis=1
+    )
     cosine = 0.5 * (np.trace(M, axis1=1, axis2=2) - 1.0)
     return vee, cosine
 
@@ -96,13 +104,25 @@ class CommandedMove:
         for waypoint in waypoints:
             phi = pin.log3(previous.rotation.T @ waypoint.rotation)
             angle = float(np.linalg.norm(phi))
-            self.pieces.append((previous.translation.copy(), waypoint.translation - previous.translation,
-                                previous.rotation.copy(), phi / angle if angle > 1e-12 else None, angle))
+            self.pieces.append(
+                (
+                    previous.translation.copy(),
+                    waypoint.translation - previous.translation,
+                    previous.rotation.copy(),
+                    phi / angle if angle > 1e-12 else None,
+                    angle,
+                )
+            )
             previous = waypoint
         self.end = previous
 
-    def deviation(self, R: np.ndarray, p: np.ndarray, tolerance: PathTolerance,
-                  deadline: Deadline = NO_DEADLINE) -> tuple[np.ndarray, np.ndarray]:
+    def deviation(
+        self,
+        R: np.ndarray,
+        p: np.ndarray,
+        tolerance: PathTolerance,
+        deadline: Deadline = NO_DEADLINE,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(position, orientation) distance of each pose from the path at the path point
         that best fits both (least max(position / tol, orientation / tol)), tried at the
         position's projection, the orientation's and their midpoint of every piece: an upper
@@ -120,8 +140,16 @@ class CommandedMove:
         return best_position, best_orientation
 
     @staticmethod
-    def _score(piece, R: np.ndarray, p: np.ndarray, tolerance: PathTolerance, rows: np.ndarray,
-               best: np.ndarray, best_position: np.ndarray, best_orientation: np.ndarray) -> None:
+    def _score(
+        piece,
+        R: np.ndarray,
+        p: np.ndarray,
+        tolerance: PathTolerance,
+        rows: np.ndarray,
+        best: np.ndarray,
+        best_position: np.ndarray,
+        best_orientation: np.ndarray,
+    ) -> None:
         """The best of the piece's candidate points for the poses `rows`, kept where better."""
         start, delta, start_rotation, axis, angle = piece
         count = len(p)
@@ -141,18 +169,26 @@ class CommandedMove:
             if axis is None:
                 orientation = _rotation_errors(start_rotation, R)
             else:
-                orientation = _rotation_errors(start_rotation @ _rotations_about(axis, s * angle), R)
+                orientation = _rotation_errors(
+                    start_rotation @ _rotations_about(axis, s * angle), R
+                )
             score = np.maximum(position / tolerance.position, orientation / tolerance.orientation)
             better = score < best[rows]
             target = rows[better]
-            best[target], best_position[target], best_orientation[target] = score[better], position[better], orientation[better]
+            best[target], best_position[target], best_orientation[target] = (
+                score[better],
+                position[better],
+                orientation[better],
+            )
 
 
 class CommandedScrew:
     """A screw: T(theta) = H(theta) T_start, H the rotation by theta about `axis` through
     `point` with an advance of pitch / 2pi per radian along it, theta from 0 to 2pi turns."""
 
-    def __init__(self, start: pin.SE3, axis: np.ndarray, point: np.ndarray, pitch: float, turns: float):
+    def __init__(
+        self, start: pin.SE3, axis: np.ndarray, point: np.ndarray, pitch: float, turns: float
+    ):
         self.start, self.axis, self.point = start, np.asarray(axis, float), np.asarray(point, float)
         self.lead = pitch / (2.0 * math.pi)
         self.total = 2.0 * math.pi * turns
@@ -162,13 +198,21 @@ class CommandedScrew:
 
     def _pose(self, theta: float) -> pin.SE3:
         H = pin.AngleAxis(theta, self.axis).matrix()
-        return pin.SE3(H @ self.start.rotation, self.point + H @ (self.start.translation - self.point) + self.lead * theta * self.axis)
+        return pin.SE3(
+            H @ self.start.rotation,
+            self.point + H @ (self.start.translation - self.point) + self.lead * theta * self.axis,
+        )
 
     def _clamped(self, theta: np.ndarray) -> np.ndarray:
         return np.clip(theta, min(0.0, self.total), max(0.0, self.total))
 
-    def deviation(self, R: np.ndarray, p: np.ndarray, tolerance: PathTolerance,
-                  deadline: Deadline = NO_DEADLINE) -> tuple[np.ndarray, np.ndarray]:
+    def deviation(
+        self,
+        R: np.ndarray,
+        p: np.ndarray,
+        tolerance: PathTolerance,
+        deadline: Deadline = NO_DEADLINE,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """As CommandedMove.deviation, over the helix: theta read from the orientation (the
         turn about the axis, unwrapped along the probe, which is in time order), from the
         position (the axial advance, or the angle about the axis) and their midpoint."""
@@ -181,7 +225,12 @@ class CommandedScrew:
             radial = offset - (offset @ a)[:, None] * a
             turn = np.arctan2(np.cross(self.radial, radial) @ a, radial @ self.radial)
             unwrapped = np.unwrap(turn)
-            candidates.append(self._clamped(unwrapped + 2.0 * math.pi * np.round((candidates[0] - unwrapped) / (2.0 * math.pi))))
+            candidates.append(
+                self._clamped(
+                    unwrapped
+                    + 2.0 * math.pi * np.round((candidates[0] - unwrapped) / (2.0 * math.pi))
+                )
+            )
         elif abs(self.lead) > 1e-9:
             candidates.append(self._clamped((p - self.start.translation) @ a / self.lead))
         if len(candidates) == 2:
@@ -192,11 +241,17 @@ class CommandedScrew:
         start_offset = self.start.translation - self.point
         for theta in candidates:
             H = _rotations_about(a, theta)
-            position = np.linalg.norm(p - (self.point + H @ start_offset + (self.lead * theta)[:, None] * a), axis=1)
+            position = np.linalg.norm(
+                p - (self.point + H @ start_offset + (self.lead * theta)[:, None] * a), axis=1
+            )
             orientation = _rotation_errors(H @ self.start.rotation, R)
             score = np.maximum(position / tolerance.position, orientation / tolerance.orientation)
             better = score < best
-            best[better], best_position[better], best_orientation[better] = score[better], position[better], orientation[better]
+            best[better], best_position[better], best_orientation[better] = (
+                score[better],
+                position[better],
+                orientation[better],
+            )
         return best_position, best_orientation
 
 
@@ -214,21 +269,38 @@ Commanded = CommandedMove | CommandedScrew | CommandedGoal
 
 
 # -- the interpolant between samples ----------------------------------------------------
-def quintic_probe(times: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, first: int, last: int,
-                  density: int = PROBE_DENSITY) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def quintic_probe(
+    times: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    first: int,
+    last: int,
+    density: int = PROBE_DENSITY,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t, q, interval index) on `density` points per sample interval from sample `first` to
     `last` (both included), through the quintic Hermite each interval's end samples define
     (positions, velocities and accelerations), as joint_trajectory_controller interpolates."""
     if last <= first:
-        return times[first:first + 1], q[first:first + 1], np.array([first])
+        return times[first : first + 1], q[first : first + 1], np.array([first])
     u = np.arange(density) / density
     u2, u3 = u * u, u * u * u
     u4, u5 = u3 * u, u3 * u2
-    basis = np.stack([1 - 10 * u3 + 15 * u4 - 6 * u5, u - 6 * u3 + 8 * u4 - 3 * u5, 0.5 * u2 - 1.5 * u3 + 1.5 * u4 - 0.5 * u5,
-                      0.5 * u3 - u4 + 0.5 * u5, -4 * u3 + 7 * u4 - 3 * u5, 10 * u3 - 15 * u4 + 6 * u5])  # (6, D)
+    basis = np.stack(
+        [
+            1 - 10 * u3 + 15 * u4 - 6 * u5,
+            u - 6 * u3 + 8 * u4 - 3 * u5,
+            0.5 * u2 - 1.5 * u3 + 1.5 * u4 - 0.5 * u5,
+            0.5 * u3 - u4 + 0.5 * u5,
+            -4 * u3 + 7 * u4 - 3 * u5,
+            10 * u3 - 15 * u4 + 6 * u5,
+        ]
+    )  # (6, D)
     k = np.arange(first, last)
     h = (times[k + 1] - times[k])[:, None]  # (I, 1)
-    terms = np.stack([q[k], v[k] * h, a[k] * h * h, a[k + 1] * h * h, v[k + 1] * h, q[k + 1]])  # (6, I, N)
+    terms = np.stack(
+        [q[k], v[k] * h, a[k] * h * h, a[k + 1] * h * h, v[k + 1] * h, q[k + 1]]
+    )  # (6, I, N)
     probe = np.einsum("cd,cin->idn", basis, terms).reshape(-1, q.shape[1])
     t = (times[k][:, None] + h * u[None, :]).ravel()
     interval = np.repeat(k, density)
@@ -266,9 +338,16 @@ class Verdict:
 
 
 class Verifier:
-    def __init__(self, workcell: Workcell, clearance: Clearance, tolerance: PathTolerance,
-                 goal_tolerance: tuple[float, float], hard_position_limits: bool,
-                 velocity_limit: np.ndarray | None, acceleration_limit: np.ndarray | None):
+    def __init__(
+        self,
+        workcell: Workcell,
+        clearance: Clearance,
+        tolerance: PathTolerance,
+        goal_tolerance: tuple[float, float],
+        hard_position_limits: bool,
+        velocity_limit: np.ndarray | None,
+        acceleration_limit: np.ndarray | None,
+    ):
         """`velocity_limit` / `acceleration_limit` (already scaled) None: the timing is not
         promised (the integration view): neither the rate limits nor rest at task ends."""
         self.workcell, self.clearance, self.tolerance = workcell, clearance, tolerance
@@ -283,7 +362,9 @@ class Verifier:
         dq times this (prismatic: dq)."""
         wc = self.workcell
         reach = np.zeros((wc.dof, len(self.clearance.links)))
-        column_of_joint = {joint_id: c for c, joint_id in enumerate(j for ids in wc.arm_joint_ids for j in ids)}
+        column_of_joint = {
+            joint_id: c for c, joint_id in enumerate(j for ids in wc.arm_joint_ids for j in ids)
+        }
         for b, body in enumerate(self.clearance.links):
             ids = wc.arm_joint_ids[body.arm]
             extent = float(np.linalg.norm(body.local.translation)) + body.half_length + body.radius
@@ -293,7 +374,9 @@ class Verifier:
                 c = column_of_joint[joint_id]
                 if wc.joint_kinds[c] == "prismatic":
                     reach[c, b] = 1.0
-                    extent += float(max(abs(wc.lower[c]), abs(wc.upper[c])))  # its stroke lengthens the arm
+                    extent += float(
+                        max(abs(wc.lower[c]), abs(wc.upper[c]))
+                    )  # its stroke lengthens the arm
                 else:
                     reach[c, b] = extent
                 extent += float(np.linalg.norm(wc.model.jointPlacements[joint_id].translation))
@@ -312,7 +395,9 @@ class Verifier:
             if k % 256 == 0:
                 deadline.check()
             pin.forwardKinematics(model, data, Q[k])
-            T = pin.updateFramePlacement(model, data, f1).actInv(pin.updateFramePlacement(model, data, f2))
+            T = pin.updateFramePlacement(model, data, f1).actInv(
+                pin.updateFramePlacement(model, data, f2)
+            )
             R[k], p[k] = T.rotation, T.translation
             if with_clearance:
                 o, a = self.clearance.minimum_distances()
@@ -320,8 +405,15 @@ class Verifier:
                 arm[k] = a
         return R, p, obstacle, arm
 
-    def check(self, times: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, segments: list[CheckedSegment],
-              deadline: Deadline = NO_DEADLINE) -> Verdict:
+    def check(
+        self,
+        times: np.ndarray,
+        q: np.ndarray,
+        v: np.ndarray,
+        a: np.ndarray,
+        segments: list[CheckedSegment],
+        deadline: Deadline = NO_DEADLINE,
+    ) -> Verdict:
         """Segment by segment, in time order, up to the first segment that breaks a promise
         (its earliest violation is the verdict's: nothing after it is returned anyway)."""
         wc, tol = self.workcell, self.tolerance
@@ -337,8 +429,11 @@ class Verifier:
         violation = None
         for index, segment in enumerate(segments):
             deadline.check()
-            violations = [Violation(kind, index, float(times[k]), detail) for k, kind, detail in rates
-                          if segment.first <= k <= segment.last]
+            violations = [
+                Violation(kind, index, float(times[k]), detail)
+                for k, kind, detail in rates
+                if segment.first <= k <= segment.last
+            ]
             # The samples in time order, a chunk at a time: a collision at a sample ends the
             # look there (nothing after it is returned).
             last = segment.last
@@ -346,7 +441,9 @@ class Verifier:
                 todo = np.arange(chunk, min(chunk + SAMPLE_CHUNK, segment.last + 1))
                 todo = todo[~done[todo]]
                 if todo.size:
-                    R_samples[todo], p_samples[todo], obstacle[todo], arm[todo] = self._relative(q[todo], True, deadline)
+                    R_samples[todo], p_samples[todo], obstacle[todo], arm[todo] = self._relative(
+                        q[todo], True, deadline
+                    )
                     done[todo] = True
                 window = slice(chunk, min(chunk + SAMPLE_CHUNK, segment.last + 1))
                 if (obstacle[window] < 0.0).any() or (arm[window] < 0.0).any():
@@ -356,17 +453,29 @@ class Verifier:
             for kind, values in (("obstacle", obstacle), ("arm", arm)):
                 hit = segment.first + np.flatnonzero(values[span] < 0.0)
                 if hit.size:
-                    violations.append(Violation("collision", index, float(times[hit[0]]), f"{kind} distance {values[hit[0]]:.3g} m"))
+                    violations.append(
+                        Violation(
+                            "collision",
+                            index,
+                            float(times[hit[0]]),
+                            f"{kind} distance {values[hit[0]]:.3g} m",
+                        )
+                    )
             # Probe points after a sample that already fails need no look.
             horizon = min((x.time for x in violations), default=math.inf)
             if last < segment.last:  # cut short at a collision: the rest of the segment is not read
-                segment = CheckedSegment(segment.task, segment.first, last, segment.commanded, False)
+                segment = CheckedSegment(
+                    segment.task, segment.first, last, segment.commanded, False
+                )
             t, Q, interval = quintic_probe(times, q, v, a, segment.first, segment.last)
             within = t <= horizon
             # Joint position limits (hqp): widened to where a recovery starts outside them.
             lower, upper = wc.lower, wc.upper
             if segment.task < 0:
-                lower, upper = np.minimum(lower, q[segment.first]), np.maximum(upper, q[segment.first])
+                lower, upper = (
+                    np.minimum(lower, q[segment.first]),
+                    np.maximum(upper, q[segment.first]),
+                )
             over = np.maximum(Q - upper, lower - Q)
             on_sample = np.arange(len(t)) % PROBE_DENSITY == 0
             allowance = np.where(on_sample, LIMIT_ROUNDING, INTERPOLATION_ALLOWANCE)[:, None]
@@ -374,12 +483,22 @@ class Verifier:
             if self.hard_position_limits and np.any(over > allowance):
                 k, j = np.argwhere(over > allowance)[0]
                 side = "upper" if Q[k, j] > upper[j] else "lower"
-                violations.append(Violation("joint_limits", index, float(t[k]),
-                                            f"{wc.joint_names[j]} {Q[k, j]:.6g} past its {side} limit by {over[k, j]:.3g}"))
+                violations.append(
+                    Violation(
+                        "joint_limits",
+                        index,
+                        float(t[k]),
+                        f"{wc.joint_names[j]} {Q[k, j]:.6g} past its {side} limit by "
+                        f"{over[k, j]:.3g}",
+                    )
+                )
             # T_R at every probe point: the samples' from above, the points between them by
             # forward kinematics (with clearances where the samples' cannot rule a collision out).
             R_probe, p_probe = np.empty((len(t), 3, 3)), np.empty((len(t), 3))
-            R_probe[on_sample], p_probe[on_sample] = R_samples[interval[on_sample]], p_samples[interval[on_sample]]
+            R_probe[on_sample], p_probe[on_sample] = (
+                R_samples[interval[on_sample]],
+                p_samples[interval[on_sample]],
+            )
             commanded = segment.commanded
             path_checked = commanded is not None and not isinstance(commanded, CommandedGoal)
             clear = self._needs_clearance(q, obstacle, arm, Q, interval, segment)
@@ -400,18 +519,34 @@ class Verifier:
                         hit = np.flatnonzero(values < 0.0)
                         if hit.size:
                             k = need[in_clear][hit[0]]
-                            violations.append(Violation("collision", index, float(t[k]), f"{kind} distance {values[hit[0]]:.3g} m"))
+                            violations.append(
+                                Violation(
+                                    "collision",
+                                    index,
+                                    float(t[k]),
+                                    f"{kind} distance {values[hit[0]]:.3g} m",
+                                )
+                            )
             if path_checked:
                 checked = on_sample | np.isin(np.arange(len(t)), need)
-                position, orientation = commanded.deviation(R_probe[checked], p_probe[checked], tol, deadline)
+                position, orientation = commanded.deviation(
+                    R_probe[checked], p_probe[checked], tol, deadline
+                )
                 worst_position = max(worst_position or 0.0, float(position.max()))
                 worst_orientation = max(worst_orientation or 0.0, float(orientation.max()))
                 off = np.flatnonzero((position > tol.position) | (orientation > tol.orientation))
                 if off.size:
                     k = off[0]
-                    violations.append(Violation("tracking", index, float(t[checked][k]),
-                                                f"{position[k]:.3g} m / {orientation[k]:.3g} rad from the commanded path "
-                                                f"(tolerance {tol.position:g} m / {tol.orientation:g} rad)"))
+                    violations.append(
+                        Violation(
+                            "tracking",
+                            index,
+                            float(t[checked][k]),
+                            f"{position[k]:.3g} m / {orientation[k]:.3g} rad from the commanded "
+                            "path "
+                            f"(tolerance {tol.position:g} m / {tol.orientation:g} rad)",
+                        )
+                    )
             # A task's end: at rest, at its goal.
             if segment.complete and segment.task >= 0:
                 k = segment.last
@@ -419,11 +554,21 @@ class Verifier:
                 position = float(np.linalg.norm(p_samples[k] - goal.translation))
                 orientation = float(rotation_angles((goal.rotation.T @ R_samples[k])[None])[0])
                 position_tolerance, orientation_tolerance = self.goal_tolerance
-                if position > position_tolerance * (1 + 1e-6) or orientation > orientation_tolerance * (1 + 1e-6):
-                    violations.append(Violation("tracking", index, float(times[k]),
-                                                f"ends {position:.3g} m / {orientation:.3g} rad from its goal"))
+                if position > position_tolerance * (
+                    1 + 1e-6
+                ) or orientation > orientation_tolerance * (1 + 1e-6):
+                    violations.append(
+                        Violation(
+                            "tracking",
+                            index,
+                            float(times[k]),
+                            f"ends {position:.3g} m / {orientation:.3g} rad from its goal",
+                        )
+                    )
                 if self.velocity_limit is not None and np.abs(v[k]).max() > 0.0:
-                    violations.append(Violation("timing", index, float(times[k]), "does not end at rest"))
+                    violations.append(
+                        Violation("timing", index, float(times[k]), "does not end at rest")
+                    )
             if has_obstacles:
                 min_obstacle = min(min_obstacle, float(obstacle[span].min()))
             min_arm = min(min_arm, float(arm[span].min()))
@@ -432,24 +577,49 @@ class Verifier:
                 break
         checked_samples = np.flatnonzero(done)
         relative = [pin.SE3(R_samples[k], p_samples[k]) if done[k] else None for k in range(count)]
-        return Verdict(violation, None if worst_position is None else (worst_position, worst_orientation), worst_limit,
-                       min_obstacle, float(min_arm) if checked_samples.size else math.inf, relative)
+        return Verdict(
+            violation,
+            None if worst_position is None else (worst_position, worst_orientation),
+            worst_limit,
+            min_obstacle,
+            float(min_arm) if checked_samples.size else math.inf,
+            relative,
+        )
 
-    def _rate_violations(self, times: np.ndarray, v: np.ndarray, a: np.ndarray) -> list[tuple[int, str, str]]:
+    def _rate_violations(
+        self, times: np.ndarray, v: np.ndarray, a: np.ndarray
+    ) -> list[tuple[int, str, str]]:
         """(sample, kind, detail) of the first sample past its velocity, and its acceleration,
         limit (x the scales)."""
         out = []
-        for name, values, limit in (("velocity", v, self.velocity_limit), ("acceleration", a, self.acceleration_limit)):
+        for name, values, limit in (
+            ("velocity", v, self.velocity_limit),
+            ("acceleration", a, self.acceleration_limit),
+        ):
             if limit is None:
                 continue
             bad = np.argwhere(np.abs(values) / limit > 1.0 + RATE_ROUNDING)
             if bad.size:
                 k, j = bad[0]
-                out.append((int(k), "joint_limits", f"{self.workcell.joint_names[j]} {name} {values[k, j]:.6g} past its limit {limit[j]:.6g}"))
+                out.append(
+                    (
+                        int(k),
+                        "joint_limits",
+                        f"{self.workcell.joint_names[j]} {name} {values[k, j]:.6g} past its limit "
+                        f"{limit[j]:.6g}",
+                    )
+                )
         return out
 
-    def _needs_clearance(self, q: np.ndarray, obstacle: np.ndarray, arm: np.ndarray, Q: np.ndarray, interval: np.ndarray,
-                         segment: CheckedSegment) -> np.ndarray:
+    def _needs_clearance(
+        self,
+        q: np.ndarray,
+        obstacle: np.ndarray,
+        arm: np.ndarray,
+        Q: np.ndarray,
+        interval: np.ndarray,
+        segment: CheckedSegment,
+    ) -> np.ndarray:
         """Probe points between samples where a collision cannot be ruled out from the
         samples' distances: where a body may have moved (by the joints' travel times the
         link lengths) more than the clearance of the sample before."""
@@ -458,10 +628,17 @@ class Verifier:
         D = PROBE_DENSITY
         count = segment.last - segment.first
         Qi = Q[: count * D].reshape(count, D, -1)
-        travel = np.abs(np.diff(np.concatenate([Qi, Q[D::D][:count, None, :]], axis=1), axis=1)).sum(axis=1) * 1.1  # (I, N)
+        travel = (
+            np.abs(np.diff(np.concatenate([Qi, Q[D::D][:count, None, :]], axis=1), axis=1)).sum(
+                axis=1
+            )
+            * 1.1
+        )  # (I, N)
         moved = travel @ self._reach  # (I, bodies): bound on each body's displacement
         arms = np.array([body.arm for body in self.clearance.links])
-        per_arm = np.stack([moved[:, arms == 0].max(axis=1), moved[:, arms == 1].max(axis=1)], axis=1)
+        per_arm = np.stack(
+            [moved[:, arms == 0].max(axis=1), moved[:, arms == 1].max(axis=1)], axis=1
+        )
         k = np.arange(segment.first, segment.last)
         doubtful = arm[k] <= per_arm.sum(axis=1)
         if self.clearance.obstacles:

@@ -7,8 +7,8 @@ part's frame (flange * Tl). Every joint has one coordinate, so q is the plain jo
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -53,7 +53,9 @@ def link_radii(radius: float | Sequence[float], dof: int) -> tuple[float, ...]:
     if isinstance(radius, (int, float)):
         return (float(radius),) * dof
     if len(radius) != dof:
-        raise InvalidInput(("link_radius",), f"expected one value or {dof} (one per link), got {len(radius)}")
+        raise InvalidInput(
+            ("link_radius",), f"expected one value or {dof} (one per link), got {len(radius)}"
+        )
     return tuple(float(r) for r in radius)
 
 
@@ -67,7 +69,10 @@ class Workcell:
 
     def __post_init__(self) -> None:
         if self.arms[0].name == self.arms[1].name:
-            raise InvalidInput(("robots", 1, "name"), f"both robots are named '{self.arms[0].name}'; names must differ")
+            raise InvalidInput(
+                ("robots", 1, "name"),
+                f"both robots are named '{self.arms[0].name}'; names must differ",
+            )
         model = pin.Model()
         self.tool_frame_ids: list[int] = []
         self.flange_frame_ids: list[int] = []
@@ -79,17 +84,34 @@ class Workcell:
             joint_ids = []
             for joint in arm.chain.joints:
                 placement = arm.base * joint.placement if parent == 0 else joint.placement
-                parent = model.addJoint(parent, _joint_model(joint.kind, joint.axis), placement, f"{arm.name}/{joint.name}")
+                parent = model.addJoint(
+                    parent,
+                    _joint_model(joint.kind, joint.axis),
+                    placement,
+                    f"{arm.name}/{joint.name}",
+                )
                 joint_ids.append(parent)
                 self.joint_kinds.append(joint.kind)
-            flange = model.addFrame(pin.Frame(f"{arm.name}/flange", parent, arm.chain.tip, pin.FrameType.OP_FRAME))
-            tool = model.addFrame(pin.Frame(f"{arm.name}/tool", parent, arm.chain.tip * arm.tool, pin.FrameType.OP_FRAME))
+            flange = model.addFrame(
+                pin.Frame(f"{arm.name}/flange", parent, arm.chain.tip, pin.FrameType.OP_FRAME)
+            )
+            tool = model.addFrame(
+                pin.Frame(
+                    f"{arm.name}/tool", parent, arm.chain.tip * arm.tool, pin.FrameType.OP_FRAME
+                )
+            )
             self.flange_frame_ids.append(flange)
             self.tool_frame_ids.append(tool)
             self.arm_joint_ids.append(joint_ids)
-            ends = [j.placement.translation for j in arm.chain.joints[1:]] + [arm.chain.tip.translation]
+            ends = [j.placement.translation for j in arm.chain.joints[1:]] + [
+                arm.chain.tip.translation
+            ]
             for link, (joint_id, end) in enumerate(zip(joint_ids, ends)):
-                self.capsules.append(LinkCapsule(arm_index, link, joint_id, np.zeros(3), end.copy(), arm.link_radius[link]))
+                self.capsules.append(
+                    LinkCapsule(
+                        arm_index, link, joint_id, np.zeros(3), end.copy(), arm.link_radius[link]
+                    )
+                )
         self.model = model
         self.data = model.createData()
         joints = [j for arm in self.arms for j in arm.chain.joints]
@@ -111,13 +133,19 @@ class Workcell:
         inside = (self.lower <= 0.0) & (0.0 <= self.upper)
         return np.where(inside, 0.0, (self.lower + self.upper) / 2)
 
-    def check_positions(self, positions: Sequence[float] | None, field: tuple = ("positions",)) -> np.ndarray:
+    def check_positions(
+        self, positions: Sequence[float] | None, field: tuple = ("positions",)
+    ) -> np.ndarray:
         """The joint vector; None is the home configuration."""
         if positions is None:
             return self.home()
         q = np.asarray(positions, dtype=float)
         if q.shape != (self.dof,):
-            raise InvalidInput(field, f"expected {self.dof} joint positions ({self.joint_names[0]} .. {self.joint_names[-1]}), got {q.size}")
+            raise InvalidInput(
+                field,
+                f"expected {self.dof} joint positions ({self.joint_names[0]} .. "
+                f"{self.joint_names[-1]}), got {q.size}",
+            )
         if not np.all(np.isfinite(q)):
             raise InvalidInput(field, "joint positions must be finite numbers")
         return q
@@ -126,4 +154,6 @@ class Workcell:
         """World poses of tool 1 and tool 2 (forward kinematics only: data.oMi is left
         filled for whoever needs the link placements next)."""
         pin.forwardKinematics(self.model, self.data, q)
-        return tuple(pin.updateFramePlacement(self.model, self.data, f).copy() for f in self.tool_frame_ids)
+        return tuple(
+            pin.updateFramePlacement(self.model, self.data, f).copy() for f in self.tool_frame_ids
+        )

@@ -6,7 +6,6 @@ from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse, Response
 
 from ..observability import metrics_payload
-
 from ..problems import problem_response, problem_responses
 
 router = APIRouter(tags=["health"])

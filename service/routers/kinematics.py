@@ -8,15 +8,19 @@ from starlette.responses import Response
 
 from schemas import KinematicsRequest, KinematicsResponse
 
-from ..body import OffLoopRoute
+from ..body import OffLoopRoute, raw
 from ..problems import problem_responses
 
 router = APIRouter(prefix="/v1", tags=["kinematics"], route_class=OffLoopRoute)
 
 
-@router.post("/kinematics", responses=problem_responses(400, 408, 413, 415, 422, 503, 504))
-async def kinematics(body: KinematicsRequest, request: Request) -> KinematicsResponse:
+@router.post(
+    "/kinematics",
+    response_model=KinematicsResponse,
+    responses=problem_responses(400, 408, 413, 415, 422, 503, 504),
+)
+async def kinematics(body: KinematicsRequest, request: Request) -> Response:
     """Tool poses, T_R, J_R / J_RD / J_RP and J_R's singular values at one configuration."""
     urdf_limits = request.app.state.settings.urdf_limits()
-    payload = await request.app.state.kinematics.run("kinematics", body, urdf_limits)
+    payload = await request.app.state.kinematics.run("kinematics", raw(body), urdf_limits)
     return Response(payload, media_type="application/json")

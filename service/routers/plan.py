@@ -9,7 +9,7 @@ from starlette.responses import Response
 from schemas import Comparison, PlanRequest, Trajectory
 from solver.plan import PlanLimits
 
-from ..body import OffLoopRoute, RawBody
+from ..body import OffLoopRoute, RawBody, raw
 from ..observability import PLAN_FAILURES, PLAN_SECONDS
 from ..problems import problem_responses
 from ..worker import PlanRecord
@@ -20,8 +20,13 @@ RESPONSES = problem_responses(400, 408, 413, 415, 422, 503, 504)
 
 def _limits(request: Request) -> PlanLimits:
     settings = request.app.state.settings
-    return PlanLimits(max_steps=settings.max_steps, max_path_length=settings.max_path_length,
-                      max_step_joints=settings.max_step_joints, max_points=settings.max_points, urdf=settings.urdf_limits())
+    return PlanLimits(
+        max_steps=settings.max_steps,
+        max_path_length=settings.max_path_length,
+        max_step_joints=settings.max_step_joints,
+        max_points=settings.max_points,
+        urdf=settings.urdf_limits(),
+    )
 
 
 async def _planned(job: str, body: RawBody, request: Request) -> Response:
@@ -40,16 +45,16 @@ def _record(record: PlanRecord) -> None:
         PLAN_FAILURES.labels(mode, failure_kind).inc()
 
 
-@router.post("/plan", responses=RESPONSES)
-async def plan(body: PlanRequest, request: Request) -> Trajectory:
+@router.post("/plan", response_model=Trajectory, responses=RESPONSES)
+async def plan(body: PlanRequest, request: Request) -> Response:
     """A relative task sequence -> a timed joint trajectory for both arms. An unreachable
     task is a 200 with `status: failed` and a `reason`, not an HTTP error."""
-    return await _planned("plan", body, request)
+    return await _planned("plan", raw(body), request)
 
 
-@router.post("/compare", responses=RESPONSES)
-async def compare(body: PlanRequest, request: Request) -> Comparison:
+@router.post("/compare", response_model=Comparison, responses=RESPONSES)
+async def compare(body: PlanRequest, request: Request) -> Response:
     """The same request in both modes (`mode` is ignored): both trajectories and a table of
     their metrics side by side (task error, joint-limit violation, clearances, joint path
     length, duration, compute time)."""
-    return await _planned("compare", body, request)
+    return await _planned("compare", raw(body), request)

@@ -23,12 +23,21 @@ def list_robots() -> list[CatalogEntry]:
     entries = []
     for name, model in CATALOG.items():
         chain = catalog_chain(name)
-        entries.append(CatalogEntry(
-            name=name,
-            description=model.description,
-            joint_count=chain.dof,
-            joint_names=[j.name for j in chain.joints],
-            limits=[JointLimits(lower=_finite_or_none(j.lower), upper=_finite_or_none(j.upper),
-                                velocity=j.velocity, acceleration=j.acceleration) for j in chain.joints],
-        ))
+        entries.append(
+            CatalogEntry(
+                name=name,
+                description=model.description,
+                joint_count=chain.dof,
+                joint_names=[j.name for j in chain.joints],
+                limits=[
+                    JointLimits(
+                        lower=_finite_or_none(j.lower),
+                        upper=_finite_or_none(j.upper),
+                        velocity=j.velocity,
+                        acceleration=j.acceleration,
+                    )
+                    for j in chain.joints
+                ],
+            )
+        )
     return entries

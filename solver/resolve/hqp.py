@@ -37,8 +37,12 @@ warnings.filterwarnings("ignore", category=PendingDeprecationWarning, module="os
 
 FREEZE_RANK_TOLERANCE = 1e-9
 ACTIVE_TOLERANCE = 1e-7  # a hard constraint within this (relative) of its bound is active
-POLISH_ACTIVE = 1e-6  # a constraint this close (relative) to its bound is taken as active by the polish
-POLISH_DUAL = 1e-6  # multipliers down to -this are a weakly active bound (solver tolerance), not a wrong one
+POLISH_ACTIVE = (
+    1e-6  # a constraint this close (relative) to its bound is taken as active by the polish
+)
+POLISH_DUAL = (
+    1e-6  # multipliers down to -this are a weakly active bound (solver tolerance), not a wrong one
+)
 POLISH_STEPS = 6
 # Bounds on one proxqp solve. Its defaults, 10^4 outer x 1500 inner iterations, let one
 # ill-conditioned step (a schemathesis case: a 7-joint DH arm with 1e-300 lengths and 505 m
@@ -49,19 +53,30 @@ PROXQP_MAX_INNER_ITERATIONS = 50
 REGULARISATION = 1e-6  # mu: each level minimises ||A x - b||^2 + mu ||x||^2 (positive definite)
 
 
-def _proxqp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, eps_abs: float) -> np.ndarray | None:
+def _proxqp(
+    P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, eps_abs: float
+) -> np.ndarray | None:
     """min 1/2 z'Pz + q'z s.t. G z <= h with proxqp's dense solver, its iterations bounded
     (qpsolvers' proxqp call, like proxsuite's functional one, cannot bound the inner ones)."""
     qp = proxqp.dense.QP(q.size, 0, h.size)
     qp.settings.eps_abs, qp.settings.eps_rel = eps_abs, 0.0
-    qp.settings.max_iter, qp.settings.max_iter_in = PROXQP_MAX_ITERATIONS, PROXQP_MAX_INNER_ITERATIONS
+    qp.settings.max_iter, qp.settings.max_iter_in = (
+        PROXQP_MAX_ITERATIONS,
+        PROXQP_MAX_INNER_ITERATIONS,
+    )
     qp.settings.verbose = False
     qp.init(P, q, None, None, G, np.full(h.size, -np.inf), h)
     qp.solve()
-    return qp.results.x.copy() if qp.results.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED else None
+    return (
+        qp.results.x.copy()
+        if qp.results.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED
+        else None
+    )
 
 
-def _polished(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, z: np.ndarray) -> np.ndarray:
+def _polished(
+    P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, z: np.ndarray
+) -> np.ndarray:
     """The exact optimum on the active set an iterative solver's answer z reveals (OSQP's
     polish), corrected by a few active-set steps where that set was off: one KKT solve
     each, kept once primal and dual feasible. ADMM / ALM answers carry rounding that depends
@@ -114,15 +129,22 @@ class Hierarchy:
     @cached_property
     def levels(self) -> list[Level]:
         s = self.starts
-        return [Level(name, self.A[s[k]:s[k + 1]], self.b[s[k]:s[k + 1]], float(self.damping[k]))
-                for k, name in enumerate(self.names)]
+        return [
+            Level(name, self.A[s[k] : s[k + 1]], self.b[s[k] : s[k + 1]], float(self.damping[k]))
+            for k, name in enumerate(self.names)
+        ]
 
     @classmethod
-    def of(cls, levels: list[Level]) -> "Hierarchy":
+    def of(cls, levels: list[Level]) -> Hierarchy:
         levels = [lv for lv in levels if lv.A.shape[0]]
         starts = np.cumsum([0] + [lv.A.shape[0] for lv in levels])
-        return cls([lv.name for lv in levels], np.concatenate([lv.A for lv in levels]),
-                   np.concatenate([lv.b for lv in levels]), starts, np.array([lv.damping for lv in levels]))
+        return cls(
+            [lv.name for lv in levels],
+            np.concatenate([lv.A for lv in levels]),
+            np.concatenate([lv.b for lv in levels]),
+            starts,
+            np.array([lv.damping for lv in levels]),
+        )
 
 
 @dataclass(slots=True)
@@ -132,8 +154,13 @@ class Solution:
     active: list[str]  # hard constraints at their bound
 
 
-def _active(hard: HardConstraints, x: np.ndarray, at_upper: np.ndarray, at_lower: np.ndarray,
-            tolerance: float) -> list[str]:
+def _active(
+    hard: HardConstraints,
+    x: np.ndarray,
+    at_upper: np.ndarray,
+    at_lower: np.ndarray,
+    tolerance: float,
+) -> list[str]:
     """The hard constraints x sits on: the bounds found by kernels.finish, and the
     rows of G x <= h within tolerance."""
     names = [hard.upper_names[i] for i in at_upper] + [hard.lower_names[i] for i in at_lower]
@@ -166,15 +193,22 @@ class HierarchicalQP:
         if x is None:
             self.counts["QPs"] += 1
             levels = hierarchy.levels
-            x = self._solve_daqp(levels, hard) if self.solver == "daqp" else self._solve_sequential(levels, hard)
+            x = (
+                self._solve_daqp(levels, hard)
+                if self.solver == "daqp"
+                else self._solve_sequential(levels, hard)
+            )
         else:
             self.counts["closed form"] += 1
         # Solver noise within tolerance: keep the bounds exact.
-        x, at_upper, at_lower, norms = kernels.finish(x, hard.lower, hard.upper, hierarchy.A, hierarchy.b,
-                                                      hierarchy.starts, ACTIVE_TOLERANCE)
+        x, at_upper, at_lower, norms = kernels.finish(
+            x, hard.lower, hard.upper, hierarchy.A, hierarchy.b, hierarchy.starts, ACTIVE_TOLERANCE
+        )
         residuals = list(zip(hierarchy.names, norms.tolist()))
         active = _active(hard, x, at_upper, at_lower, ACTIVE_TOLERANCE)
-        return Solution(x, residuals, active + [f"{name} (solver gave up)" for name in self.failed_levels])
+        return Solution(
+            x, residuals, active + [f"{name} (solver gave up)" for name in self.failed_levels]
+        )
 
     # -- no hard constraint active: the closed form ------------------------------------
     def _equality_hierarchy(self, hierarchy: Hierarchy, hard: HardConstraints) -> np.ndarray | None:
@@ -182,8 +216,17 @@ class HierarchicalQP:
         (kernels.equality_hierarchy); the answer when it keeps every hard constraint, since
         an active-set QP with nothing active lands on that very point. None otherwise."""
         try:
-            x, ok = kernels.equality_hierarchy(hierarchy.A, hierarchy.b, hierarchy.starts, hierarchy.damping,
-                                               hard.lower, hard.upper, hard.G, hard.h, self.tolerance)
+            x, ok = kernels.equality_hierarchy(
+                hierarchy.A,
+                hierarchy.b,
+                hierarchy.starts,
+                hierarchy.damping,
+                hard.lower,
+                hard.upper,
+                hard.G,
+                hard.h,
+                self.tolerance,
+            )
         except np.linalg.LinAlgError:  # singular rows: the QPs handle them
             return None
         return x if ok else None
@@ -230,13 +273,25 @@ class HierarchicalQP:
             self._damping = Level("damping", np.eye(n), np.zeros(n), damping=0.0)
         return self._damping
 
-    def _daqp_level(self, level: Level, equal_A: np.ndarray, equal_b: np.ndarray,
-                    hard: HardConstraints) -> np.ndarray | None:
+    def _daqp_level(
+        self, level: Level, equal_A: np.ndarray, equal_b: np.ndarray, hard: HardConstraints
+    ) -> np.ndarray | None:
         """min ||A x - b||^2 + mu ||x||^2 s.t. equal_A x = equal_b and the hard constraints
         (the damping level: min ||x||^2); None when DAQP finds it infeasible."""
-        H, f, M, upper, lower, sense = kernels.level_qp(level.A, level.b, level.damping, equal_A, equal_b,
-                                                        hard.lower, hard.upper, hard.G, hard.h)
-        solution, _, flag, _ = self._daqp_solve(H, f, M, upper, lower, sense, primal_tol=self.tolerance, eps_prox=0.0)
+        H, f, M, upper, lower, sense = kernels.level_qp(
+            level.A,
+            level.b,
+            level.damping,
+            equal_A,
+            equal_b,
+            hard.lower,
+            hard.upper,
+            hard.G,
+            hard.h,
+        )
+        solution, _, flag, _ = self._daqp_solve(
+            H, f, M, upper, lower, sense, primal_tol=self.tolerance, eps_prox=0.0
+        )
         return np.asarray(solution) if flag >= 0 else None
 
     def _qp(self, P, q, C, c_low, c_high) -> np.ndarray:
@@ -250,7 +305,8 @@ class HierarchicalQP:
             P, G = sparse.csc_matrix(P), sparse.csc_matrix(G)
             options.update(max_iter=20000, eps_rel=self.tolerance)
 
-        for attempt in range(3):  # an ADMM/ALM solver can misjudge a tight degenerate QP: loosen, retry
+        # An ADMM/ALM solver can misjudge a tight degenerate QP: loosen, retry.
+        for _attempt in range(3):
             if self.solver == "osqp":
                 z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
             else:
@@ -273,25 +329,40 @@ class HierarchicalQP:
             P = AZ.T @ AZ + level.damping * np.eye(Z.shape[1])
             q = -AZ.T @ (level.b - level.A @ x) + level.damping * (Z.T @ x)
             C = np.vstack([Z, hard.G @ Z]) if hard.G.size else Z
-            c_high = np.concatenate([hard.upper - x, hard.h - hard.G @ x]) if hard.G.size else hard.upper - x
-            c_low = np.concatenate([hard.lower - x, np.full(hard.h.size, -np.inf)]) if hard.G.size else hard.lower - x
+            c_high = (
+                np.concatenate([hard.upper - x, hard.h - hard.G @ x])
+                if hard.G.size
+                else hard.upper - x
+            )
+            c_low = (
+                np.concatenate([hard.lower - x, np.full(hard.h.size, -np.inf)])
+                if hard.G.size
+                else hard.lower - x
+            )
             try:
                 # A margin of ten solver tolerances keeps z = 0 strictly inside, so no
                 # backend mistakes a tight bound for infeasibility; the final clip keeps
                 # the bounds exact.
                 margin = 10 * self.tolerance
-                x = x + Z @ self._qp(P, q, C, np.minimum(c_low, 0.0) - margin, np.maximum(c_high, 0.0) + margin)
+                x = x + Z @ self._qp(
+                    P, q, C, np.minimum(c_low, 0.0) - margin, np.maximum(c_high, 0.0) + margin
+                )
             except InfeasibleStep:
                 # z = 0 is feasible by construction: a solver that gives up on a degenerate
                 # level leaves it where the levels above put it (reported as its residual).
                 self.failed_levels.append(level.name)
             solved_rows = np.vstack([solved_rows, level.A])
             _, sv, Vt = np.linalg.svd(solved_rows, full_matrices=True)
-            rank = int(np.count_nonzero(sv > FREEZE_RANK_TOLERANCE * max(sv[0], 1.0))) if sv.size else 0
+            rank = (
+                int(np.count_nonzero(sv > FREEZE_RANK_TOLERANCE * max(sv[0], 1.0)))
+                if sv.size
+                else 0
+            )
             if rank >= n:
                 break
             Z = Vt[rank:].T
         return x
+
 
 # The level list (data): the primary first (J_R, or J_RD then J_RP for approach, eq. 10's
 # priority), then the secondary rows grouped by criterion; damping closes every solve.
@@ -304,7 +375,9 @@ SECONDARY_LEVELS: tuple[tuple[str, frozenset[str]], ...] = (
 )
 
 
-_LEVEL_OF_CRITERION = {criterion: i for i, (_, criteria) in enumerate(SECONDARY_LEVELS) for criterion in criteria}
+_LEVEL_OF_CRITERION = {
+    criterion: i for i, (_, criteria) in enumerate(SECONDARY_LEVELS) for criterion in criteria
+}
 
 
 def _first(pair: tuple) -> int:
@@ -315,7 +388,10 @@ def levels_from_stack(stack: StepStack) -> Hierarchy:
     primary = stack.primary
     if isinstance(primary, ApproachTask):
         names = ["relative_distance", "relative_position"]
-        blocks, rates = [primary.J_RD, primary.J_RP], [primary.distance_and_rotation, primary.linear]
+        blocks, rates = (
+            [primary.J_RD, primary.J_RP],
+            [primary.distance_and_rotation, primary.linear],
+        )
     else:
         names, blocks, rates = ["relative"], [primary.J_R], [primary.twist]
     starts = [0]
@@ -323,8 +399,9 @@ def levels_from_stack(stack: StepStack) -> Hierarchy:
         starts.append(starts[-1] + J.shape[0])
     damping = [REGULARISATION] * len(names)
     current = -1
-    for level, rows in sorted(((_LEVEL_OF_CRITERION[r.name.partition("/")[0]], r) for r in stack.secondary),
-                              key=_first):
+    for level, rows in sorted(
+        ((_LEVEL_OF_CRITERION[r.name.partition("/")[0]], r) for r in stack.secondary), key=_first
+    ):
         if level != current:
             names.append(SECONDARY_LEVELS[level][0])
             starts.append(starts[-1])
@@ -333,7 +410,9 @@ def levels_from_stack(stack: StepStack) -> Hierarchy:
         blocks.append(rows.J)
         rates.append(rows.z)
         starts[-1] += rows.J.shape[0]
-    return Hierarchy(names, np.concatenate(blocks), np.concatenate(rates), np.array(starts), np.array(damping))
+    return Hierarchy(
+        names, np.concatenate(blocks), np.concatenate(rates), np.array(starts), np.array(damping)
+    )
 
 
 class HQPResolver:

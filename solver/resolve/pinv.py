@@ -27,7 +27,9 @@ def resolve(stack: StepStack, self_motion: str = "constrained") -> tuple[np.ndar
     else:
         distance = damped_pseudo_inverse(primary.J_RD)
         position = damped_pseudo_inverse(primary.J_RP)
-        qdot = distance.pinv @ primary.distance_and_rotation + distance.projector @ (position.pinv @ primary.linear)
+        qdot = distance.pinv @ primary.distance_and_rotation + distance.projector @ (
+            position.pinv @ primary.linear
+        )
     composite = stack.composite()
     if composite is not None:
         J_C, z_H = composite
