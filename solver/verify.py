@@ -416,175 +416,15 @@ class Verifier:
     ) -> Verdict:
         """Segment by segment, in time order, up to the first segment that breaks a promise
         (its earliest violation is the verdict's: nothing after it is returned anyway)."""
-        wc, tol = self.workcell, self.tolerance
-        count = len(q)
-        R_samples, p_samples = np.empty((count, 3, 3)), np.empty((count, 3))
-        obstacle, arm = np.full(count, np.inf), np.full(count, np.inf)
-        done = np.zeros(count, dtype=bool)
-        has_obstacles = bool(self.clearance.obstacles)
-        rates = self._rate_violations(times, v, a)
-        worst_position = worst_orientation = None
-        worst_limit = 0.0
-        min_obstacle, min_arm = (math.inf if has_obstacles else None), math.inf
+        reading = _Reading(self, times, q, v, a, deadline)
         violation = None
         for index, segment in enumerate(segments):
             deadline.check()
-            violations = [
-                Violation(kind, index, float(times[k]), detail)
-                for k, kind, detail in rates
-                if segment.first <= k <= segment.last
-            ]
-            # The samples in time order, a chunk at a time: a collision at a sample ends the
-            # look there (nothing after it is returned).
-            last = segment.last
-            for chunk in range(segment.first, segment.last + 1, SAMPLE_CHUNK):
-                todo = np.arange(chunk, min(chunk + SAMPLE_CHUNK, segment.last + 1))
-                todo = todo[~done[todo]]
-                if todo.size:
-                    R_samples[todo], p_samples[todo], obstacle[todo], arm[todo] = self._relative(
-                        q[todo], True, deadline
-                    )
-                    done[todo] = True
-                window = slice(chunk, min(chunk + SAMPLE_CHUNK, segment.last + 1))
-                if (obstacle[window] < 0.0).any() or (arm[window] < 0.0).any():
-                    last = min(chunk + SAMPLE_CHUNK - 1, segment.last)
-                    break
-            span = np.arange(segment.first, last + 1)
-            for kind, values in (("obstacle", obstacle), ("arm", arm)):
-                hit = segment.first + np.flatnonzero(values[span] < 0.0)
-                if hit.size:
-                    violations.append(
-                        Violation(
-                            "collision",
-                            index,
-                            float(times[hit[0]]),
-                            f"{kind} distance {values[hit[0]]:.3g} m",
-                        )
-                    )
-            # Probe points after a sample that already fails need no look.
-            horizon = min((x.time for x in violations), default=math.inf)
-            if last < segment.last:  # cut short at a collision: the rest of the segment is not read
-                segment = CheckedSegment(
-                    segment.task, segment.first, last, segment.commanded, False
-                )
-            t, Q, interval = quintic_probe(times, q, v, a, segment.first, segment.last)
-            within = t <= horizon
-            # Joint position limits (hqp): widened to where a recovery starts outside them.
-            lower, upper = wc.lower, wc.upper
-            if segment.task < 0:
-                lower, upper = (
-                    np.minimum(lower, q[segment.first]),
-                    np.maximum(upper, q[segment.first]),
-                )
-            over = np.maximum(Q - upper, lower - Q)
-            on_sample = np.arange(len(t)) % PROBE_DENSITY == 0
-            allowance = np.where(on_sample, LIMIT_ROUNDING, INTERPOLATION_ALLOWANCE)[:, None]
-            worst_limit = max(worst_limit, float(over[::PROBE_DENSITY].max(initial=0.0)))
-            if self.hard_position_limits and np.any(over > allowance):
-                k, j = np.argwhere(over > allowance)[0]
-                side = "upper" if Q[k, j] > upper[j] else "lower"
-                violations.append(
-                    Violation(
-                        "joint_limits",
-                        index,
-                        float(t[k]),
-                        f"{wc.joint_names[j]} {Q[k, j]:.6g} past its {side} limit by "
-                        f"{over[k, j]:.3g}",
-                    )
-                )
-            # T_R at every probe point: the samples' from above, the points between them by
-            # forward kinematics (with clearances where the samples' cannot rule a collision out).
-            R_probe, p_probe = np.empty((len(t), 3, 3)), np.empty((len(t), 3))
-            R_probe[on_sample], p_probe[on_sample] = (
-                R_samples[interval[on_sample]],
-                p_samples[interval[on_sample]],
-            )
-            commanded = segment.commanded
-            path_checked = commanded is not None and not isinstance(commanded, CommandedGoal)
-            clear = self._needs_clearance(q, obstacle, arm, Q, interval, segment)
-            clear = clear[within[clear]]
-            between = np.flatnonzero(~on_sample & within)
-            need = np.union1d(between, clear) if path_checked else clear
-            if need.size:
-                R_need, p_need, o_need, a_need = self._relative(Q[need], bool(clear.size), deadline)
-                R_probe[need], p_probe[need] = R_need, p_need
-                if clear.size:
-                    in_clear = np.isin(need, clear)
-                    o_need, a_need = o_need[in_clear], a_need[in_clear]
-                    if has_obstacles and o_need.size:
-                        min_obstacle = min(min_obstacle, float(o_need.min()))
-                    if a_need.size:
-                        min_arm = min(min_arm, float(a_need.min()))
-                    for kind, values in (("obstacle", o_need), ("arm", a_need)):
-                        hit = np.flatnonzero(values < 0.0)
-                        if hit.size:
-                            k = need[in_clear][hit[0]]
-                            violations.append(
-                                Violation(
-                                    "collision",
-                                    index,
-                                    float(t[k]),
-                                    f"{kind} distance {values[hit[0]]:.3g} m",
-                                )
-                            )
-            if path_checked:
-                checked = on_sample | np.isin(np.arange(len(t)), need)
-                position, orientation = commanded.deviation(
-                    R_probe[checked], p_probe[checked], tol, deadline
-                )
-                worst_position = max(worst_position or 0.0, float(position.max()))
-                worst_orientation = max(worst_orientation or 0.0, float(orientation.max()))
-                off = np.flatnonzero((position > tol.position) | (orientation > tol.orientation))
-                if off.size:
-                    k = off[0]
-                    violations.append(
-                        Violation(
-                            "tracking",
-                            index,
-                            float(t[checked][k]),
-                            f"{position[k]:.3g} m / {orientation[k]:.3g} rad from the commanded "
-                            "path "
-                            f"(tolerance {tol.position:g} m / {tol.orientation:g} rad)",
-                        )
-                    )
-            # A task's end: at rest, at its goal.
-            if segment.complete and segment.task >= 0:
-                k = segment.last
-                goal = commanded.end
-                position = float(np.linalg.norm(p_samples[k] - goal.translation))
-                orientation = float(rotation_angles((goal.rotation.T @ R_samples[k])[None])[0])
-                position_tolerance, orientation_tolerance = self.goal_tolerance
-                if position > position_tolerance * (
-                    1 + 1e-6
-                ) or orientation > orientation_tolerance * (1 + 1e-6):
-                    violations.append(
-                        Violation(
-                            "tracking",
-                            index,
-                            float(times[k]),
-                            f"ends {position:.3g} m / {orientation:.3g} rad from its goal",
-                        )
-                    )
-                if self.velocity_limit is not None and np.abs(v[k]).max() > 0.0:
-                    violations.append(
-                        Violation("timing", index, float(times[k]), "does not end at rest")
-                    )
-            if has_obstacles:
-                min_obstacle = min(min_obstacle, float(obstacle[span].min()))
-            min_arm = min(min_arm, float(arm[span].min()))
+            violations = reading.segment(index, segment)
             if violations:
                 violation = min(violations, key=lambda x: x.time)
                 break
-        checked_samples = np.flatnonzero(done)
-        relative = [pin.SE3(R_samples[k], p_samples[k]) if done[k] else None for k in range(count)]
-        return Verdict(
-            violation,
-            None if worst_position is None else (worst_position, worst_orientation),
-            worst_limit,
-            min_obstacle,
-            float(min_arm) if checked_samples.size else math.inf,
-            relative,
-        )
+        return reading.verdict(violation)
 
     def _rate_violations(
         self, times: np.ndarray, v: np.ndarray, a: np.ndarray
@@ -647,3 +487,178 @@ class Verifier:
         if not rows.size:
             return np.zeros(0, dtype=int)
         return (rows[:, None] * D + np.arange(1, D)[None, :]).ravel()
+
+
+class _Reading:
+    """One check's state: T_R and the distances at each sample (computed once, in time order,
+    as far as the check reads) and the running extremes the verdict reports."""
+
+    def __init__(self, verifier: Verifier, times, q, v, a, deadline: Deadline):
+        self.verifier, self.deadline = verifier, deadline
+        self.times, self.q, self.v, self.a = times, q, v, a
+        count = len(q)
+        self.R, self.p = np.empty((count, 3, 3)), np.empty((count, 3))
+        self.obstacle, self.arm = np.full(count, np.inf), np.full(count, np.inf)
+        self.done = np.zeros(count, dtype=bool)
+        self.has_obstacles = bool(verifier.clearance.obstacles)
+        self.rates = verifier._rate_violations(times, v, a)
+        self.worst_position: float | None = None
+        self.worst_orientation: float | None = None
+        self.worst_limit = 0.0
+        self.min_obstacle: float | None = math.inf if self.has_obstacles else None
+        self.min_arm = math.inf
+
+    def segment(self, index: int, segment: CheckedSegment) -> list[Violation]:
+        """Every promise the segment breaks, up to its first collision at a sample."""
+        violations = [
+            Violation(kind, index, float(self.times[k]), detail)
+            for k, kind, detail in self.rates
+            if segment.first <= k <= segment.last
+        ]
+        last = self._read_samples(segment)
+        span = np.arange(segment.first, last + 1)
+        violations += self._sample_collisions(index, span)
+        # Probe points after a sample that already fails need no look.
+        horizon = min((x.time for x in violations), default=math.inf)
+        if last < segment.last:  # cut short at a collision: the rest of the segment is not read
+            segment = CheckedSegment(segment.task, segment.first, last, segment.commanded, False)
+        t, Q, interval = quintic_probe(
+            self.times, self.q, self.v, self.a, segment.first, segment.last
+        )
+        on_sample = np.arange(len(t)) % PROBE_DENSITY == 0
+        violations += self._position_limits(index, segment, t, Q, on_sample)
+        violations += self._probe(index, segment, t, Q, interval, on_sample, t <= horizon)
+        violations += self._goal(index, segment)
+        if self.min_obstacle is not None:
+            self.min_obstacle = min(self.min_obstacle, float(self.obstacle[span].min()))
+        self.min_arm = min(self.min_arm, float(self.arm[span].min()))
+        return violations
+
+    def _read_samples(self, segment: CheckedSegment) -> int:
+        """T_R and the distances at the segment's samples, a chunk at a time; the last sample
+        read (a collision at a sample ends the look: nothing after it is returned)."""
+        for chunk in range(segment.first, segment.last + 1, SAMPLE_CHUNK):
+            end = min(chunk + SAMPLE_CHUNK, segment.last + 1)
+            todo = np.arange(chunk, end)
+            todo = todo[~self.done[todo]]
+            if todo.size:
+                self.R[todo], self.p[todo], self.obstacle[todo], self.arm[todo] = (
+                    self.verifier._relative(self.q[todo], True, self.deadline)
+                )
+                self.done[todo] = True
+            if (self.obstacle[chunk:end] < 0.0).any() or (self.arm[chunk:end] < 0.0).any():
+                return end - 1
+        return segment.last
+
+    def _sample_collisions(self, index: int, span: np.ndarray) -> list[Violation]:
+        out = []
+        for kind, values in (("obstacle", self.obstacle), ("arm", self.arm)):
+            hit = span[0] + np.flatnonzero(values[span] < 0.0)
+            if hit.size:
+                detail = f"{kind} distance {values[hit[0]]:.3g} m"
+                out.append(Violation("collision", index, float(self.times[hit[0]]), detail))
+        return out
+
+    def _position_limits(self, index, segment, t, Q, on_sample) -> list[Violation]:
+        """Joint position limits at the probe (hard in hqp), widened to where a recovery
+        starts outside them."""
+        wc = self.verifier.workcell
+        lower, upper = wc.lower, wc.upper
+        if segment.task < 0:
+            start = self.q[segment.first]
+            lower, upper = np.minimum(lower, start), np.maximum(upper, start)
+        over = np.maximum(Q - upper, lower - Q)
+        allowance = np.where(on_sample, LIMIT_ROUNDING, INTERPOLATION_ALLOWANCE)[:, None]
+        self.worst_limit = max(self.worst_limit, float(over[::PROBE_DENSITY].max(initial=0.0)))
+        if not (self.verifier.hard_position_limits and np.any(over > allowance)):
+            return []
+        k, j = np.argwhere(over > allowance)[0]
+        side = "upper" if Q[k, j] > upper[j] else "lower"
+        detail = f"{wc.joint_names[j]} {Q[k, j]:.6g} past its {side} limit by {over[k, j]:.3g}"
+        return [Violation("joint_limits", index, float(t[k]), detail)]
+
+    def _probe(self, index, segment, t, Q, interval, on_sample, within) -> list[Violation]:
+        """T_R at every probe point (the samples' from above, the points between them by
+        forward kinematics) with clearances where the samples' cannot rule a collision out:
+        the collisions there, and the distance from the commanded path."""
+        commanded = segment.commanded
+        path_checked = commanded is not None and not isinstance(commanded, CommandedGoal)
+        clear = self.verifier._needs_clearance(
+            self.q, self.obstacle, self.arm, Q, interval, segment
+        )
+        clear = clear[within[clear]]
+        between = np.flatnonzero(~on_sample & within)
+        need = np.union1d(between, clear) if path_checked else clear
+        R, p = np.empty((len(t), 3, 3)), np.empty((len(t), 3))
+        R[on_sample], p[on_sample] = self.R[interval[on_sample]], self.p[interval[on_sample]]
+        violations = []
+        if need.size:
+            R[need], p[need], obstacle, arm = self.verifier._relative(
+                Q[need], bool(clear.size), self.deadline
+            )
+            if clear.size:
+                in_clear = np.isin(need, clear)
+                points = need[in_clear]
+                violations += self._probe_collisions(
+                    index, t[points], obstacle[in_clear], arm[in_clear]
+                )
+        if path_checked:
+            checked = on_sample | np.isin(np.arange(len(t)), need)
+            violations += self._path(index, commanded, t[checked], R[checked], p[checked])
+        return violations
+
+    def _probe_collisions(self, index, t, obstacle, arm) -> list[Violation]:
+        if self.min_obstacle is not None and obstacle.size:
+            self.min_obstacle = min(self.min_obstacle, float(obstacle.min()))
+        if arm.size:
+            self.min_arm = min(self.min_arm, float(arm.min()))
+        out = []
+        for kind, values in (("obstacle", obstacle), ("arm", arm)):
+            hit = np.flatnonzero(values < 0.0)
+            if hit.size:
+                detail = f"{kind} distance {values[hit[0]]:.3g} m"
+                out.append(Violation("collision", index, float(t[hit[0]]), detail))
+        return out
+
+    def _path(self, index, commanded, t, R, p) -> list[Violation]:
+        tol = self.verifier.tolerance
+        position, orientation = commanded.deviation(R, p, tol, self.deadline)
+        self.worst_position = max(self.worst_position or 0.0, float(position.max()))
+        self.worst_orientation = max(self.worst_orientation or 0.0, float(orientation.max()))
+        off = np.flatnonzero((position > tol.position) | (orientation > tol.orientation))
+        if not off.size:
+            return []
+        k = off[0]
+        detail = (
+            f"{position[k]:.3g} m / {orientation[k]:.3g} rad from the commanded path "
+            f"(tolerance {tol.position:g} m / {tol.orientation:g} rad)"
+        )
+        return [Violation("tracking", index, float(t[k]), detail)]
+
+    def _goal(self, index: int, segment: CheckedSegment) -> list[Violation]:
+        """A task's end: a sample at rest, at its goal."""
+        if not segment.complete or segment.task < 0:
+            return []
+        k = segment.last
+        goal = segment.commanded.end
+        position = float(np.linalg.norm(self.p[k] - goal.translation))
+        orientation = float(rotation_angles((goal.rotation.T @ self.R[k])[None])[0])
+        position_tolerance, orientation_tolerance = self.verifier.goal_tolerance
+        out = []
+        if position > position_tolerance * (1 + 1e-6) or orientation > orientation_tolerance * (
+            1 + 1e-6
+        ):
+            detail = f"ends {position:.3g} m / {orientation:.3g} rad from its goal"
+            out.append(Violation("tracking", index, float(self.times[k]), detail))
+        if self.verifier.velocity_limit is not None and np.abs(self.v[k]).max() > 0.0:
+            out.append(Violation("timing", index, float(self.times[k]), "does not end at rest"))
+        return out
+
+    def verdict(self, violation: Violation | None) -> Verdict:
+        done = self.done
+        relative = [pin.SE3(self.R[k], self.p[k]) if done[k] else None for k in range(len(done))]
+        path = None
+        if self.worst_position is not None and self.worst_orientation is not None:
+            path = (self.worst_position, self.worst_orientation)
+        min_arm = float(self.min_arm) if done.any() else math.inf
+        return Verdict(violation, path, self.worst_limit, self.min_obstacle, min_arm, relative)
