@@ -72,7 +72,7 @@ def _on_path_prefix(
     commanded,
     tolerance: PathTolerance,
     deadline: Deadline,
-) -> int:
+) -> tuple[int, str | None]:
     """The index of the last point of a failed segment before its first point in collision
     or off the commanded path (an approach's way is free): the part worth timing; and what
     collided, if that is where it stops."""
@@ -113,31 +113,57 @@ def deliver(
     max_points: int,
     deadline: Deadline = NO_DEADLINE,
 ) -> Delivered:
-    timing = request.timing
-    tolerance = PathTolerance(request.tolerances.path.position, request.tolerances.path.orientation)
-    integration = timing.parameterization == "integration"
-    velocity = workcell.velocity_limit * timing.velocity_scale
-    acceleration = workcell.acceleration_limit * timing.acceleration_scale
-    verifier = Verifier(
-        workcell,
-        clearance,
-        tolerance,
-        (request.tolerances.position, request.tolerances.orientation),
-        hard_position_limits=request.mode == "hqp",
-        velocity_limit=None if integration else velocity,
-        acceleration_limit=None if integration else acceleration,
-    )
-    segments = [replace(s) for s in outcome.segments]
-    commanded = {
-        s.task: commanded_path(
-            specs[s.task],
-            KinematicState(workcell, outcome.path[s.start_index]).relative_pose.copy(),
+    """Time each segment, sample, verify; cut to the checked prefix while a promise breaks."""
+    delivery = _Delivery(request, workcell, clearance, specs, outcome, max_points, deadline)
+    delivery.keep_the_planners_prefix()
+    if not delivery.integration:
+        delivery.time_segments()
+    delivery.sample_and_check()
+    delivery.cut_to_what_holds()
+    return delivery.delivered()
+
+
+class _Delivery:
+    """The segments on their way out: their paths, their timed pieces, the samples and the
+    verifier's verdict on them, and the failure that ends the plan (if any)."""
+
+    def __init__(self, request, workcell, clearance, specs, outcome, max_points, deadline):
+        timing = request.timing
+        self.workcell, self.clearance, self.deadline = workcell, clearance, deadline
+        self.period, self.max_points = timing.sample_period, max_points
+        self.tolerance = PathTolerance(
+            request.tolerances.path.position, request.tolerances.path.orientation
         )
-        for s in segments
-        if s.task >= 0
-    }
-    paths = []
-    for segment in segments:
+        self.integration = timing.parameterization == "integration"
+        self.velocity = workcell.velocity_limit * timing.velocity_scale
+        self.acceleration = workcell.acceleration_limit * timing.acceleration_scale
+        self.verifier = Verifier(
+            workcell,
+            clearance,
+            self.tolerance,
+            (request.tolerances.position, request.tolerances.orientation),
+            hard_position_limits=request.mode == "hqp",
+            velocity_limit=None if self.integration else self.velocity,
+            acceleration_limit=None if self.integration else self.acceleration,
+        )
+        self.segments = [replace(s) for s in outcome.segments]
+        self.commanded = {
+            s.task: commanded_path(
+                specs[s.task],
+                KinematicState(workcell, outcome.path[s.start_index]).relative_pose.copy(),
+            )
+            for s in self.segments
+            if s.task >= 0
+        }
+        self.paths = [self._segment_path(request, outcome, s) for s in self.segments]
+        self.complete = [True] * len(self.segments)
+        self.failure = outcome.failure
+        self.verifier_failed = False  # the failure is one the returned samples themselves show
+        self.warnings: list[str] = []
+        self.pieces: list = []
+
+    @staticmethod
+    def _segment_path(request, outcome: PathOutcome, segment: SegmentOutcome) -> SegmentPath:
         tau = outcome.tau[segment.start_index : segment.end_index + 1].copy()
         tau[0] = 0.0  # the first point closes the previous segment
         keep_speed = (
@@ -145,142 +171,155 @@ def deliver(
             and request.tasks[segment.task].keep_speed
             and segment.type != "approach"
         )
-        paths.append(
-            SegmentPath(outcome.path[segment.start_index : segment.end_index + 1], tau, keep_speed)
+        points = outcome.path[segment.start_index : segment.end_index + 1]
+        return SegmentPath(points, tau, keep_speed)
+
+    def keep_the_planners_prefix(self) -> None:
+        """The planner stopped in the last segment: keep what is clear and on the path."""
+        if self.failure is None:
+            return
+        self.complete[-1] = False
+        last = self.segments[-1]
+        if last.task < 0:
+            return
+        keep, collided = _on_path_prefix(
+            self.workcell,
+            self.clearance,
+            self.paths[-1].points,
+            self.commanded[last.task],
+            self.tolerance,
+            self.deadline,
         )
-    complete = [True] * len(segments)
-    failure = outcome.failure
-    verifier_failed = False  # the failure is one the returned samples themselves show
-    if failure is not None:  # the planner stopped in the last segment: keep what is on the path
-        complete[-1] = False
-        last = segments[-1]
-        if last.task >= 0:
-            keep, collided = _on_path_prefix(
-                workcell, clearance, paths[-1].points, commanded[last.task], tolerance, deadline
-            )
-            paths[-1] = _truncated(paths[-1], keep)
-            if collided:  # the plan stops earlier than the planner did: at a collision
-                failure = Failure(
-                    "collision", last.task, f"{_label(last)}: {collided} (then {failure.detail})"
-                )
-                verifier_failed = True
+        self.paths[-1] = _truncated(self.paths[-1], keep)
+        if collided:  # the plan stops earlier than the planner did: at a collision
+            detail = f"{_label(last)}: {collided} (then {self.failure.detail})"
+            self.failure = Failure("collision", last.task, detail)
+            self.verifier_failed = True
 
-    def checked() -> list[CheckedSegment]:
-        return [
-            CheckedSegment(s.task, first, end, commanded[s.task] if s.task >= 0 else None, done)
-            for s, (first, end), done in zip(segments, bounds, complete)
-        ]
-
-    def time_one(path: SegmentPath):
-        """The path timed to end at rest; None where TOPP-RA finds no parameterisation."""
+    def _time_one(self, path: SegmentPath):
+        """The path timed to end at rest (a single point: a rest); None where TOPP-RA finds
+        no parameterisation."""
         if len(path.points) == 1:
-            return None
+            return rest_piece(path.points[0], path.tau[0], 0)
         return time_segment(
             path,
-            velocity,
-            acceleration,
-            timing.sample_period,
-            workcell.lower,
-            workcell.upper,
-            deadline,
+            self.velocity,
+            self.acceleration,
+            self.period,
+            self.workcell.lower,
+            self.workcell.upper,
+            self.deadline,
         )
 
-    def stop_in(k: int, keep: int) -> None:
-        """The plan stops in segment k, after its point `keep`: what follows is dropped."""
-        paths[k] = _truncated(paths[k], keep)
-        del paths[k + 1 :], segments[k + 1 :], complete[k + 1 :]
-        complete[k] = False
-
-    def sampled() -> tuple[Timed, list[tuple[int, int]]]:
-        if integration:
-            return _integration(paths, timing.sample_period)
-        timed = _sampled(pieces, workcell.dof, timing.sample_period, max_points, deadline)
-        return timed, timed.segment_bounds
-
-    def check():
-        return verifier.check(
-            timed.times, timed.positions, timed.velocities, timed.accelerations, checked(), deadline
-        )
-
-    warnings: list[str] = []
-    pieces: list = []
-    if integration:
-        warnings.append(
-            "parameterization 'integration': the planner's own steps, a debugging view; the "
-            "velocity and "
-            "acceleration limits and rest at task ends are not promised (the path, limits and "
-            "clearances are checked)"
-        )
-    else:
-        for k, path in enumerate(paths):
-            piece = (
-                time_one(path)
-                if len(path.points) > 1
-                else rest_piece(path.points[0], path.tau[0], 0)
-            )
+    def time_segments(self) -> None:
+        for k, path in enumerate(self.paths):
+            piece = self._time_one(path)
             if piece is None:  # a segment TOPP-RA cannot time: the plan stops before it
-                failure = failure or Failure(
+                self.failure = self.failure or Failure(
                     "timing",
-                    segments[k].task,
-                    f"{_label(segments[k])}: the path cannot be timed within the joint limits "
-                    "(TOPP-RA found no parameterisation)",
+                    self.segments[k].task,
+                    f"{_label(self.segments[k])}: the path cannot be timed within the joint "
+                    "limits (TOPP-RA found no parameterisation)",
                 )
-                stop_in(k, 0)
-                pieces.append(rest_piece(paths[k].points[0], 0.0, 0))
+                self._stop_in(k, 0)
+                self.pieces.append(rest_piece(self.paths[k].points[0], 0.0, 0))
                 break
-            pieces.append(piece)
-    timed, bounds = sampled()
-    verdict = check()
-    backoff = 1
-    for _ in range(CUT_ATTEMPTS + 1):
-        violation = verdict.violation
-        if violation is None:
-            break
-        k = violation.segment
-        if not verifier_failed:  # the first thing the returned samples break is why they stop
-            then = f" (then {failure.detail})" if failure else ""
-            failure = Failure(
-                violation.kind, segments[k].task, f"{_label(segments[k])}: {violation.detail}{then}"
+            self.pieces.append(piece)
+
+    def _stop_in(self, k: int, keep: int) -> None:
+        """The plan stops in segment k, after its point `keep`: what follows is dropped."""
+        self.paths[k] = _truncated(self.paths[k], keep)
+        del self.paths[k + 1 :], self.segments[k + 1 :], self.complete[k + 1 :]
+        self.complete[k] = False
+
+    def sample_and_check(self) -> None:
+        if self.integration:
+            self.timed, self.bounds = _integration(self.paths, self.period)
+        else:
+            self.timed = _sampled(
+                self.pieces, self.workcell.dof, self.period, self.max_points, self.deadline
             )
-            verifier_failed = True
-        if k == len(segments) - 1 and len(paths[k].points) == 1:
-            break  # already stopped where the task starts
-        # Cut segment k before the violation; drop what follows.
-        first = bounds[k][0]
-        if integration:
-            index = max(
-                int(np.searchsorted(timed.times[first:], violation.time, side="right")) - 1, 0
+            self.bounds = self.timed.segment_bounds
+        checked = [
+            CheckedSegment(s.task, first, end, self.commanded.get(s.task), done)
+            for s, (first, end), done in zip(self.segments, self.bounds, self.complete)
+        ]
+        timed = self.timed
+        self.verdict = self.verifier.check(
+            timed.times,
+            timed.positions,
+            timed.velocities,
+            timed.accelerations,
+            checked,
+            self.deadline,
+        )
+
+    def cut_to_what_holds(self) -> None:
+        """Cut the segment a violation is in before it, backing off further while the
+        verifier still objects; at worst, stop where that segment starts."""
+        backoff = 1
+        for _ in range(CUT_ATTEMPTS + 1):
+            violation = self.verdict.violation
+            if violation is None:
+                return
+            k = violation.segment
+            self._blame(violation)
+            if k == len(self.segments) - 1 and len(self.paths[k].points) == 1:
+                return  # already stopped where the task starts
+            self._stop_in(k, max(self._index_before(k, violation.time) - backoff, 0))
+            backoff *= 4
+            if not self.integration:
+                piece = self._time_one(self.paths[k])
+                if piece is None:
+                    self._stop_in(k, 0)
+                self.pieces = self.pieces[:k] + [
+                    piece or rest_piece(self.paths[k].points[0], 0.0, 0)
+                ]
+            self.sample_and_check()
+        if self.verdict.violation is not None:  # nothing of the segment holds: stop at its start
+            k = self.verdict.violation.segment
+            self._stop_in(k, 0)
+            self.pieces = self.pieces[:k] + [rest_piece(self.paths[k].points[0], 0.0, 0)]
+            self.sample_and_check()
+
+    def _blame(self, violation) -> None:
+        """The first thing the returned samples break is why they stop."""
+        if self.verifier_failed:
+            return
+        segment = self.segments[violation.segment]
+        then = f" (then {self.failure.detail})" if self.failure else ""
+        detail = f"{_label(segment)}: {violation.detail}{then}"
+        self.failure = Failure(violation.kind, segment.task, detail)
+        self.verifier_failed = True
+
+    def _index_before(self, k: int, time: float) -> int:
+        """The planner point of segment k at (or just before) a time of the samples."""
+        first = self.bounds[k][0]
+        if self.integration:
+            after = np.searchsorted(self.timed.times[first:], time, side="right")
+            return max(int(after) - 1, 0)
+        return self.pieces[k].index_at(time - self.timed.times[first])
+
+    def delivered(self) -> Delivered:
+        if self.integration:
+            self.warnings.append(
+                "parameterization 'integration': the planner's own steps, a debugging view; the "
+                "velocity and acceleration limits and rest at task ends are not promised (the "
+                "path, limits and clearances are checked)"
             )
         else:
-            index = pieces[k].index_at(violation.time - timed.times[first])
-        stop_in(k, max(index - backoff, 0))
-        backoff *= 4
-        if not integration:
-            piece = time_one(paths[k])
-            if piece is None:
-                stop_in(k, 0)
-            pieces = pieces[:k] + [piece or rest_piece(paths[k].points[0], 0.0, 0)]
-        timed, bounds = sampled()
-        verdict = check()
-    if verdict.violation is not None:  # nothing of the failing segment holds: stop where it starts
-        k = verdict.violation.segment
-        stop_in(k, 0)
-        pieces = pieces[:k] + [rest_piece(paths[k].points[0], 0.0, 0)]
-        timed, bounds = sampled()
-        verdict = check()
-    if not integration:
-        for path, piece, segment in zip(paths, pieces, segments):
-            warning = slowdown_warning(path, piece, _label(segment))
-            if warning:
-                warnings.append(warning)
-    for segment, (first, end), done in zip(segments, bounds, complete):
-        segment.start_index, segment.end_index = first, end
-        if not done:
-            segment.converged = False
-    if failure is not None:
-        failure.time = float(timed.times[-1])
-    timed.segment_bounds = bounds
-    return Delivered(timed, verdict, failure, segments, warnings)
+            for path, piece, segment in zip(self.paths, self.pieces, self.segments):
+                warning = slowdown_warning(path, piece, _label(segment))
+                if warning:
+                    self.warnings.append(warning)
+        for segment, (first, end), done in zip(self.segments, self.bounds, self.complete):
+            segment.start_index, segment.end_index = first, end
+            if not done:
+                segment.converged = False
+        if self.failure is not None:
+            self.failure.time = float(self.timed.times[-1])
+        self.timed.segment_bounds = self.bounds
+        return Delivered(self.timed, self.verdict, self.failure, self.segments, self.warnings)
 
 
 def _truncated(path: SegmentPath, last: int) -> SegmentPath:
