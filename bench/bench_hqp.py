@@ -51,12 +51,12 @@ def recorded_stacks(request: schemas.PlanRequest) -> list:
 def hqp_planner(request: schemas.PlanRequest, resolver: hqp.HQPResolver):
     """The planner solver.plan builds for an hqp request (no obstacles), with `resolver`."""
     from solver.clearance import Clearance
-    from solver.plan import HardLimits, PlannerSettings, _criteria
+    from solver.plan import HardLimits, PlannerSettings, secondary_criteria
     from solver.planner import Planner
 
     workcell = workcell_from_schema(request.workcell)
     settings = PlannerSettings(step=request.timing.sample_period, hard=HardLimits())
-    return Planner(workcell, Clearance(workcell, []), _criteria(request, workcell, np.array(request.start)), resolver, settings)
+    return Planner(workcell, Clearance(workcell, []), secondary_criteria(request, workcell, np.array(request.start)), resolver, settings)
 
 
 def hqp_step_replay(request: schemas.PlanRequest, shortcut: bool = True):
@@ -66,7 +66,7 @@ def hqp_step_replay(request: schemas.PlanRequest, shortcut: bool = True):
     and feed-forward, the secondary rows, the hard bounds and the hierarchy's resolve.
     Returns (loop, steps, resolver)."""
     from solver.jacobians import KinematicState
-    from solver.plan import _task_spec
+    from solver.plan import task_specs
     from solver.sequence import pose_error
     from solver.stack import MatingTask, StepStack
 
@@ -74,7 +74,7 @@ def hqp_step_replay(request: schemas.PlanRequest, shortcut: bool = True):
     resolver.qp.shortcut = shortcut
     planner = hqp_planner(request, resolver)
     workcell, settings = planner.workcell, planner.settings
-    outcome = planner.plan(np.array(request.start), [_task_spec(t) for t in request.tasks])
+    outcome = planner.plan(np.array(request.start), task_specs(request))
     h = settings.step
     gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
     steps = []
@@ -120,11 +120,11 @@ def pink_step_replay(request: schemas.PlanRequest, steps: int, solver: str):
 
 def planner_loop(request: schemas.PlanRequest) -> float:
     """The hqp planner's integration loop alone (no metrics, no timing), best of 3."""
-    from solver.plan import _task_spec
+    from solver.plan import task_specs
 
     planner = hqp_planner(request, hqp.HQPResolver(request.solver))
     q0 = np.array(request.start)
-    tasks = [_task_spec(t) for t in request.tasks]
+    tasks = task_specs(request)
     return best(lambda: planner.plan(q0, tasks), 3)
 
 

@@ -16,7 +16,7 @@ import schemas
 from common import SQUARE, best
 from solver.clearance import Clearance
 from solver.convert import workcell_from_schema
-from solver.plan import _task_spec, plan
+from solver.plan import plan, task_specs
 from solver.planner import Planner, PlannerSettings, SecondaryCriteria
 from solver.resolve import pinv
 from solver.sequence import error_norms
@@ -30,11 +30,11 @@ def tandem_loop(request: schemas.PlanRequest, secondary: bool):
     workcell = workcell_from_schema(request.workcell)
     criteria = SecondaryCriteria()
     if secondary:
-        from solver.plan import _criteria
+        from solver.plan import secondary_criteria
 
-        criteria = _criteria(request, workcell, np.array(request.start))
+        criteria = secondary_criteria(request, workcell, np.array(request.start))
     planner = Planner(workcell, Clearance(workcell, []), criteria, pinv.resolve, PlannerSettings())
-    outcome = planner.plan(np.array(request.start), [_task_spec(t) for t in request.tasks])
+    outcome = planner.plan(np.array(request.start), task_specs(request))
     return workcell, outcome
 
 

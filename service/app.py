@@ -48,57 +48,38 @@ def _require_bearer(schema: dict) -> dict:
 SWITCH_INTERVAL = 0.0005
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
-    settings = settings or Settings.from_env()
-    sys.setswitchinterval(SWITCH_INTERVAL)
-    configure_logging(settings.log_level)
-
-    @asynccontextmanager
-    async def lifespan(app: FastAPI):
-        pools = (
-            WorkPool(
-                settings.plan_threads,
-                settings.queue_size,
-                settings.deadline,
-                "plan",
-                "plan",
-                settings.log_level,
-            ),
-            WorkPool(
-                settings.kinematics_threads,
-                16,
-                settings.deadline,
-                "kinematics",
-                "kinematics",
-                settings.log_level,
-            ),
-            WorkPool(
-                settings.parse_threads, 16, settings.deadline, "check", "check", settings.log_level
-            ),
-        )
-        app.state.runner, app.state.kinematics, app.state.checker = pools
-        for pool in pools:  # the workers warm up in parallel
-            pool.wait_ready()
-        # What start-up built lives as long as the process: keep it out of every collection.
-        gc.collect()
-        gc.freeze()
-        app.state.ready = True
-        yield
-        app.state.ready = False
-        for pool in pools:
-            pool.shutdown()
-
-    app = FastAPI(
-        title="Tandem",
-        version="0.1.0",
-        description="Relative-motion trajectories for two cooperating robot arms (Lewis's relative "
-        "Jacobian).",
-        lifespan=lifespan,
+def _work_pools(settings: Settings) -> tuple[WorkPool, WorkPool, WorkPool]:
+    """Planning, kinematics, and the checks before the planning queue (service.runner)."""
+    level = settings.log_level
+    return (
+        WorkPool(
+            settings.plan_threads, settings.queue_size, settings.deadline, "plan", "plan", level
+        ),
+        WorkPool(
+            settings.kinematics_threads, 16, settings.deadline, "kinematics", "kinematics", level
+        ),
+        WorkPool(settings.parse_threads, 16, settings.deadline, "check", "check", level),
     )
-    app.state.settings = settings
-    install_problem_handlers(app)
-    for module in (health, robots, kinematics, plan):
-        app.include_router(module.router)
+
+
+@asynccontextmanager
+async def _lifespan(app: FastAPI):
+    pools = _work_pools(app.state.settings)
+    app.state.runner, app.state.kinematics, app.state.checker = pools
+    for pool in pools:  # the workers warm up in parallel
+        pool.wait_ready()
+    # What start-up built lives as long as the process: keep it out of every collection.
+    gc.collect()
+    gc.freeze()
+    app.state.ready = True
+    yield
+    app.state.ready = False
+    for pool in pools:
+        pool.shutdown()
+
+
+def _use_own_openapi(app: FastAPI, settings: Settings) -> None:
+    """Error responses as problem+json; the bearer scheme when keys are set."""
 
     def openapi() -> dict:
         if app.openapi_schema is None:
@@ -110,6 +91,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way
+
+
+def _add_middleware(app: FastAPI, settings: Settings) -> None:
     # add_middleware puts each outside the ones before it: listed innermost first.
     app.add_middleware(ServerErrors)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
@@ -124,6 +108,25 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             expose_headers=["x-request-id"],
         )
     app.add_middleware(RequestContext)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings.from_env()
+    sys.setswitchinterval(SWITCH_INTERVAL)
+    configure_logging(settings.log_level)
+    app = FastAPI(
+        title="Tandem",
+        version="0.1.0",
+        description="Relative-motion trajectories for two cooperating robot arms (Lewis's relative "
+        "Jacobian).",
+        lifespan=_lifespan,
+    )
+    app.state.settings = settings
+    install_problem_handlers(app)
+    for module in (health, robots, kinematics, plan):
+        app.include_router(module.router)
+    _use_own_openapi(app, settings)
+    _add_middleware(app, settings)
     return app
 
 

@@ -19,6 +19,29 @@ from solver.jacobians import KinematicState
 from solver.plan import plan
 
 
+def _path_figure(plt, file: Path, title: str, paths: list[tuple[str, np.ndarray]]) -> Path:
+    """Paths in 3D at equal scales (a square looks square), each start marked."""
+    figure = plt.figure(figsize=(6, 5))
+    axes = figure.add_subplot(projection="3d")
+    for label, xyz in paths:
+        axes.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], label=label)
+        axes.scatter(*xyz[0], marker="o")
+    everything = np.vstack([xyz for _, xyz in paths])
+    center = everything.mean(axis=0)
+    half = max(np.ptp(everything, axis=0).max() / 2, 1e-3) * 1.1
+    axes.set(
+        xlim=(center[0] - half, center[0] + half),
+        ylim=(center[1] - half, center[1] + half),
+        zlim=(center[2] - half, center[2] + half),
+    )
+    axes.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title=title)
+    axes.legend()
+    figure.tight_layout()
+    figure.savefig(file, dpi=110)
+    plt.close(figure)
+    return file
+
+
 def plot(
     request: schemas.PlanRequest, trajectory: schemas.Trajectory, directory: Path
 ) -> list[Path]:
@@ -40,36 +63,20 @@ def plot(
     world = np.array(
         [[s.tool_poses[0].translation.copy(), s.tool_poses[1].translation.copy()] for s in states]
     )
-    written = []
-    for name, title, paths in (
-        ("relative_path.png", "Tool 2 in tool 1's frame (fig. 4)", [("tool 2", relative)]),
-        (
-            "world_path.png",
+    written = [
+        _path_figure(
+            plt,
+            directory / "relative_path.png",
+            "Tool 2 in tool 1's frame (fig. 4)",
+            [("tool 2", relative)],
+        ),
+        _path_figure(
+            plt,
+            directory / "world_path.png",
             "Tools in the world frame (fig. 5)",
             [("tool 1", world[:, 0]), ("tool 2", world[:, 1])],
         ),
-    ):
-        figure = plt.figure(figsize=(6, 5))
-        axes = figure.add_subplot(projection="3d")
-        for label, xyz in paths:
-            axes.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], label=label)
-            axes.scatter(*xyz[0], marker="o")
-        everything = np.vstack([xyz for _, xyz in paths])
-        center, half = (
-            everything.mean(axis=0),
-            max(np.ptp(everything, axis=0).max() / 2, 1e-3) * 1.1,
-        )
-        axes.set(
-            xlim=(center[0] - half, center[0] + half),
-            ylim=(center[1] - half, center[1] + half),
-            zlim=(center[2] - half, center[2] + half),
-        )  # equal scales: a square looks square
-        axes.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title=title)
-        axes.legend()
-        figure.tight_layout()
-        figure.savefig(directory / name, dpi=110)
-        plt.close(figure)
-        written.append(directory / name)
+    ]
     figure, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     n1 = workcell.arms[0].chain.dof
     for k, name in enumerate(trajectory.joint_names):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 
@@ -93,7 +94,7 @@ def _arm_index(workcell: Workcell, robot: int | str, loc: tuple) -> int:
     raise InvalidInput(loc, f"unknown robot {robot!r}; use 1, 2, {names[0]!r} or {names[1]!r}")
 
 
-def _criteria(
+def secondary_criteria(
     request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray
 ) -> SecondaryCriteria:
     secondary = request.secondary
@@ -232,34 +233,36 @@ class PlanLimits:
     urdf: URDFLimits = URDFLimits()
 
 
-def _check_size(
+def _recovery_seconds(
     request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray, limits: PlanLimits
-) -> None:
-    """Refuse (422, naming the field) what would run past the limits, before running it."""
+) -> float:
+    """How long hqp's recovery of joints that start outside their limits takes, at least:
+    rest to rest over the excess e, e / v + v / a once cruising is reached, else 2 sqrt(e / a)."""
+    excess = np.maximum(np.maximum(q0 - workcell.upper, workcell.lower - q0), 0.0)
+    velocity = workcell.velocity_limit * request.timing.velocity_scale
+    acceleration = workcell.acceleration_limit * request.timing.acceleration_scale
+    cruising = excess >= velocity**2 / acceleration
+    rest_to_rest = np.where(
+        cruising,
+        excess / velocity + velocity / acceleration,
+        2.0 * np.sqrt(excess / acceleration),
+    )
+    seconds = float(rest_to_rest.max(initial=0.0))
     step = request.timing.sample_period
-    start_pose, dof = KinematicState(workcell, q0).relative_pose, workcell.dof
-    seconds = 0.0
-    if request.mode == "hqp":  # the recovery of joints that start outside their limits
-        excess = np.maximum(np.maximum(q0 - workcell.upper, workcell.lower - q0), 0.0)
-        velocity = workcell.velocity_limit * request.timing.velocity_scale
-        acceleration = workcell.acceleration_limit * request.timing.acceleration_scale
-        # Rest to rest over the excess e: e / v + v / a once cruising is reached,
-        # else 2 sqrt(e / a).
-        cruising = excess >= velocity**2 / acceleration
-        rest_to_rest = np.where(
-            cruising,
-            excess / velocity + velocity / acceleration,
-            2.0 * np.sqrt(excess / acceleration),
+    if seconds / step > limits.max_steps:
+        raise InvalidInput(
+            ("start",),
+            f"joints start up to {excess.max():.3g} outside their limits: bringing them back "
+            f"takes about {seconds / step:.3g} integration steps; the limit is "
+            f"{limits.max_steps}",
         )
-        seconds += float(rest_to_rest.max(initial=0.0))
-        if seconds / step > limits.max_steps:
-            raise InvalidInput(
-                ("start",),
-                f"joints start up to {excess.max():.3g} outside their limits: bringing them back "
-                f"takes about {seconds / step:.3g} integration steps; the limit is "
-                f"{limits.max_steps}",
-            )
-    previous = start_pose.translation
+    return seconds
+
+
+def _task_seconds(request: schemas.PlanRequest, start: pin.SE3, limits: PlanLimits) -> float:
+    """The tasks' durations at their speeds (a move's path length checked on the way)."""
+    seconds = 0.0
+    previous = start.translation
     for i, task in enumerate(request.tasks):
         if task.type == "move":
             points = [previous] + [_vector(w.position) for w in task.waypoints]
@@ -270,18 +273,26 @@ def _check_size(
                     f"the relative path is {length:.3g} m long; the limit is "
                     f"{limits.max_path_length:g} m",
                 )
-            seconds += (
-                length / task.linear_speed + np.pi * len(task.waypoints) / task.angular_speed / 4
-            )
+            turning = np.pi * len(task.waypoints) / task.angular_speed / 4
+            seconds += length / task.linear_speed + turning
             previous = points[-1]
         elif task.type == "screw":
             seconds += 2 * np.pi * abs(task.turns) / task.angular_speed
         else:
             target = _vector(task.target.position)
-            seconds += (
-                np.linalg.norm(target - previous) / task.linear_speed + np.pi / task.angular_speed
-            )
+            distance = float(np.linalg.norm(target - previous))
+            seconds += distance / task.linear_speed + np.pi / task.angular_speed
             previous = target
+    return seconds
+
+
+def _check_size(
+    request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray, limits: PlanLimits
+) -> None:
+    """Refuse (422, naming the field) what would run past the limits, before running it."""
+    step, dof = request.timing.sample_period, workcell.dof
+    seconds = _recovery_seconds(request, workcell, q0, limits) if request.mode == "hqp" else 0.0
+    seconds += _task_seconds(request, KinematicState(workcell, q0).relative_pose, limits)
     steps = seconds / step
     if not math.isfinite(steps) or steps > limits.max_steps:
         raise InvalidInput(
@@ -310,50 +321,14 @@ def prepare(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell,
     return workcell, q0
 
 
-def plan(
-    request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None
+def _trajectory(
+    request: schemas.PlanRequest,
+    workcell: Workcell,
+    delivered,
+    metrics: schemas.Metrics,
+    warnings: list[str],
 ) -> schemas.Trajectory:
-    started = time.perf_counter()
-    limits = limits or PlanLimits()
-    workcell, q0 = prepare(request, limits)
-    clearance = Clearance(workcell, _obstacles(request.workcell))
-    hard = None
-    if request.mode == "hqp":
-        secondary = request.secondary
-        hard = HardLimits(
-            acceleration_scale=request.timing.acceleration_scale,
-            obstacles=secondary.obstacle_avoidance and bool(request.workcell.obstacles),
-            arms=secondary.arm_clearance is not False,
-            arm_safety=0.0
-            if secondary.arm_clearance in (True, False)
-            else float(secondary.arm_clearance),
-        )
-        resolve = HQPResolver(request.solver)
-    else:
-        resolve = partial(pinv.resolve, self_motion=request.secondary.self_motion)
-    path_tolerance = request.tolerances.path
-    settings = PlannerSettings(
-        step=request.timing.sample_period,
-        position_tolerance=request.tolerances.position,
-        orientation_tolerance=request.tolerances.orientation,
-        max_position_tracking=path_tolerance.position,
-        max_orientation_tracking=path_tolerance.orientation,
-        velocity_scale=request.timing.velocity_scale,
-        max_steps=limits.max_steps,
-        hard=hard,
-    )
-    specs = [_task_spec(t) for t in request.tasks]
-    planner = Planner(workcell, clearance, _criteria(request, workcell, q0), resolve, settings)
-    outcome = planner.plan(q0, specs, deadline)
-    delivered = deliver(request, workcell, clearance, specs, outcome, limits.max_points, deadline)
-    timed, verdict, failure = delivered.timed, delivered.verdict, delivered.failure
-    metrics = trajectory_metrics(timed, verdict, delivered.segments, compute_started=started)
-    warnings = list(delivered.warnings)
-    if request.mode == "pinv" and metrics.max_joint_limit_violation > LIMIT_ROUNDING:
-        warnings.append(
-            f"joint limits exceeded by up to {metrics.max_joint_limit_violation:.3g} (pinv mode "
-            "has no hard limits; hqp has)"
-        )
+    timed, failure = delivered.timed, delivered.failure
     return schemas.Trajectory(
         status="failed" if failure else "succeeded",
         reason=failure.detail if failure else None,
@@ -380,3 +355,70 @@ def plan(
         warnings=warnings,
         ros2_joint_trajectory=_ros2(workcell.joint_names, timed) if request.timing.ros2 else None,
     )
+
+
+def task_specs(request: schemas.PlanRequest) -> list[TaskSpec]:
+    """The request's tasks as the planner takes them."""
+    return [_task_spec(t) for t in request.tasks]
+
+
+def build_planner(
+    request: schemas.PlanRequest,
+    workcell: Workcell,
+    clearance: Clearance,
+    q0: np.ndarray,
+    max_steps: int = PlanLimits.max_steps,
+) -> Planner:
+    """The planner a request asks for: its mode's resolver (pinv's chain, or the HQP on its
+    backend with the hard limits), its secondary criteria and its tolerances."""
+    hard = None
+    if request.mode == "hqp":
+        secondary = request.secondary
+        hard = HardLimits(
+            acceleration_scale=request.timing.acceleration_scale,
+            obstacles=secondary.obstacle_avoidance and bool(request.workcell.obstacles),
+            arms=secondary.arm_clearance is not False,
+            arm_safety=0.0
+            if secondary.arm_clearance in (True, False)
+            else float(secondary.arm_clearance),
+        )
+        resolve: Callable = HQPResolver(request.solver)
+    else:
+        resolve = partial(pinv.resolve, self_motion=request.secondary.self_motion)
+    path_tolerance = request.tolerances.path
+    settings = PlannerSettings(
+        step=request.timing.sample_period,
+        position_tolerance=request.tolerances.position,
+        orientation_tolerance=request.tolerances.orientation,
+        max_position_tracking=path_tolerance.position,
+        max_orientation_tracking=path_tolerance.orientation,
+        velocity_scale=request.timing.velocity_scale,
+        max_steps=max_steps,
+        hard=hard,
+    )
+    return Planner(
+        workcell, clearance, secondary_criteria(request, workcell, q0), resolve, settings
+    )
+
+
+def plan(
+    request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None
+) -> schemas.Trajectory:
+    started = time.perf_counter()
+    limits = limits or PlanLimits()
+    workcell, q0 = prepare(request, limits)
+    clearance = Clearance(workcell, _obstacles(request.workcell))
+    planner = build_planner(request, workcell, clearance, q0, limits.max_steps)
+    specs = task_specs(request)
+    outcome = planner.plan(q0, specs, deadline)
+    delivered = deliver(request, workcell, clearance, specs, outcome, limits.max_points, deadline)
+    metrics = trajectory_metrics(
+        delivered.timed, delivered.verdict, delivered.segments, compute_started=started
+    )
+    warnings = list(delivered.warnings)
+    if request.mode == "pinv" and metrics.max_joint_limit_violation > LIMIT_ROUNDING:
+        warnings.append(
+            f"joint limits exceeded by up to {metrics.max_joint_limit_violation:.3g} (pinv mode "
+            "has no hard limits; hqp has)"
+        )
+    return _trajectory(request, workcell, delivered, metrics, warnings)
