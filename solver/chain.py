@@ -122,7 +122,21 @@ def chain_from_urdf(
         raise InvalidInput(("xml",), f"not a valid URDF model: {error}") from None
     base_frame = model.frames[model.getFrameId(base_link, pin.BODY)]
     tip_frame = model.frames[model.getFrameId(tip_link, pin.BODY)]
+    path = _joint_path(model, base_frame, tip_frame, base_link, tip_link)
+    accelerations = _accelerations(acceleration, len(path))
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    joints = []
+    for k, joint_id in enumerate(path):
+        placement = model.jointPlacements[joint_id]
+        if k == 0:
+            placement = base_frame.placement.actInv(placement)
+        joints.append(_chain_joint(model, data, joint_id, placement.copy(), accelerations[k]))
+    return Chain(tuple(joints), tip_frame.placement.copy())
 
+
+def _joint_path(model, base_frame, tip_frame, base_link: str, tip_link: str) -> list[int]:
+    """The moving joints from base_link down to tip_link, in order."""
     path = []
     joint_id = tip_frame.parentJoint
     while joint_id != base_frame.parentJoint:
@@ -135,57 +149,54 @@ def chain_from_urdf(
     path.reverse()
     if not path:
         raise InvalidInput(("tip_link",), f"no moving joint between '{base_link}' and '{tip_link}'")
+    return path
 
+
+def _accelerations(acceleration: float | Sequence[float] | None, count: int) -> list[float]:
+    """One acceleration limit per chain joint (a URDF has none of its own)."""
     if acceleration is None:
-        accelerations = [DEFAULT_URDF_ACCELERATION] * len(path)
-    elif isinstance(acceleration, (int, float)):
-        accelerations = [float(acceleration)] * len(path)
-    elif len(acceleration) == len(path):
-        accelerations = [float(a) for a in acceleration]
-    else:
-        raise InvalidInput(
-            ("acceleration",),
-            f"expected 1 or {len(path)} values (one per chain joint), got {len(acceleration)}",
-        )
+        return [DEFAULT_URDF_ACCELERATION] * count
+    if isinstance(acceleration, (int, float)):
+        return [float(acceleration)] * count
+    if len(acceleration) == count:
+        return [float(a) for a in acceleration]
+    raise InvalidInput(
+        ("acceleration",),
+        f"expected 1 or {count} values (one per chain joint), got {len(acceleration)}",
+    )
 
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    joints = []
-    for k, joint_id in enumerate(path):
-        joint_model = model.joints[joint_id]
-        name = model.names[joint_id]
-        if joint_model.nv != 1:
-            raise InvalidInput(
-                ("xml",),
-                f"joint '{name}' ({joint_model.shortname()}) is not revolute, continuous or "
-                "prismatic",
-            )
-        motion = np.asarray(data.joints[joint_id].S).ravel()  # [v; w] motion subspace
-        linear, angular = motion[:3], motion[3:]
-        if np.linalg.norm(angular) > 1e-9:
-            kind, axis = "revolute", angular / np.linalg.norm(angular)
-        else:
-            kind, axis = "prismatic", linear / np.linalg.norm(linear)
-        continuous = joint_model.nq == 2
-        lower = -math.inf if continuous else float(model.lowerPositionLimit[joint_model.idx_q])
-        upper = math.inf if continuous else float(model.upperPositionLimit[joint_model.idx_q])
-        velocity = float(model.velocityLimit[joint_model.idx_v])
-        if not upper - lower >= MIN_JOINT_RANGE:
-            raise InvalidInput(
-                ("xml",),
-                f"joint '{name}' has the position range [{lower:g}, {upper:g}]; "
-                f"upper must exceed lower by at least {MIN_JOINT_RANGE:g}",
-            )
-        if not MIN_JOINT_VELOCITY <= velocity <= MAX_JOINT_VELOCITY:
-            raise InvalidInput(
-                ("xml",),
-                f"joint '{name}' has velocity limit {velocity:g}; it must be within "
-                f"[{MIN_JOINT_VELOCITY:g}, {MAX_JOINT_VELOCITY:g}]",
-            )
-        placement = model.jointPlacements[joint_id]
-        if k == 0:
-            placement = base_frame.placement.actInv(placement)
-        joints.append(
-            ChainJoint(name, kind, axis, placement.copy(), lower, upper, velocity, accelerations[k])
+
+def _chain_joint(model, data, joint_id: int, placement: pin.SE3, acceleration: float) -> ChainJoint:
+    """A pinocchio joint (revolute, continuous or prismatic) as a chain joint, its axis from
+    the motion subspace at the neutral configuration, its limits checked."""
+    joint_model = model.joints[joint_id]
+    name = model.names[joint_id]
+    if joint_model.nv != 1:
+        raise InvalidInput(
+            ("xml",),
+            f"joint '{name}' ({joint_model.shortname()}) is not revolute, continuous or prismatic",
         )
-    return Chain(tuple(joints), tip_frame.placement.copy())
+    motion = np.asarray(data.joints[joint_id].S).ravel()  # [v; w] motion subspace
+    linear, angular = motion[:3], motion[3:]
+    kind: Literal["revolute", "prismatic"]
+    if np.linalg.norm(angular) > 1e-9:
+        kind, axis = "revolute", angular / np.linalg.norm(angular)
+    else:
+        kind, axis = "prismatic", linear / np.linalg.norm(linear)
+    continuous = joint_model.nq == 2
+    lower = -math.inf if continuous else float(model.lowerPositionLimit[joint_model.idx_q])
+    upper = math.inf if continuous else float(model.upperPositionLimit[joint_model.idx_q])
+    velocity = float(model.velocityLimit[joint_model.idx_v])
+    if not upper - lower >= MIN_JOINT_RANGE:
+        raise InvalidInput(
+            ("xml",),
+            f"joint '{name}' has the position range [{lower:g}, {upper:g}]; "
+            f"upper must exceed lower by at least {MIN_JOINT_RANGE:g}",
+        )
+    if not MIN_JOINT_VELOCITY <= velocity <= MAX_JOINT_VELOCITY:
+        raise InvalidInput(
+            ("xml",),
+            f"joint '{name}' has velocity limit {velocity:g}; it must be within "
+            f"[{MIN_JOINT_VELOCITY:g}, {MAX_JOINT_VELOCITY:g}]",
+        )
+    return ChainJoint(name, kind, axis, placement, lower, upper, velocity, acceleration)

@@ -166,6 +166,25 @@ def rest_piece(q: np.ndarray, tau: float, index: int) -> _Piece:
     )
 
 
+def _time_optimal(path, s: np.ndarray, velocity, acceleration, grid: int, deadline: Deadline):
+    """TOPP-RA on `path` (rest to rest) under the joints' velocity and acceleration boxes, on
+    `grid` points plus a share of the path's own; None where it finds no parameterisation."""
+    constraints = [
+        toppra_constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
+        toppra_constraint.JointAccelerationConstraint(
+            np.column_stack([-acceleration, acceleration])
+        ),
+    ]
+    gridpoints = np.unique(
+        np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]])
+    )
+    instance = toppra_algorithm.TOPPRA(
+        constraints, path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel"
+    )
+    instance.solver_wrapper = _DeadlineSolver(instance.solver_wrapper, deadline)
+    return instance.compute_trajectory(0.0, 0.0)
+
+
 def _toppra_piece(
     segment: SegmentPath,
     velocity: np.ndarray,
@@ -194,26 +213,12 @@ def _toppra_piece(
     # A C2 cubic spline gives TOPP-RA smooth path accelerations; the monotone interpolant
     # is the fallback where the spline would overshoot a limit the points sit on.
     path = MonotonePath(s, points) if monotone else toppra.SplineInterpolator(s, points)
-    constraints = [
-        toppra_constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
-        toppra_constraint.JointAccelerationConstraint(
-            np.column_stack([-acceleration, acceleration])
-        ),
-    ]
-    gridpoints = np.unique(
-        np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]])
-    )
-    instance = toppra_algorithm.TOPPRA(
-        constraints, path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel"
-    )
-    instance.solver_wrapper = _DeadlineSolver(instance.solver_wrapper, deadline)
-    trajectory = instance.compute_trajectory(0.0, 0.0)
+    trajectory = _time_optimal(path, s, velocity, acceleration, grid, deadline)
     if trajectory is None:
         return None
 
     def evaluate(t: np.ndarray):
         t = np.clip(t, 0.0, trajectory.duration)
-        # The path parameter at each time, to map samples back to reference time.
         # The path parameter at each time, to map samples back to reference time.
         path_s, path_speed, path_acceleration = path_state(trajectory, t)
         first = path(path_s, 1)[:, :n]
