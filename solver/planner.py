@@ -428,169 +428,213 @@ class Planner:
         ), error[3:]
 
     def _run_segment(self, index: int, task: TaskSpec) -> tuple[SegmentOutcome, Failure | None]:
-        s = self.settings
-        wc = self.workcell
-        q = self._path[-1].copy()
-        start_index = len(self._path) - 1
-        reference = self._reference(task, KinematicState(wc, q).relative_pose.copy())
-        goal = task.target if reference is None else reference.end
-        label = f"task {index} ({task.type})"
-        diagnostics = SegmentDiagnostics() if s.hard else None
+        return _SegmentRun(self, index, task).run()
 
-        tau = 0.0
-        tau_ahead, ahead = -1.0, None  # the last reference sample ahead
-        gains = np.repeat([s.position_gain, s.orientation_gain], 3)
-        last_rotation = None
-        best = math.inf
-        best_step = 0
-        stall_steps = max(int(s.stall_time / s.step), 10)
-        failure = None
-        position_error = orientation_error = math.inf
-        step = 0
-        recent_active: list[str] = []
+
+class _SegmentRun:
+    """One task's integration, step by step: the primary task (eq. 9 along a reference, eq.
+    10 for an approach), resolved with the self-motion; the state carried between steps."""
+
+    def __init__(self, planner: Planner, index: int, task: TaskSpec):
+        s = planner.settings
+        self.planner, self.settings, self.index, self.task = planner, s, index, task
+        self.q = planner._path[-1].copy()
+        self.start_index = len(planner._path) - 1
+        start = KinematicState(planner.workcell, self.q).relative_pose.copy()
+        self.reference = planner._reference(task, start)
+        self.goal = task.target if self.reference is None else self.reference.end
+        self.label = f"task {index} ({task.type})"
+        self.diagnostics = SegmentDiagnostics() if s.hard else None
+        self.tau = 0.0
+        self.tau_ahead, self.ahead = -1.0, None  # the last reference sample ahead
+        self.gains = np.repeat([s.position_gain, s.orientation_gain], 3)
+        self.last_rotation = None
+        self.best, self.best_step = math.inf, 0
+        self.stall_steps = max(int(s.stall_time / s.step), 10)
+        self.failure: Failure | None = None
+        self.position_error = self.orientation_error = math.inf
+        self.goal_error = np.zeros(6)
+        self.step = 0
+        self.recent_active: list[str] = []
+        self.tracking = False
+
+    def run(self) -> tuple[SegmentOutcome, Failure | None]:
         while True:
-            self.deadline.check()
-            state = KinematicState(wc, q)
-            T_R = state.relative_pose
-            tracking = reference is not None and tau < reference.duration
-            if not tracking:  # converging on the goal: measure how far it is
-                goal_error = pose_error(goal, T_R)
-                position_error, orientation_error = norm3(goal_error[:3]), norm3(goal_error[3:])
-                if (
-                    position_error <= s.position_tolerance
-                    and orientation_error <= s.orientation_tolerance
-                ):
-                    break
-            J_R = state.relative_jacobian()
-            # pinv lands each step on the next waypoint (and the end) instead of cutting past
-            # it; hqp keeps whole steps (its acceleration bounds scale with the step) and
-            # clamps the reference there instead: the time law is at rest at waypoints.
-            next_break = reference.next_break(tau) if tracking else math.inf
-            h = min(s.step, next_break - tau) if tracking and not s.hard else s.step
-            if self.proximity_range > 0.0:
-                obstacle_hits, arm_hits = self.clearance.evaluate(within=self.proximity_range)
-            else:
-                obstacle_hits, arm_hits = [], []
-            hard = self.hard_constraints(state, h, obstacle_hits, arm_hits) if s.hard else None
-            time_scale = 1.0
-            if reference is None:
-                primary, last_rotation = self._approach_task(
-                    task, goal, goal_error, T_R, J_R, last_rotation
-                )
-            else:
-                # The sample ahead of the last step is this step's target when the step
-                # advanced the reference by a whole h (most steps).
-                target = ahead if tau == tau_ahead else reference.at(tau)[0]
-                # Feed-forward: the reference's secant over the coming step (exact for the
-                # step actually integrated, ramps and turns included).
-                tau_ahead = min(tau + h, next_break)
-                ahead = reference.at(tau_ahead)[0]
-                feedforward = pose_error(ahead, target) / h
-                error = pose_error(target, T_R)
-                if tracking and (
-                    norm3(error[:3]) > s.max_position_tracking
-                    or norm3(error[3:]) > s.max_orientation_tracking
-                ):
-                    failure = Failure(
-                        "joint_limits" if _blocking(recent_active) else "tracking",
-                        index,
-                        f"{label}: could not follow the relative path (error "
-                        f"{norm3(error[:3]):.3g} m, "
-                        f"{norm3(error[3:]):.3g} rad at t = {tau:.2f} s of "
-                        f"{reference.duration:.2f} s)"
-                        f"{_blocking(recent_active)}",
-                    )
-                    break
-                feedback = gains * error
-                if hard is not None and tracking:
-                    time_scale = self._time_scale(J_R, feedforward, feedback, hard, h)
-                primary = MatingTask(J_R, time_scale * feedforward + feedback)
-            stack = StepStack(primary, self.secondary_rows(state, obstacle_hits, arm_hits), hard)
-            try:
-                qdot, solution = self.resolve(stack)
-            except InfeasibleStep as error:
-                failure = Failure(
-                    "infeasible",
-                    index,
-                    f"{label}: the hard constraints cannot all hold at t = {tau:.2f} s ({error})",
-                )
+            self.planner.deadline.check()
+            state = KinematicState(self.planner.workcell, self.q)
+            self.tracking = self.reference is not None and self.tau < self.reference.duration
+            if not self.tracking and self._converged(state.relative_pose):
                 break
-            if not np.all(np.isfinite(qdot)):
-                failure = Failure(
-                    "numerical",
-                    index,
-                    f"{label}: the resolver returned a non-finite joint velocity",
-                )
+            time_scale = self._step(state)
+            if time_scale is None or self._stopped(state.relative_pose, time_scale):
                 break
-            if hard is None:  # pinv: scale the whole step to the velocity limits
-                peak = np.max(np.abs(qdot) / self.velocity_limit)
-                time_scale = 1.0 / peak if peak > 1.0 else 1.0
-                advance = min(time_scale * s.step, h)
-                q = q + advance * qdot
-                self.qdot = qdot * (advance / s.step)
-            else:
-                diagnostics.record(solution.residuals, solution.active)
-                recent_active = solution.active
-                advance = min(time_scale * h, next_break - tau) if tracking else time_scale * h
-                q = q + h * qdot
-                self.qdot = qdot
-            tau += advance
-            self._append(q, tau, index)
-            step += 1
+        return self._outcome()
 
-            progress = position_error + 0.1 * orientation_error  # 0.1 m per rad
-            if tracking:  # progress is the reference's: it must keep moving
-                best = math.inf
-                if time_scale > 1e-2:
-                    best_step = step
-            elif progress < best * (1.0 - 1e-3):
-                best, best_step = progress, step
-            if tracking and (step - best_step > stall_steps or len(self._path) > s.max_steps):
-                position_error, orientation_error = error_norms(goal, T_R)  # for the reason below
-            if step - best_step > stall_steps:
-                blocked = _blocking(recent_active)
-                if tracking:  # the reference itself could not advance
-                    failure = Failure(
-                        "joint_limits" if blocked else "stalled",
-                        index,
-                        f"{label}: stopped at t = {tau:.2f} s of its {reference.duration:.2f} s "
-                        "relative path "
-                        f"({position_error:.3g} m / {orientation_error:.3g} rad from the final "
-                        "waypoint)"
-                        f"{blocked or '; no joint motion could follow it further'}",
-                    )
-                else:
-                    failure = Failure(
-                        "joint_limits" if blocked else "unreachable",
-                        index,
-                        f"{label}: stalled {position_error:.3g} m / {orientation_error:.3g} rad "
-                        "from its "
-                        f"{'target' if reference is None else 'final waypoint'}"
-                        f"{blocked or '; the target may be out of reach'}",
-                    )
-                break
-            if len(self._path) > s.max_steps:
-                failure = Failure(
-                    "step_limit",
-                    index,
-                    f"{label}: step limit ({s.max_steps}) reached {position_error:.3g} m from the "
-                    "target",
-                )
-                break
-        if failure and tracking:  # stopped on the way: the distance left to the goal
-            position_error, orientation_error = error_norms(
-                goal, KinematicState(wc, q).relative_pose
-            )
-        end_index = len(self._path) - 1
-        outcome = SegmentOutcome(
-            index,
-            task.type,
-            start_index,
-            end_index,
-            failure is None,
-            position_error,
-            orientation_error,
-            reference,
-            diagnostics,
+    def _converged(self, T_R: pin.SE3) -> bool:
+        """Converging on the goal: how far it is, and whether that is within the tolerances."""
+        self.goal_error = pose_error(self.goal, T_R)
+        self.position_error = norm3(self.goal_error[:3])
+        self.orientation_error = norm3(self.goal_error[3:])
+        s = self.settings
+        return (
+            self.position_error <= s.position_tolerance
+            and self.orientation_error <= s.orientation_tolerance
         )
-        return outcome, failure
+
+    def _step(self, state: KinematicState) -> float | None:
+        """One integration step; its time scale, or None when the segment fails here."""
+        s, planner = self.settings, self.planner
+        J_R = state.relative_jacobian()
+        # pinv lands each step on the next waypoint (and the end) instead of cutting past
+        # it; hqp keeps whole steps (its acceleration bounds scale with the step) and
+        # clamps the reference there instead: the time law is at rest at waypoints.
+        next_break = self.reference.next_break(self.tau) if self.tracking else math.inf
+        h = min(s.step, next_break - self.tau) if self.tracking and not s.hard else s.step
+        if planner.proximity_range > 0.0:
+            obstacle_hits, arm_hits = planner.clearance.evaluate(within=planner.proximity_range)
+        else:
+            obstacle_hits, arm_hits = [], []
+        hard = planner.hard_constraints(state, h, obstacle_hits, arm_hits) if s.hard else None
+        primary, time_scale = self._primary(state.relative_pose, J_R, hard, h, next_break)
+        if primary is None:
+            return None
+        stack = StepStack(primary, planner.secondary_rows(state, obstacle_hits, arm_hits), hard)
+        resolved = self._resolve(stack)
+        if resolved is None:
+            return None
+        return self._integrate(*resolved, hard, h, next_break, time_scale)
+
+    def _primary(self, T_R, J_R, hard, h: float, next_break: float):
+        """The step's primary task and its reference's time scale (hqp, under the bounds);
+        (None, 1) when the relative path can no longer be followed."""
+        s, planner = self.settings, self.planner
+        if self.reference is None:
+            primary, self.last_rotation = planner._approach_task(
+                self.task, self.goal, self.goal_error, T_R, J_R, self.last_rotation
+            )
+            return primary, 1.0
+        # The sample ahead of the last step is this step's target when the step advanced the
+        # reference by a whole h (most steps).
+        target = self.ahead if self.tau == self.tau_ahead else self.reference.at(self.tau)[0]
+        # Feed-forward: the reference's secant over the coming step (exact for the step
+        # actually integrated, ramps and turns included).
+        self.tau_ahead = min(self.tau + h, next_break)
+        self.ahead = self.reference.at(self.tau_ahead)[0]
+        feedforward = pose_error(self.ahead, target) / h
+        error = pose_error(target, T_R)
+        if self.tracking and (
+            norm3(error[:3]) > s.max_position_tracking
+            or norm3(error[3:]) > s.max_orientation_tracking
+        ):
+            blocked = _blocking(self.recent_active)
+            self.failure = Failure(
+                "joint_limits" if blocked else "tracking",
+                self.index,
+                f"{self.label}: could not follow the relative path (error "
+                f"{norm3(error[:3]):.3g} m, {norm3(error[3:]):.3g} rad at t = {self.tau:.2f} s "
+                f"of {self.reference.duration:.2f} s){blocked}",
+            )
+            return None, 1.0
+        feedback = self.gains * error
+        time_scale = 1.0
+        if hard is not None and self.tracking:
+            time_scale = planner._time_scale(J_R, feedforward, feedback, hard, h)
+        return MatingTask(J_R, time_scale * feedforward + feedback), time_scale
+
+    def _resolve(self, stack: StepStack):
+        """(qdot, the resolver's report); None when no joint velocity is found."""
+        try:
+            qdot, solution = self.planner.resolve(stack)
+        except InfeasibleStep as error:
+            detail = f"the hard constraints cannot all hold at t = {self.tau:.2f} s ({error})"
+            self.failure = Failure("infeasible", self.index, f"{self.label}: {detail}")
+            return None
+        if not np.all(np.isfinite(qdot)):
+            detail = "the resolver returned a non-finite joint velocity"
+            self.failure = Failure("numerical", self.index, f"{self.label}: {detail}")
+            return None
+        return qdot, solution
+
+    def _integrate(self, qdot, solution, hard, h: float, next_break: float, time_scale: float):
+        """q and the reference time advanced; the time scale the step kept."""
+        s, planner = self.settings, self.planner
+        if hard is None:  # pinv: scale the whole step to the velocity limits
+            peak = np.max(np.abs(qdot) / planner.velocity_limit)
+            time_scale = 1.0 / peak if peak > 1.0 else 1.0
+            advance = min(time_scale * s.step, h)
+            self.q = self.q + advance * qdot
+            planner.qdot = qdot * (advance / s.step)
+        else:
+            self.diagnostics.record(solution.residuals, solution.active)
+            self.recent_active = solution.active
+            advance = (
+                min(time_scale * h, next_break - self.tau) if self.tracking else time_scale * h
+            )
+            self.q = self.q + h * qdot
+            planner.qdot = qdot
+        self.tau += advance
+        planner._append(self.q, self.tau, self.index)
+        self.step += 1
+        return time_scale
+
+    def _stopped(self, T_R: pin.SE3, time_scale: float) -> bool:
+        """Progress kept (the reference's while tracking, the goal's after); a stall or the
+        step limit ends the segment as a failure."""
+        s = self.settings
+        progress = self.position_error + 0.1 * self.orientation_error  # 0.1 m per rad
+        if self.tracking:  # progress is the reference's: it must keep moving
+            self.best = math.inf
+            if time_scale > 1e-2:
+                self.best_step = self.step
+        elif progress < self.best * (1.0 - 1e-3):
+            self.best, self.best_step = progress, self.step
+        stalled = self.step - self.best_step > self.stall_steps
+        too_long = len(self.planner._path) > s.max_steps
+        if self.tracking and (stalled or too_long):  # for the reason below
+            self.position_error, self.orientation_error = error_norms(self.goal, T_R)
+        if stalled:
+            self.failure = self._stall()
+        elif too_long:
+            self.failure = Failure(
+                "step_limit",
+                self.index,
+                f"{self.label}: step limit ({s.max_steps}) reached {self.position_error:.3g} m "
+                "from the target",
+            )
+        return stalled or too_long
+
+    def _stall(self) -> Failure:
+        blocked = _blocking(self.recent_active)
+        errors = f"{self.position_error:.3g} m / {self.orientation_error:.3g} rad"
+        if self.tracking:  # the reference itself could not advance
+            return Failure(
+                "joint_limits" if blocked else "stalled",
+                self.index,
+                f"{self.label}: stopped at t = {self.tau:.2f} s of its "
+                f"{self.reference.duration:.2f} s relative path ({errors} from the final "
+                f"waypoint){blocked or '; no joint motion could follow it further'}",
+            )
+        aim = "target" if self.reference is None else "final waypoint"
+        return Failure(
+            "joint_limits" if blocked else "unreachable",
+            self.index,
+            f"{self.label}: stalled {errors} from its {aim}"
+            f"{blocked or '; the target may be out of reach'}",
+        )
+
+    def _outcome(self) -> tuple[SegmentOutcome, Failure | None]:
+        if self.failure and self.tracking:  # stopped on the way: the distance left to the goal
+            T_R = KinematicState(self.planner.workcell, self.q).relative_pose
+            self.position_error, self.orientation_error = error_norms(self.goal, T_R)
+        outcome = SegmentOutcome(
+            self.index,
+            self.task.type,
+            self.start_index,
+            len(self.planner._path) - 1,
+            self.failure is None,
+            self.position_error,
+            self.orientation_error,
+            self.reference,
+            self.diagnostics,
+        )
+        return outcome, self.failure

@@ -1,0 +1,22 @@
+"""The code's shape (issue 12): no function in solver/ or service/ over 60 lines, counted by
+the syntax tree (decorators excluded, docstring and body included)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+MAX_LINES = 60
+
+
+def test_no_function_in_solver_or_service_is_over_60_lines():
+    long = []
+    for package in ("solver", "service"):
+        for file in sorted((ROOT / package).rglob("*.py")):
+            for node in ast.walk(ast.parse(file.read_text())):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    lines = node.end_lineno - node.lineno + 1
+                    if lines > MAX_LINES:
+                        long.append(f"{file.relative_to(ROOT)}:{node.lineno} {node.name} ({lines} lines)")
+    assert not long, "\n".join(long)
