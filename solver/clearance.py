@@ -193,7 +193,7 @@ class Clearance:
                 obstacle_hits.append(Proximity(int(i), int(k), d, pa, pb, normal))
         arm_hits: list[Proximity] = []
         for pair in np.flatnonzero(arm_bound < within):
-            i, j = self.arm_pairs[pair]
+            i, j = (int(index) for index in self.arm_pairs[pair])
             d, pa, pb = self._distance(self.links[i], transform(i), self.links[j], transform(j))
             if d < within:
                 arm_hits.append(

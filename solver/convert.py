@@ -78,4 +78,4 @@ def workcell_from_schema(
             arms.append(arm_from_robot(robot, index, urdf_limits))
         except InvalidInput as error:
             raise error.under("robots", index) from None
-    return Workcell(tuple(arms))
+    return Workcell((arms[0], arms[1]))  # the schema holds a workcell to two robots

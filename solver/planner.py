@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -242,6 +243,7 @@ class Planner:
     ) -> HardConstraints:
         """Bounds on qdot for a step of h seconds, and the distance dampers."""
         wc, hard = self.workcell, self.settings.hard
+        assert hard is not None  # hqp only
         lower, upper, lower_kind, upper_kind = kernels.velocity_bounds(
             state.q, self.qdot, wc.lower, wc.upper, self.velocity_limit, self.acceleration_limit, h
         )
@@ -409,17 +411,15 @@ class Planner:
             and error[3:] @ last_rotation < 0
         ):
             error[3:] = -error[3:]
-        distance, target_distance = (
-            np.linalg.norm(T_R.translation),
-            np.linalg.norm(goal.translation),
-        )
+        distance = float(np.linalg.norm(T_R.translation))
+        target_distance = float(np.linalg.norm(goal.translation))
         d_dot = s.position_gain * (target_distance - distance)
         omega = s.orientation_gain * error[3:]
         linear = s.position_gain * error[:3]
         demand = max(
             abs(d_dot) / task.linear_speed,
-            np.linalg.norm(linear) / task.linear_speed,
-            np.linalg.norm(omega) / task.angular_speed,
+            float(np.linalg.norm(linear)) / task.linear_speed,
+            float(np.linalg.norm(omega)) / task.angular_speed,
             1.0,
         )
         rates = np.concatenate([[d_dot], omega]) / demand
@@ -442,13 +442,17 @@ class _SegmentRun:
         self.start_index = len(planner._path) - 1
         start = KinematicState(planner.workcell, self.q).relative_pose.copy()
         self.reference = planner._reference(task, start)
-        self.goal = task.target if self.reference is None else self.reference.end
+        if self.reference is None:
+            assert isinstance(task, ApproachSpec)  # the one task without a reference
+            self.goal = task.target
+        else:
+            self.goal = self.reference.end
         self.label = f"task {index} ({task.type})"
         self.diagnostics = SegmentDiagnostics() if s.hard else None
         self.tau = 0.0
         self.tau_ahead, self.ahead = -1.0, None  # the last reference sample ahead
         self.gains = np.repeat([s.position_gain, s.orientation_gain], 3)
-        self.last_rotation = None
+        self.last_rotation: np.ndarray | None = None
         self.best, self.best_step = math.inf, 0
         self.stall_steps = max(int(s.stall_time / s.step), 10)
         self.failure: Failure | None = None
@@ -488,7 +492,8 @@ class _SegmentRun:
         # pinv lands each step on the next waypoint (and the end) instead of cutting past
         # it; hqp keeps whole steps (its acceleration bounds scale with the step) and
         # clamps the reference there instead: the time law is at rest at waypoints.
-        next_break = self.reference.next_break(self.tau) if self.tracking else math.inf
+        reference = self.reference if self.tracking else None
+        next_break = math.inf if reference is None else reference.next_break(self.tau)
         h = min(s.step, next_break - self.tau) if self.tracking and not s.hard else s.step
         if planner.proximity_range > 0.0:
             obstacle_hits, arm_hits = planner.clearance.evaluate(within=planner.proximity_range)
@@ -502,13 +507,15 @@ class _SegmentRun:
         resolved = self._resolve(stack)
         if resolved is None:
             return None
-        return self._integrate(*resolved, hard, h, next_break, time_scale)
+        qdot, solution = resolved
+        return self._integrate(qdot, solution, hard, h, next_break, time_scale)
 
     def _primary(self, T_R, J_R, hard, h: float, next_break: float):
         """The step's primary task and its reference's time scale (hqp, under the bounds);
         (None, 1) when the relative path can no longer be followed."""
         s, planner = self.settings, self.planner
         if self.reference is None:
+            assert isinstance(self.task, ApproachSpec)
             primary, self.last_rotation = planner._approach_task(
                 self.task, self.goal, self.goal_error, T_R, J_R, self.last_rotation
             )
@@ -541,7 +548,7 @@ class _SegmentRun:
             time_scale = planner._time_scale(J_R, feedforward, feedback, hard, h)
         return MatingTask(J_R, time_scale * feedforward + feedback), time_scale
 
-    def _resolve(self, stack: StepStack):
+    def _resolve(self, stack: StepStack) -> tuple[np.ndarray, Any] | None:
         """(qdot, the resolver's report); None when no joint velocity is found."""
         try:
             qdot, solution = self.planner.resolve(stack)
@@ -565,6 +572,7 @@ class _SegmentRun:
             self.q = self.q + advance * qdot
             planner.qdot = qdot * (advance / s.step)
         else:
+            assert self.diagnostics is not None  # hqp keeps them
             self.diagnostics.record(solution.residuals, solution.active)
             self.recent_active = solution.active
             advance = (
@@ -607,6 +615,7 @@ class _SegmentRun:
         blocked = _blocking(self.recent_active)
         errors = f"{self.position_error:.3g} m / {self.orientation_error:.3g} rad"
         if self.tracking:  # the reference itself could not advance
+            assert self.reference is not None
             return Failure(
                 "joint_limits" if blocked else "stalled",
                 self.index,

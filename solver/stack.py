@@ -4,6 +4,7 @@ then the secondary rows (section 4)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -32,14 +33,22 @@ class ApproachTask:
         return self.J_R[:3]
 
 
+class Names(Protocol):
+    """Names looked up by index (a list, or names made only when asked)."""
+
+    def __getitem__(self, i: int) -> str: ...
+
+    def __len__(self) -> int: ...
+
+
 @dataclass(slots=True)
 class HardConstraints:
     """hqp mode's inequalities for one step: lower <= qdot <= upper and G qdot <= h."""
 
     lower: np.ndarray  # N
     upper: np.ndarray  # N
-    lower_names: list[str]  # what sets each bound (e.g. "left/elbow_joint position lower")
-    upper_names: list[str]
+    lower_names: Names  # what sets each bound (e.g. "left/elbow_joint position lower")
+    upper_names: Names
     G: np.ndarray  # k x N, G x <= h
     h: np.ndarray
     row_names: list[str] = field(default_factory=list)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -43,9 +44,10 @@ class ObstacleAvoidance:
         for link, link_hits in by_link.items():
             nearest = min(link_hits, key=lambda h: h.distance)
             # Eq. 14's -n/d, less its value at the influence distance so it fades in smoothly.
-            z = self.gain * sum(
+            pushes = (
                 -h.normal * (1.0 / max(h.distance, 1e-6) - 1.0 / self.influence) for h in link_hits
             )
+            z: np.ndarray = self.gain * cast(np.ndarray, sum(pushes))
             norm = np.linalg.norm(z)
             z = z * (self.cap / norm) if norm > self.cap else z
             out.append(

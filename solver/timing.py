@@ -338,6 +338,7 @@ def _verified_timing(
     else:
         # What is left (a fraction of a percent) goes by stretching time uniformly:
         # velocities scale by 1/k and accelerations by 1/k^2, so the limits hold exactly.
+        assert piece is not None  # the loop ran at least once
         piece = _stretched(piece, max(v_ratio, math.sqrt(a_ratio)) * (1.0 + 1e-9))
     return piece
 
@@ -369,7 +370,11 @@ def sample(
     total = float(sum(p.duration for p in pieces))
     if max_points is not None and count > max_points:
         raise TooManyPoints(count, total, max_points)
-    times, positions, velocities, taus, bounds = [np.zeros(1)], [], [], [], []
+    time_parts: list[np.ndarray] = [np.zeros(1)]
+    position_parts: list[np.ndarray] = []
+    velocity_parts: list[np.ndarray] = []
+    tau_parts: list[np.ndarray] = []
+    bounds = []
     start, first = 0.0, 0
     for k, piece in enumerate(pieces):
         deadline.check()
@@ -377,13 +382,16 @@ def sample(
         q, qd, _, tk = piece.evaluate(local)
         qd[0] = qd[-1] = 0.0  # at rest (TOPP-RA starts and ends at zero path speed)
         skip = 0 if k == 0 else 1  # the first sample is the previous segment's last
-        positions.append(q[skip:]), velocities.append(qd[skip:]), taus.append(tk[skip:])
-        times.append(start + local[1:])
+        position_parts.append(q[skip:])
+        velocity_parts.append(qd[skip:])
+        tau_parts.append(tk[skip:])
+        time_parts.append(start + local[1:])
         bounds.append((first, first + len(local) - 1))
         first += len(local) - 1
         start += piece.duration
-    times = np.concatenate(times)
-    positions, velocities, tau = np.vstack(positions), np.vstack(velocities), np.concatenate(taus)
+    times = np.concatenate(time_parts)
+    positions, velocities = np.vstack(position_parts), np.vstack(velocity_parts)
+    tau = np.concatenate(tau_parts)
     accelerations = np.zeros_like(velocities)
     # Reported accelerations are the mean acceleration around each sample, the central
     # difference of the exact velocities: consistent with the samples a controller

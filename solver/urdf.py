@@ -140,12 +140,12 @@ def _check_numbers(owner: str, element: Element) -> None:
 
 def _check_axis(name: str, joint: Element) -> None:
     axis = joint.find("axis")
-    if axis is None or axis.get("xyz") is None:
+    xyz = None if axis is None else axis.get("xyz")
+    if xyz is None:
         return  # urdfdom's default, 1 0 0
-    if not math.hypot(*(float(v) for v in axis.get("xyz").split())) > MIN_NORM:
+    if not math.hypot(*(float(v) for v in xyz.split())) > MIN_NORM:
         raise _xml_error(
-            f"joint '{name}': <axis xyz=\"{axis.get('xyz')}\"> is zero; a moving joint needs a "
-            "direction"
+            f"joint '{name}': <axis xyz=\"{xyz}\"> is zero; a moving joint needs a direction"
         )
 
 
@@ -191,6 +191,7 @@ def _tree(root: Element, limits: URDFLimits) -> _Tree:
         for end in (parent_name, child_name):
             if end not in links:
                 raise _xml_error(f"joint '{name}' names link '{end}', which is not defined")
+        assert parent_name is not None and child_name is not None  # both are defined links
         if child_name in tree.parent_joint:
             raise _xml_error(
                 f"link '{child_name}' is the child of two joints "
@@ -247,15 +248,17 @@ def chain_urdf(xml: str, base_link: str, tip_link: str, limits: URDFLimits = URD
         node = tree.parent_link[node]
     chain.reverse()
     for joint in chain:
-        name, kind = joint.get("name"), joint.get("type")
+        joint_name, kind = joint.get("name", ""), joint.get("type")
         if kind in ("revolute", "prismatic") and joint.find("limit") is None:
-            raise _xml_error(f"joint '{name}' is {kind} but has no <limit>")
+            raise _xml_error(f"joint '{joint_name}' is {kind} but has no <limit>")
         if kind in MOVING_JOINTS:
-            _check_axis(name, joint)
+            _check_axis(joint_name, joint)
     reduced = Element("robot", dict(root.attrib))
     reduced.extend(root.findall("material"))
     reduced.append(tree.links[base_link])
     for joint in chain:
-        reduced.append(tree.links[joint.find("child").get("link")])
+        child = joint.find("child")
+        assert child is not None  # every joint was read with its child link
+        reduced.append(tree.links[child.get("link", "")])
         reduced.append(joint)
     return tostring(reduced, encoding="unicode")

@@ -640,6 +640,7 @@ class _Reading:
         if not segment.complete or segment.task < 0:
             return []
         k = segment.last
+        assert segment.commanded is not None  # a task's (not the recovery's)
         goal = segment.commanded.end
         position = float(np.linalg.norm(self.p[k] - goal.translation))
         orientation = float(rotation_angles((goal.rotation.T @ self.R[k])[None])[0])

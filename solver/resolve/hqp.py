@@ -22,6 +22,7 @@ import warnings
 from collections import Counter
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 import qpsolvers
@@ -299,7 +300,7 @@ class HierarchicalQP:
         finite = np.isfinite(c_low)
         G = np.vstack([C, -C[finite]])
         h = np.concatenate([c_high, -c_low[finite]])
-        options = {"eps_abs": self.tolerance, "eps_rel": 0.0}
+        options: dict[str, Any] = {"eps_abs": self.tolerance, "eps_rel": 0.0}
         if self.solver == "osqp":
             # osqp wants CSC; build it once here rather than letting qpsolvers convert.
             P, G = sparse.csc_matrix(P), sparse.csc_matrix(G)
