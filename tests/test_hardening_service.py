@@ -141,8 +141,8 @@ def test_big_bodies_are_validated_off_the_event_loop(server, tmp_path):
     latencies.sort()
     print(f"\n[figure] /healthz under 4 parallel {len(raw) / 1e6:.1f} MB bodies: {len(latencies)} probes, "
           f"median {latencies[len(latencies) // 2] * 1e3:.1f} ms, max {latencies[-1] * 1e3:.1f} ms")
-    # Below 100 ms; the few worst are left to the machine (two cores, shared with other test runs).
-    assert latencies[int(len(latencies) * 0.9)] < 0.1 and latencies[-1] < 0.25
+    # Every probe under 100 ms (the bodies are validated in a worker process; 11-15 ms worst here).
+    assert latencies[-1] < 0.1
 
 
 def test_cheap_refusals_and_kinematics_do_not_wait_behind_plans(server):
