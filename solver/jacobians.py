@@ -48,7 +48,7 @@ class KinematicState:
         self.relative_pose = self.tool_poses[0].actInv(self.tool_poses[1])  # T_R
 
     def absolute_jacobian(self, arm: int) -> np.ndarray:
-        """Eq. 16: the 6xN world-frame Jacobian of tool `arm` (0 or 1) at its origin; the
+        """Lewis eq. 16: the 6xN world-frame Jacobian of tool `arm` (0 or 1) at its origin; the
         other arm's columns are zero."""
         wc = self.workcell
         return pin.getFrameJacobian(wc.model, wc.data, wc.tool_frame_ids[arm], _LWA)
@@ -68,7 +68,7 @@ class KinematicState:
         )
 
     def point_jacobian(self, joint_id: int, point: np.ndarray) -> np.ndarray:
-        """Eq. 13: the 3xN world linear-velocity Jacobian of a point (world coordinates)
+        """Lewis eq. 13: the 3xN world linear-velocity Jacobian of a point (world coordinates)
         fixed to the link moved by pinocchio joint `joint_id`; joints beyond it, and the
         other arm's, have zero columns."""
         wc = self.workcell
@@ -78,7 +78,7 @@ class KinematicState:
 
 
 def relative_distance_jacobian(relative_pose: pin.SE3, J_R: np.ndarray) -> np.ndarray:
-    """Eq. 7: J_RD = [p_hat^T 0; 0 I] J_R (4xN). At zero separation the distance has no
+    """Lewis eq. 7: J_RD = [p_hat^T 0; 0 I] J_R (4xN). At zero separation the distance has no
     gradient and its row is zero."""
     p = relative_pose.translation
     distance = np.linalg.norm(p)
@@ -89,7 +89,7 @@ def relative_distance_jacobian(relative_pose: pin.SE3, J_R: np.ndarray) -> np.nd
 
 
 def relative_position_jacobian(J_R: np.ndarray) -> np.ndarray:
-    """Eq. 8: J_RP = [I 0] J_R (3xN)."""
+    """Lewis eq. 8: J_RP = [I 0] J_R (3xN)."""
     return J_R[:3]
 
 
@@ -103,7 +103,7 @@ def _link_transform(joint: ChainJoint, q: float) -> pin.SE3:
 
 
 def relative_jacobian_from_u_chain(workcell: Workcell, q: np.ndarray) -> np.ndarray:
-    """J_R built the paper's way (eqs. 1-6) from the U_i chain, independent of pinocchio's
+    """J_R built the paper's way (Lewis eqs. 1-6) from the U_i chain, independent of pinocchio's
     Jacobians. U_i is the transform from joint i's frame to tool 2's frame; a_i is joint i's
     axis and p_i its origin in tool 2's frame. The paper's DH joints turn about z; here the
     axis is the joint's own, which is z for every DH joint."""

@@ -79,9 +79,10 @@ def velocity_bounds(q, qdot, lower, upper, velocity, acceleration, h):
 
 @njit(cache=True)
 def joint_limit_requests(q, lower, upper, gain, threshold, cap):
-    """Eq. 15 per bounded joint: z_i = -gain dH/dq_i with H_i = (u - l)^2 / (4 (u - q)(q - l)),
-    capped at `cap`, and `cap` back inwards outside the limits. Returns the joints whose
-    |z_i| >= threshold (the paper's dropping rule) as rows e_i^T, and their z."""
+    """Lewis eq. 15 per bounded joint: z_i = -gain dH/dq_i (rad/s) with
+    H_i = (u - l)^2 / (4 (u - q)(q - l)), which grows without bound at the limits (Zghal,
+    Dubey & Euler 1990), capped at `cap`, and `cap` back inwards outside the limits. Returns
+    the joints whose |z_i| >= threshold (the paper's dropping rule) as rows e_i^T, and z."""
     n = q.size
     indices, z = np.empty(n, np.int64), np.empty(n)
     count = 0

@@ -8,6 +8,7 @@ from typing import Protocol
 
 import numpy as np
 
+from .jacobians import relative_position_jacobian
 from .tasks import Rows
 
 
@@ -30,7 +31,7 @@ class ApproachTask:
 
     @property
     def J_RP(self) -> np.ndarray:
-        return self.J_R[:3]
+        return relative_position_jacobian(self.J_R)
 
 
 class Names(Protocol):
@@ -61,7 +62,7 @@ class StepStack:
     hard: HardConstraints | None = None  # hqp mode's inequalities
 
     def composite(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Eq. 12: J_C and z_H stacked from every secondary criterion."""
+        """Lewis eq. 12: J_C and z_H stacked from every secondary criterion (m/s or rad/s)."""
         if not self.secondary:
             return None
         return np.vstack([r.J for r in self.secondary]), np.concatenate(

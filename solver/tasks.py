@@ -25,7 +25,7 @@ class Rows:
 
 @dataclass(frozen=True)
 class ObstacleAvoidance:
-    """Eqs. 13-14: per link near obstacles, the point Jacobian J_iO at its closest point and
+    """Per link near obstacles (eqs. 13-14), the point Jacobian J_iO at its closest point and
     z_iO = gain * sum(-n_hat (1/d - 1/d_i)), the vector sum over the obstacles within the
     influence distance d_i (eq. 14's 1/d, offset so the push starts from zero at d_i)."""
 
@@ -36,6 +36,8 @@ class ObstacleAvoidance:
     def rows(
         self, state: KinematicState, link_joint_ids: list[int], hits: list[Proximity]
     ) -> list[Rows]:
+        """Lewis eq. 14: z_iO = -n_hat / d per link near an obstacle (scaled and offset as
+        above, m/s), on the point Jacobian of its closest point."""
         by_link: dict[int, list[Proximity]] = {}
         for hit in hits:
             if hit.distance < self.influence:
@@ -95,10 +97,8 @@ class ArmClearance:
 
 @dataclass(frozen=True)
 class JointLimitAvoidance:
-    """Eq. 15: one row e_i^T per joint whose beneficial velocity matters, z_iL = -gain dH/dq_i
-    with H_i = (u - l)^2 / (4 (u - q)(q - l)), which grows without bound at the limits
-    (Zghal, Dubey & Euler 1990). Rows with |z_iL| < threshold are dropped (the paper's
-    dropping rule). Outside its limits a joint is pushed back at the cap."""
+    """Joint-limit avoidance (eq. 15): the rows kernels.joint_limit_requests computes, one
+    e_i^T per joint whose beneficial velocity matters (Zghal, Dubey & Euler 1990's H)."""
 
     gain: float = 0.02
     threshold: float = 0.01  # rad/s

@@ -9,7 +9,7 @@ from ..stack import MatingTask, StepStack
 
 
 def resolve(stack: StepStack, self_motion: str = "constrained") -> tuple[np.ndarray, None]:
-    """qdot for one step.
+    """qdot for one step (rad/s or m/s per joint): Lewis eqs. 9-11.
 
     Mating (eq. 9): qdot = J_R^+ [v_R; w_R] + qdot_H.
     Approach (eq. 10): qdot = J_RD^+ [d_dot; w] + P_RD J_RP^+ v_R + qdot_H.
