@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import gc
 import json
-import threading
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
@@ -49,34 +48,25 @@ def is_json(content_type: str | None) -> bool:
     )
 
 
-_paused = 0
-_paused_lock = threading.Lock()
-
-
 @contextmanager
 def collector_paused():
-    """gc.disable() for as long as any thread is inside (the collector is process-wide)."""
-    global _paused
-    with _paused_lock:
-        _paused += 1
-        gc.disable()
+    """The cyclic collector off while inside (a worker process runs one job at a time)."""
+    enabled = gc.isenabled()
+    gc.disable()
     try:
         yield
     finally:
-        with _paused_lock:
-            _paused -= 1
-            if _paused == 0:
-                gc.enable()
+        if enabled:
+            gc.enable()
 
 
 def validate_body(model: type[Model], raw: bytes) -> Model:
     """The model from the raw body; RequestValidationError (422, errors[] with `loc` from
     "body") for anything wrong, JSON syntax, depth and encoding included.
 
-    orjson, then pydantic on the Python objects (as FastAPI itself does). A parser is one C
-    call that holds the GIL for the whole document: for 3 MB, ~0.1 s for pydantic's own,
-    ~70 ms for the stdlib's, ~20 ms for orjson's (measured), and the event loop waits that
-    long. What orjson refuses goes to the stdlib, which reads NaN and Infinity so that
+    orjson, then pydantic on the Python objects (as FastAPI itself does): for 3 MB, ~20 ms
+    for orjson's parser against ~70 ms for the stdlib's and ~0.1 s for pydantic's own
+    (measured). What orjson refuses goes to the stdlib, which reads NaN and Infinity so that
     validation names the field that holds them."""
     try:
         with collector_paused():

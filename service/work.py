@@ -46,7 +46,7 @@ def _points_json(points: list[Any], adapter: TypeAdapter[list[Any]], deadline: D
     for start in range(0, len(points), POINTS_PER_SLICE):
         deadline.check()
         slices.append(adapter.dump_json(points[start : start + POINTS_PER_SLICE])[1:-1])
-    return b"[" + b",".join(slice for slice in slices if slice) + b"]"
+    return b"[" + b",".join(part for part in slices if part) + b"]"
 
 
 def _ros2_json(message: Ros2JointTrajectory, deadline: Deadline) -> bytes:

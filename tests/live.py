@@ -22,10 +22,10 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def rss_kib(pid: int) -> int:
-    """Resident memory of a process (VmHWM: its peak so far), in KiB."""
+def rss_kib(pid: int, field: str = "VmHWM") -> int:
+    """A memory figure of a process from /proc (VmHWM: its peak RSS so far, VmRSS: now), KiB."""
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmHWM:"):
+        if line.startswith(field + ":"):
             return int(line.split()[1])
     return 0
 
