@@ -1,0 +1,33 @@
+"""Hostile input against a live `make run PORT=8130` (loopback, bounded): oversize, deep and
+huge-array bodies, 20 parallel 4 MB bodies, a half-sent body, a big compare; then memory and a
+plan. Run from the repository root: .venv/bin/python scripts/hostile_live.py"""
+import json, socket, subprocess, sys, time, concurrent.futures as cf
+import httpx
+sys.path.insert(0, "tests")
+from live import children, rss_kib
+URL = "http://127.0.0.1:8130"
+lines = subprocess.run(["pgrep", "-af", "python -m service"], capture_output=True, text=True).stdout.splitlines()
+pid = next(int(l.split()[0]) for l in lines if l.split()[1].endswith("python"))  # not make's shell
+sq = json.load(open("examples/square_two_ur5.json"))
+def post(body=None, content=None, path="/v1/plan", timeout=60, headers={"content-type": "application/json"}):
+    return httpx.post(URL + path, json=body, content=content, headers=headers, timeout=timeout)
+r = post(content=b"[" * 9_000_000); print("9 MB body:", r.status_code)
+r = post(content=b"[" * 5000 + b"]" * 5000); print("deep JSON:", r.status_code, r.json()["errors"][0]["loc"])
+big = dict(sq, start=[0.1] * 900_000); raw = json.dumps(big).encode(); print("start of 900k values (%.1f MB):" % (len(raw)/1e6), post(content=raw).status_code)
+wp = {"position": {"x": 0.0, "y": 0.01, "z": 0.23}, "orientation": {"x": 0.0, "y": 1.0, "z": 0.0, "w": 0.0}}
+b3 = dict(sq, start=sq["start"] + [0.0], tasks=[{"type": "move", "waypoints": [wp] * 1000}] * 38)
+raw3 = json.dumps(b3).encode()
+t = time.monotonic()
+with cf.ThreadPoolExecutor(20) as pool:
+    codes = sorted(f.result().status_code for f in [pool.submit(post, None, raw3) for _ in range(20)])
+print("20 parallel %.1f MB bodies:" % (len(raw3)/1e6), {c: codes.count(c) for c in set(codes)}, "in %.1f s" % (time.monotonic() - t))
+h = time.perf_counter(); httpx.get(URL + "/healthz"); print("healthz after: %.1f ms" % ((time.perf_counter() - h) * 1e3))
+s = socket.create_connection(("127.0.0.1", 8130)); s.sendall(b"POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{"); s.settimeout(15)
+print("half-sent body:", s.recv(200).split(b"\r\n")[0]); s.close()
+long = dict(sq, timing={"sample_period": 0.001, "velocity_scale": 0.01, "acceleration_scale": 0.01})
+t = time.monotonic(); r = post(long, path="/v1/compare", timeout=120)
+print("compare at 1 ms, scales 0.01:", r.status_code, "%.1f MB" % (len(r.content)/1e6), "in %.1f s" % (time.monotonic() - t),
+      r.json().get("pinv", {}).get("status") if r.status_code == 200 else r.json().get("detail"))
+own = rss_kib(pid); total = own + sum(rss_kib(c) for c in children(pid))
+print("peak RSS: server %d MiB, with workers %d MiB; alive:" % (own / 1024, total / 1024), httpx.get(URL + "/healthz").status_code)
+print("a plan afterwards:", post(sq).json()["status"])
