@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
-from . import kernels
 from .chain import ChainJoint
 from .workcell import Workcell
 
@@ -60,7 +60,7 @@ class KinematicState:
         wc = self.workcell
         model, data = wc.model, wc.data
         T_R = self.relative_pose
-        return kernels.relative_jacobian(
+        return _relative_jacobian(
             T_R.rotation,
             T_R.translation,
             pin.getFrameJacobian(model, data, wc.tool_frame_ids[0], _LOCAL),
@@ -75,6 +75,24 @@ class KinematicState:
         J = pin.getJointJacobian(wc.model, wc.data, joint_id, _LWA)
         offset = point - wc.data.oMi[joint_id].translation
         return J[:3] - skew(offset) @ J[3:]
+
+
+@njit(cache=True)
+def _relative_jacobian(R, p, J1, J2):
+    """J_R = diag(R, R) J2 - [I -[p]x; 0 I] J1 for T_R = (R, p) and the tools' local
+    Jacobians J1, J2 (compiled: one pass over the columns)."""
+    n = J1.shape[1]
+    J = np.empty((6, n))
+    for c in range(n):
+        v1, w1 = J1[:3, c], J1[3:, c]
+        for i in range(3):
+            J[i, c] = R[i, 0] * J2[0, c] + R[i, 1] * J2[1, c] + R[i, 2] * J2[2, c] - v1[i]
+            J[3 + i, c] = R[i, 0] * J2[3, c] + R[i, 1] * J2[4, c] + R[i, 2] * J2[5, c] - w1[i]
+        # - (-[p]x w1) = p x w1
+        J[0, c] += p[1] * w1[2] - p[2] * w1[1]
+        J[1, c] += p[2] * w1[0] - p[0] * w1[2]
+        J[2, c] += p[0] * w1[1] - p[1] * w1[0]
+    return J
 
 
 def relative_distance_jacobian(relative_pose: pin.SE3, J_R: np.ndarray) -> np.ndarray:

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -19,26 +17,29 @@ from .deliver import deliver
 from .errors import NO_DEADLINE, Deadline, InvalidInput
 from .jacobians import KinematicState
 from .metrics import trajectory_metrics
+from .limits import DistanceDampers, JointSpeedBounds, Limit
 from .planner import (
     ApproachSpec,
-    HardLimits,
     MoveSpec,
     Planner,
     PlannerSettings,
     ScrewSpec,
-    SecondaryCriteria,
     TaskSpec,
+    velocity_cap,
 )
-from .resolve import pinv
 from .resolve.hqp import HQPResolver
+from .resolve.pinv import PinvResolver
+from .step import Resolver
 from .tasks import (
     AbsoluteOrientation,
     AbsolutePose,
     ArmClearance,
+    Damping,
     JointLimitAvoidance,
     ObstacleAvoidance,
     Pointing,
     Posture,
+    Task,
 )
 from .timing import Timed
 from .urdf import URDFLimits
@@ -94,34 +95,57 @@ def _arm_index(workcell: Workcell, robot: int | str, loc: tuple) -> int:
     raise InvalidInput(loc, f"unknown robot {robot!r}; use 1, 2, {names[0]!r} or {names[1]!r}")
 
 
-def secondary_criteria(
+def _absolute_task(workcell: Workcell, constraint, i: int) -> Task:
+    arm = _arm_index(workcell, constraint.robot, ("secondary", "absolute", i, "robot"))
+    if constraint.type == "pose":
+        return AbsolutePose(arm, se3_from_pose(constraint.target))
+    if constraint.type == "orientation":
+        t = constraint.target
+        return AbsoluteOrientation(arm, pin.Quaternion(t.w, t.x, t.y, t.z).toRotationMatrix())
+    return Pointing(arm, _vector(constraint.axis), _vector(constraint.world_axis))
+
+
+def secondary_tasks(
     request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray
-) -> SecondaryCriteria:
+) -> list[Task]:
+    """The request's secondary criteria as tasks (section 4), in the composite's row order:
+    joint limits, absolute constraints, obstacles, the other arm, posture."""
     secondary = request.secondary
-    criteria = SecondaryCriteria()
+    tasks: list[Task] = []
     if secondary.joint_limit_avoidance:
-        criteria.joint_limits = JointLimitAvoidance()
+        tasks.append(JointLimitAvoidance())
+    tasks += [_absolute_task(workcell, c, i) for i, c in enumerate(secondary.absolute)]
     if secondary.obstacle_avoidance and request.workcell.obstacles:
-        criteria.obstacles = ObstacleAvoidance()
+        tasks.append(ObstacleAvoidance())
     if secondary.arm_clearance is not False:
         clearance = 0.0 if secondary.arm_clearance is True else float(secondary.arm_clearance)
-        criteria.arms = ArmClearance(clearance=clearance)
-    for i, constraint in enumerate(secondary.absolute):
-        arm = _arm_index(workcell, constraint.robot, ("secondary", "absolute", i, "robot"))
-        if constraint.type == "pose":
-            criteria.absolute.append(AbsolutePose(arm, se3_from_pose(constraint.target)))
-        elif constraint.type == "orientation":
-            t = constraint.target
-            criteria.absolute.append(
-                AbsoluteOrientation(arm, pin.Quaternion(t.w, t.x, t.y, t.z).toRotationMatrix())
-            )
-        else:
-            criteria.absolute.append(
-                Pointing(arm, _vector(constraint.axis), _vector(constraint.world_axis))
-            )
+        tasks.append(ArmClearance(clearance=clearance))
     if secondary.posture:
-        criteria.posture = Posture(q0.copy())
-    return criteria
+        tasks.append(Posture(q0.copy()))
+    return tasks
+
+
+def hard_limits(
+    request: schemas.PlanRequest, workcell: Workcell, settings: PlannerSettings
+) -> list[Limit]:
+    """hqp's limits: the joints' position, velocity and acceleration bounds, and the dampers
+    on the distances the request keeps."""
+    secondary = request.secondary
+    speed = JointSpeedBounds(
+        workcell.lower,
+        workcell.upper,
+        velocity_cap(workcell, settings),
+        workcell.acceleration_limit * request.timing.acceleration_scale,
+        workcell.joint_names,
+    )
+    dampers = DistanceDampers(
+        obstacles=secondary.obstacle_avoidance and bool(request.workcell.obstacles),
+        arms=secondary.arm_clearance is not False,
+        arm_safety=0.0
+        if secondary.arm_clearance in (True, False)
+        else float(secondary.arm_clearance),
+    )
+    return [speed, dampers]
 
 
 def _segment(s) -> schemas.Segment:
@@ -135,8 +159,8 @@ def _segment(s) -> schemas.Segment:
                 for r in s.diagnostics.levels.values()
             ],
             active_constraints=[
-                schemas.ActiveConstraint(name=name, steps=steps)
-                for name, steps in sorted(s.diagnostics.active.items(), key=lambda kv: -kv[1])
+                schemas.ActiveConstraint(name=str(bound), steps=steps)
+                for bound, steps in sorted(s.diagnostics.active.items(), key=lambda kv: -kv[1])
             ],
         )
     return schemas.Segment(
@@ -362,31 +386,9 @@ def task_specs(request: schemas.PlanRequest) -> list[TaskSpec]:
     return [_task_spec(t) for t in request.tasks]
 
 
-def build_planner(
-    request: schemas.PlanRequest,
-    workcell: Workcell,
-    clearance: Clearance,
-    q0: np.ndarray,
-    max_steps: int = PlanLimits.max_steps,
-) -> Planner:
-    """The planner a request asks for: its mode's resolver (pinv's chain, or the HQP on its
-    backend with the hard limits), its secondary criteria and its tolerances."""
-    hard = None
-    if request.mode == "hqp":
-        secondary = request.secondary
-        hard = HardLimits(
-            acceleration_scale=request.timing.acceleration_scale,
-            obstacles=secondary.obstacle_avoidance and bool(request.workcell.obstacles),
-            arms=secondary.arm_clearance is not False,
-            arm_safety=0.0
-            if secondary.arm_clearance in (True, False)
-            else float(secondary.arm_clearance),
-        )
-        resolve: Callable = HQPResolver(request.solver)
-    else:
-        resolve = partial(pinv.resolve, self_motion=request.secondary.self_motion)
+def planner_settings(request: schemas.PlanRequest, max_steps: int) -> PlannerSettings:
     path_tolerance = request.tolerances.path
-    settings = PlannerSettings(
+    return PlannerSettings(
         step=request.timing.sample_period,
         position_tolerance=request.tolerances.position,
         orientation_tolerance=request.tolerances.orientation,
@@ -394,11 +396,31 @@ def build_planner(
         max_orientation_tracking=path_tolerance.orientation,
         velocity_scale=request.timing.velocity_scale,
         max_steps=max_steps,
-        hard=hard,
     )
-    return Planner(
-        workcell, clearance, secondary_criteria(request, workcell, q0), resolve, settings
-    )
+
+
+def build_planner(
+    request: schemas.PlanRequest,
+    workcell: Workcell,
+    clearance: Clearance,
+    q0: np.ndarray,
+    max_steps: int = PlanLimits.max_steps,
+) -> Planner:
+    """The planner a request asks for: its secondary tasks and its mode's resolver, pinv's
+    chain, or the HQP on its backend under the hard limits (with damping last)."""
+    settings = planner_settings(request, max_steps)
+    tasks = secondary_tasks(request, workcell, q0)
+    limits: list[Limit] = []
+    resolver: Resolver
+    if request.mode == "hqp":
+        limits = hard_limits(request, workcell, settings)
+        tasks.append(Damping(workcell.dof))
+        resolver = HQPResolver(request.solver, settings.step)
+    else:
+        resolver = PinvResolver(
+            velocity_cap(workcell, settings), settings.step, request.secondary.self_motion
+        )
+    return Planner(workcell, clearance, tasks, limits, resolver, settings)
 
 
 def plan(

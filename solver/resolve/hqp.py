@@ -1,11 +1,11 @@
 """Hierarchical (lexicographic) QP with hard inequalities, after Kanoun, Lamiraux & Wieber
 (2011): level k minimises ||A_k x - b_k||^2 + mu_k ||x||^2 while every higher level keeps the
 value it reached, and every level obeys the same hard constraints lb <= x <= ub, G x <= h.
-A last level, min ||x||^2, uses any freedom left, so the optimum is unique and every backend
-lands on the same point.
+The planner's last level is the Damping task, min ||x||^2 over any freedom left, so the
+optimum is unique and every backend lands on the same point.
 
 First the closed form: the levels as equality-constrained least squares (level 1 exactly,
-then each level with the rows above held), one small KKT solve each (kernels). When that
+then each level with the rows above held), one small KKT solve each (_qp_kernels). When that
 point keeps every hard constraint it is the answer, since an active-set QP with nothing
 active stops there. Otherwise one QP per level: proxqp and osqp through qpsolvers on the
 null-space form (x = x* + Z z, Z an orthonormal basis of what the solved rows leave free);
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import warnings
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -29,12 +30,11 @@ import qpsolvers
 import scipy.sparse as sparse
 from proxsuite import proxqp
 
-from .. import kernels
 from ..errors import InfeasibleStep
-from ..stack import ApproachTask, HardConstraints, StepStack
-
-# osqp 1.x announces a future default on every solve; the retry below handles failures.
-warnings.filterwarnings("ignore", category=PendingDeprecationWarning, module="osqp")
+from ..limits import ActiveBound, Constraints, Limit
+from ..step import Step, StepState, Window
+from ..tasks import LEVEL_DAMPING, Priority, RelativePose, Task, level_name
+from . import _qp_kernels as kernels
 
 FREEZE_RANK_TOLERANCE = 1e-9
 ACTIVE_TOLERANCE = 1e-7  # a hard constraint within this (relative) of its bound is active
@@ -109,34 +109,38 @@ def _polished(
 
 
 @dataclass(slots=True)
-class Level:
+class Objective:
+    """One level's least squares: min ||A x - b||^2 + damping ||x||^2."""
+
     name: str
     A: np.ndarray  # m x N
     b: np.ndarray  # m
-    damping: float = REGULARISATION  # mu of this level: min ||A x - b||^2 + mu ||x||^2
+    damping: float = REGULARISATION
 
 
 @dataclass
 class Hierarchy:
     """The levels, highest priority first, their rows stacked in one matrix: level k is
-    rows starts[k]:starts[k + 1] of A and b, damped by damping[k]."""
+    rows starts[k]:starts[k + 1] of A and b, damped by damping[k]. The first `reported`
+    levels are the tasks' (a damping level's residual is |x| itself, not a shortfall)."""
 
     names: list[str]
     A: np.ndarray
     b: np.ndarray
     starts: np.ndarray
     damping: np.ndarray
+    reported: int
 
     @cached_property
-    def levels(self) -> list[Level]:
+    def levels(self) -> list[Objective]:
         s = self.starts
         return [
-            Level(name, self.A[s[k] : s[k + 1]], self.b[s[k] : s[k + 1]], float(self.damping[k]))
+            Objective(name, self.A[s[k] : s[k + 1]], self.b[s[k] : s[k + 1]], float(self.damping[k]))
             for k, name in enumerate(self.names)
         ]
 
     @classmethod
-    def of(cls, levels: list[Level]) -> Hierarchy:
+    def of(cls, levels: Sequence[Objective]) -> Hierarchy:
         levels = [lv for lv in levels if lv.A.shape[0]]
         starts = np.cumsum([0] + [lv.A.shape[0] for lv in levels])
         return cls(
@@ -145,30 +149,48 @@ class Hierarchy:
             np.concatenate([lv.b for lv in levels]),
             starts,
             np.array([lv.damping for lv in levels]),
+            sum(lv.name != "damping" for lv in levels),
         )
+
+    @classmethod
+    def of_tasks(cls, state: StepState, tasks: Sequence[Task]) -> Hierarchy:
+        """The tasks' rows grouped by level (tasks of one level in their given order); a
+        level whose tasks ask nothing is left out."""
+        names: list[str] = []
+        blocks, rates, starts, damping = [], [], [0], []
+        current = None
+        for task in sorted(tasks, key=_level):
+            rows = task.rows(state)
+            if rows is None:
+                continue
+            if task.level != current:
+                current = task.level
+                names.append(level_name(current, task))
+                starts.append(starts[-1])
+                damping.append(LEVEL_DAMPING[current])
+            blocks.append(rows[0])
+            rates.append(rows[1])
+            starts[-1] += rows[0].shape[0]
+        reported = len(names) - (current == Priority.DAMPING)
+        return cls(
+            names,
+            np.concatenate(blocks),
+            np.concatenate(rates),
+            np.array(starts),
+            np.array(damping),
+            reported,
+        )
+
+
+def _level(task: Task) -> int:
+    return task.level
 
 
 @dataclass(slots=True)
 class Solution:
     x: np.ndarray
-    residuals: list[tuple[str, float]]  # per level: ||A_k x - b_k||
-    active: list[str]  # hard constraints at their bound
-
-
-def _active(
-    hard: HardConstraints,
-    x: np.ndarray,
-    at_upper: np.ndarray,
-    at_lower: np.ndarray,
-    tolerance: float,
-) -> list[str]:
-    """The hard constraints x sits on: the bounds found by kernels.finish, and the
-    rows of G x <= h within tolerance."""
-    names = [hard.upper_names[i] for i in at_upper] + [hard.lower_names[i] for i in at_lower]
-    if hard.h.size:
-        tight = np.flatnonzero(hard.h - hard.G @ x <= tolerance * (1.0 + np.abs(hard.h)))
-        names += [hard.row_names[i] for i in tight]
-    return names
+    residuals: list[tuple[str, float]]  # per reported level: ||A_k x - b_k||
+    active: list[ActiveBound]  # hard constraints at their bound, levels given up
 
 
 class HierarchicalQP:
@@ -180,13 +202,12 @@ class HierarchicalQP:
         self.tolerance = tolerance
         self.failed_levels: list[str] = []
         self.counts: Counter[str] = Counter()  # steps answered by the closed form and by the QPs
-        self._damping: Level | None = None
         if solver == "daqp":
             import daqp
 
             self._daqp_solve = daqp.solve
 
-    def solve(self, hierarchy: Hierarchy | list[Level], hard: HardConstraints) -> Solution:
+    def solve(self, hierarchy: Hierarchy | Sequence[Objective], hard: Constraints) -> Solution:
         if not isinstance(hierarchy, Hierarchy):
             hierarchy = Hierarchy.of(hierarchy)
         self.failed_levels = []
@@ -205,14 +226,15 @@ class HierarchicalQP:
         x, at_upper, at_lower, norms = kernels.finish(
             x, hard.lower, hard.upper, hierarchy.A, hierarchy.b, hierarchy.starts, ACTIVE_TOLERANCE
         )
-        residuals = list(zip(hierarchy.names, norms.tolist()))
-        active = _active(hard, x, at_upper, at_lower, ACTIVE_TOLERANCE)
+        reported = hierarchy.reported
+        residuals = list(zip(hierarchy.names[:reported], norms[:reported].tolist()))
+        active = hard.active(x, at_upper, at_lower, ACTIVE_TOLERANCE)
         return Solution(
-            x, residuals, active + [f"{name} (solver gave up)" for name in self.failed_levels]
+            x, residuals, active + [ActiveBound(name, "gave_up") for name in self.failed_levels]
         )
 
     # -- no hard constraint active: the closed form ------------------------------------
-    def _equality_hierarchy(self, hierarchy: Hierarchy, hard: HardConstraints) -> np.ndarray | None:
+    def _equality_hierarchy(self, hierarchy: Hierarchy, hard: Constraints) -> np.ndarray | None:
         """The levels as equality-constrained least squares, one KKT solve each
         (kernels.equality_hierarchy); the answer when it keeps every hard constraint, since
         an active-set QP with nothing active lands on that very point. None otherwise."""
@@ -233,7 +255,7 @@ class HierarchicalQP:
         return x if ok else None
 
     # -- one QP per level ---------------------------------------------------------------
-    def _solve_daqp(self, levels: list[Level], hard: HardConstraints) -> np.ndarray:
+    def _solve_daqp(self, levels: list[Objective], hard: Constraints) -> np.ndarray:
         """The same levels in joint space, one DAQP call per level: the rows solved so far are
         equality constraints at the values they reached (DAQP keeps equalities active) and the
         hard bounds are its simple bounds. Level 1 is first tried exactly, as equalities of
@@ -241,7 +263,7 @@ class HierarchicalQP:
         that is its lexicographic optimum and one QP is saved; otherwise level 1 is solved as
         a least squares of its own. Stops once the frozen rows fix every joint."""
         n = hard.lower.size
-        pending = levels + [self._damping_level(n)]
+        pending = list(levels)
         x = np.zeros(n)
         frozen_A, frozen_b = np.zeros((0, n)), np.zeros(0)
         if len(pending) > 1:
@@ -269,13 +291,8 @@ class HierarchicalQP:
                 break
         return x
 
-    def _damping_level(self, n: int) -> Level:
-        if self._damping is None or self._damping.A.shape[0] != n:
-            self._damping = Level("damping", np.eye(n), np.zeros(n), damping=0.0)
-        return self._damping
-
     def _daqp_level(
-        self, level: Level, equal_A: np.ndarray, equal_b: np.ndarray, hard: HardConstraints
+        self, level: Objective, equal_A: np.ndarray, equal_b: np.ndarray, hard: Constraints
     ) -> np.ndarray | None:
         """min ||A x - b||^2 + mu ||x||^2 s.t. equal_A x = equal_b and the hard constraints
         (the damping level: min ||x||^2); None when DAQP finds it infeasible."""
@@ -317,7 +334,7 @@ class HierarchicalQP:
             options["eps_abs"] *= 10.0
         raise InfeasibleStep(f"{self.solver} found no solution")
 
-    def _solve_sequential(self, levels: list[Level], hard: HardConstraints) -> np.ndarray:
+    def _solve_sequential(self, levels: list[Objective], hard: Constraints) -> np.ndarray:
         """Level by level on the remaining freedom x = x* + Z z, Z an orthonormal basis of the
         null space of every row solved so far: higher levels keep their values exactly and
         each QP starts from a feasible point (z = 0)."""
@@ -325,7 +342,7 @@ class HierarchicalQP:
         x = np.zeros(n)
         Z = np.eye(n)
         solved_rows = np.zeros((0, n))
-        for level in levels + [self._damping_level(n)]:
+        for level in levels:
             AZ = level.A @ Z
             P = AZ.T @ AZ + level.damping * np.eye(Z.shape[1])
             q = -AZ.T @ (level.b - level.A @ x) + level.damping * (Z.T @ x)
@@ -365,63 +382,48 @@ class HierarchicalQP:
         return x
 
 
-# The level list (data): the primary first (J_R, or J_RD then J_RP for approach, eq. 10's
-# priority), then the secondary rows grouped by criterion; damping closes every solve.
-# Secondary levels are damped least squares (mu = SECONDARY_DAMPING): a criterion asking
-# for a joint's velocity must not drive the other joints of the self-motion without bound.
-SECONDARY_DAMPING = 0.05
-SECONDARY_LEVELS: tuple[tuple[str, frozenset[str]], ...] = (
-    ("absolute", frozenset({"absolute_pose", "absolute_orientation", "pointing"})),
-    ("clearance_limits_posture", frozenset({"obstacle", "arms", "joint_limits", "posture"})),
-)
-
-
-_LEVEL_OF_CRITERION = {
-    criterion: i for i, (_, criteria) in enumerate(SECONDARY_LEVELS) for criterion in criteria
-}
-
-
-def _first(pair: tuple) -> int:
-    return pair[0]
-
-
-def levels_from_stack(stack: StepStack) -> Hierarchy:
-    primary = stack.primary
-    if isinstance(primary, ApproachTask):
-        names = ["relative_distance", "relative_position"]
-        blocks, rates = (
-            [primary.J_RD, primary.J_RP],
-            [primary.distance_and_rotation, primary.linear],
-        )
-    else:
-        names, blocks, rates = ["relative"], [primary.J_R], [primary.twist]
-    starts = [0]
-    for J in blocks:
-        starts.append(starts[-1] + J.shape[0])
-    damping = [REGULARISATION] * len(names)
-    current = -1
-    for level, rows in sorted(
-        ((_LEVEL_OF_CRITERION[r.name.partition("/")[0]], r) for r in stack.secondary), key=_first
-    ):
-        if level != current:
-            names.append(SECONDARY_LEVELS[level][0])
-            starts.append(starts[-1])
-            damping.append(SECONDARY_DAMPING)
-            current = level
-        blocks.append(rows.J)
-        rates.append(rows.z)
-        starts[-1] += rows.J.shape[0]
-    return Hierarchy(
-        names, np.concatenate(blocks), np.concatenate(rates), np.array(starts), np.array(damping)
-    )
-
-
 class HQPResolver:
-    """The planner's resolver in hqp mode."""
+    """hqp's stepping policy: whole steps (its acceleration bounds scale with the step), the
+    reference slowed (time scale s in [0, 1]) so the relative path keeps its shape under the
+    speed bounds and dampers, and the levels solved lexicographically under every limit."""
 
-    def __init__(self, solver: str):
+    reports = True
+
+    def __init__(self, solver: str, step: float):
         self.qp = HierarchicalQP(solver)
+        self.step = step
 
-    def __call__(self, stack) -> tuple[np.ndarray, Solution]:
-        solution = self.qp.solve(levels_from_stack(stack), stack.hard)
-        return solution.x, solution
+    def seconds(self, window: Window) -> float:
+        return self.step
+
+    def __call__(
+        self, state: StepState, tasks: Sequence[Task], limits: Sequence[Limit], window: Window
+    ) -> Step:
+        h = self.step
+        hard = Constraints.of([limit.constraint(state, h) for limit in limits])
+        primary, time_scale = tasks[0], 1.0
+        if isinstance(primary, RelativePose) and primary.tracking:
+            time_scale = primary.time_scale = _time_scale(state, primary, hard, h)
+        solution = self.qp.solve(Hierarchy.of_tasks(state, tasks), hard)
+        return Step(solution.x, h, min(time_scale * h, window.to_break), time_scale, solution)
+
+
+def _time_scale(state: StepState, primary: RelativePose, hard: Constraints, h: float) -> float:
+    """The largest s in [0, 1] keeping x = x_prev + J_R^+ (s ff + fb - J_R x_prev) (the step
+    closest to the last one that does the task) within the speed bounds (velocity,
+    acceleration) and the distance dampers: how fast the reference may advance (the path
+    keeps its shape). Position limits are the redundancy's to get around, not a reason to
+    slow down."""
+    joints = hard.joints
+    assert joints is not None  # the planner's limits always bound the joints
+    return kernels.time_scale(
+        state.relative_jacobian(),
+        primary.feedforward,
+        primary.feedback,
+        state.velocity,
+        joints.velocity,
+        joints.acceleration,
+        h,
+        hard.G,
+        hard.h,
+    )

@@ -1,14 +1,33 @@
-"""The paper's pseudo-inverse null-space chain (eqs. 9-12), reproduced as written."""
+"""The paper's pseudo-inverse null-space chain (eqs. 9-12), reproduced as written, and its
+stepping policy: the whole step scaled under the velocity limits."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
 from ..linalg import damped_pseudo_inverse
-from ..stack import MatingTask, StepStack
+from ..step import StepState, Step, Window
+from ..tasks import SECONDARY, Task
 
 
-def resolve(stack: StepStack, self_motion: str = "constrained") -> tuple[np.ndarray, None]:
+def composite(state: StepState, tasks: Sequence[Task]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Lewis eq. 12: J_C and z_H stacked from every secondary criterion's rows (m/s, rad/s);
+    None when none asks for anything."""
+    blocks, rates = [], []
+    for task in tasks:
+        if task.level >= SECONDARY:
+            rows = task.rows(state)
+            if rows is not None:
+                blocks.append(rows[0])
+                rates.append(rows[1])
+    if not blocks:
+        return None
+    return np.vstack(blocks), np.concatenate(rates)
+
+
+def resolve(state: StepState, tasks: Sequence[Task], self_motion: str = "constrained") -> np.ndarray:
     """qdot for one step (rad/s or m/s per joint): Lewis eqs. 9-11.
 
     Mating (eq. 9): qdot = J_R^+ [v_R; w_R] + qdot_H.
@@ -20,21 +39,41 @@ def resolve(stack: StepStack, self_motion: str = "constrained") -> tuple[np.ndar
     tangent plane; the printed form loses most of a criterion that moves one arm alone.
     Inverses are damped only near a singularity (exact elsewhere): a composite of nearly
     parallel rows would otherwise ask for unbounded self-motion."""
-    primary = stack.primary
-    relative = damped_pseudo_inverse(primary.J_R)
-    if isinstance(primary, MatingTask):
-        qdot = relative.pinv @ primary.twist
-    else:
-        distance = damped_pseudo_inverse(primary.J_RD)
-        position = damped_pseudo_inverse(primary.J_RP)
-        qdot = distance.pinv @ primary.distance_and_rotation + distance.projector @ (
-            position.pinv @ primary.linear
-        )
-    composite = stack.composite()
-    if composite is not None:
-        J_C, z_H = composite
+    J_R = state.relative_jacobian()
+    relative = damped_pseudo_inverse(J_R)
+    primary = [task.rows(state) for task in tasks if task.level < SECONDARY]
+    J_first, z_first = primary[0]  # J_R itself (mating), or J_RD (approach)
+    first = relative if J_first is J_R else damped_pseudo_inverse(J_first)
+    qdot = first.pinv @ z_first
+    if len(primary) > 1:  # approach: J_RP within J_RD's null space
+        J_position, linear = primary[1]
+        qdot = qdot + first.projector @ (damped_pseudo_inverse(J_position).pinv @ linear)
+    stacked = composite(state, tasks)
+    if stacked is not None:
+        J_C, z_H = stacked
         if self_motion == "projected":
             qdot = qdot + relative.projector @ (damped_pseudo_inverse(J_C).pinv @ z_H)
         else:
             qdot = qdot + damped_pseudo_inverse(J_C @ relative.projector).pinv @ z_H
-    return qdot, None
+    return qdot
+
+
+class PinvResolver:
+    """pinv's stepping policy: each step lands on the next waypoint rather than cutting past
+    it, and the whole step is scaled so no joint exceeds its velocity limit (never clamping
+    one joint, so the relative motion keeps its shape); the reference advances as much."""
+
+    reports = False
+
+    def __init__(self, velocity_limit: np.ndarray, step: float, self_motion: str = "constrained"):
+        self.velocity_limit, self.step, self.self_motion = velocity_limit, step, self_motion
+
+    def seconds(self, window: Window) -> float:
+        return min(self.step, window.to_break)
+
+    def __call__(self, state: StepState, tasks: Sequence[Task], limits, window: Window) -> Step:
+        qdot = resolve(state, tasks, self.self_motion)
+        peak = np.max(np.abs(qdot) / self.velocity_limit)
+        time_scale = 1.0 / peak if peak > 1.0 else 1.0
+        seconds = min(time_scale * self.step, self.seconds(window))
+        return Step(qdot, seconds, seconds, time_scale)

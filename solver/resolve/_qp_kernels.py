@@ -1,11 +1,6 @@
-"""Compiled (numba) kernels of the integration step: the small per-joint loops that numpy
-would spend tens of calls on (J_R's assembly and the criterion rows in both modes; the
-speed bounds, the closed-form hierarchy, the level QPs' matrices and the time scale in
-hqp mode). Each runs once or twice per step, thousands of times per request; kinematics
-stay with pinocchio and the QPs with the solvers.
-
-Compiled on first use and cached on disk (NUMBA_CACHE_DIR, or __pycache__ beside this file).
-"""
+"""The HQP's compiled kernels (numba): the small loops numpy would spend tens of calls on,
+once or twice per step (the closed-form hierarchy, a level's QP matrices, the time scale and
+the final clip). Compiled on first use and cached on disk (NUMBA_CACHE_DIR, or __pycache__)."""
 
 from __future__ import annotations
 
@@ -14,133 +9,7 @@ import math
 import numpy as np
 from numba import njit
 
-# Which candidate sets a joint's speed bound (HardLimits in the planner).
-VELOCITY, POSITION, BRAKING, ACCELERATION = 0, 1, 2, 3
 EQUALITY = 5  # DAQP's sense for an equality row
-
-
-@njit(cache=True)
-def relative_jacobian(R, p, J1, J2):
-    """J_R = diag(R, R) J2 - [I -[p]x; 0 I] J1 for T_R = (R, p) and the tools' local
-    Jacobians J1, J2 (see jacobians.KinematicState.relative_jacobian)."""
-    n = J1.shape[1]
-    J = np.empty((6, n))
-    for c in range(n):
-        v1, w1 = J1[:3, c], J1[3:, c]
-        for i in range(3):
-            J[i, c] = R[i, 0] * J2[0, c] + R[i, 1] * J2[1, c] + R[i, 2] * J2[2, c] - v1[i]
-            J[3 + i, c] = R[i, 0] * J2[3, c] + R[i, 1] * J2[4, c] + R[i, 2] * J2[5, c] - w1[i]
-        # - (-[p]x w1) = p x w1
-        J[0, c] += p[1] * w1[2] - p[2] * w1[1]
-        J[1, c] += p[2] * w1[0] - p[0] * w1[2]
-        J[2, c] += p[0] * w1[1] - p[1] * w1[0]
-    return J
-
-
-@njit(cache=True)
-def velocity_bounds(q, qdot, lower, upper, velocity, acceleration, h):
-    """Per joint, bounds on qdot over a step of h: the velocity limit; the room left to the
-    position limits (room / h, and the braking speed a (sqrt(h^2 + 2 room / a) - h) that
-    still stops in time); the acceleration limit from the last step's qdot. Where braking
-    within the acceleration limit is impossible, position wins. Returns (lower, upper,
-    lower_kind, upper_kind), kinds among VELOCITY, POSITION, BRAKING, ACCELERATION."""
-    n = q.size
-    lo, up = np.empty(n), np.empty(n)
-    lo_kind, up_kind = np.empty(n, np.int8), np.empty(n, np.int8)
-    for i in range(n):
-        v, a = velocity[i], acceleration[i]
-        room_up, room_down = max(upper[i] - q[i], 0.0), max(q[i] - lower[i], 0.0)
-        candidates_up = (
-            v,
-            room_up / h,
-            a * (math.sqrt(h * h + 2.0 * room_up / a) - h),
-            qdot[i] + a * h,
-        )
-        candidates_down = (
-            v,
-            room_down / h,
-            a * (math.sqrt(h * h + 2.0 * room_down / a) - h),
-            a * h - qdot[i],
-        )
-        best_up, best_down = 0, 0
-        for k in range(1, 4):
-            if candidates_up[k] < candidates_up[best_up]:
-                best_up = k
-            if candidates_down[k] < candidates_down[best_down]:
-                best_down = k
-        up[i], lo[i] = candidates_up[best_up], -candidates_down[best_down]
-        up_kind[i], lo_kind[i] = best_up, best_down
-        if lo[i] > up[i]:  # cannot brake within the acceleration limit
-            safe = min(max(qdot[i], -min(v, room_down / h)), min(v, room_up / h))
-            lo[i] = up[i] = safe
-            lo_kind[i] = up_kind[i] = POSITION
-    return lo, up, lo_kind, up_kind
-
-
-@njit(cache=True)
-def joint_limit_requests(q, lower, upper, gain, threshold, cap):
-    """Lewis eq. 15 per bounded joint: z_i = -gain dH/dq_i (rad/s) with
-    H_i = (u - l)^2 / (4 (u - q)(q - l)), which grows without bound at the limits (Zghal,
-    Dubey & Euler 1990), capped at `cap`, and `cap` back inwards outside the limits. Returns
-    the joints whose |z_i| >= threshold (the paper's dropping rule) as rows e_i^T, and z."""
-    n = q.size
-    indices, z = np.empty(n, np.int64), np.empty(n)
-    count = 0
-    for i in range(n):
-        lo, hi, x = lower[i], upper[i], q[i]
-        if not (math.isfinite(lo) and math.isfinite(hi)):
-            continue
-        if x >= hi:
-            value = -cap
-        elif x <= lo:
-            value = cap
-        else:
-            to_upper, to_lower = hi - x, x - lo
-            denominator = 4.0 * to_upper * to_upper * to_lower * to_lower
-            if denominator > 0.0:
-                gradient = (hi - lo) ** 2 * (to_lower - to_upper) / denominator
-                value = min(max(-gain * gradient, -cap), cap)
-            else:  # within ~1e-80 of a limit (the product underflows): pushed back as at it
-                value = cap if to_lower < to_upper else -cap
-        if abs(value) >= threshold:
-            indices[count], z[count] = i, value
-            count += 1
-    J = np.zeros((count, n))
-    for r in range(count):
-        J[r, indices[r]] = 1.0
-    return J, z[:count]
-
-
-@njit(cache=True)
-def pointing_rows(R, axis, world_axis, angular_jacobian, gain):
-    """Section 5's pointing constraint: rows b_k^T J_w for an orthonormal pair b_1, b_2
-    perpendicular to the tool axis u = R a, and z_k = gain angle b_k . (u x w) / |u x w|.
-    At exactly opposite axes any perpendicular turn works: b_1 is used."""
-    u = R @ axis
-    k = 0
-    for i in range(1, 3):
-        if abs(u[i]) < abs(u[k]):
-            k = i
-    helper = np.zeros(3)
-    helper[k] = 1.0
-    b1 = np.cross(u, helper)
-    b1 /= math.sqrt(b1 @ b1)
-    b2 = np.cross(u, b1)
-    normal = np.cross(u, world_axis)
-    sine = math.sqrt(normal @ normal)
-    angle = math.atan2(sine, u @ world_axis)
-    if sine > 1e-12:
-        omega = normal * (angle / sine)
-    elif angle > 1.0:
-        omega = b1 * angle
-    else:
-        omega = np.zeros(3)
-    rows = np.empty((2, angular_jacobian.shape[1]))
-    rows[0] = b1 @ angular_jacobian
-    rows[1] = b2 @ angular_jacobian
-    z = np.empty(2)
-    z[0], z[1] = gain * (b1 @ omega), gain * (b2 @ omega)
-    return rows, z
 
 
 @njit(cache=True)

@@ -1,0 +1,83 @@
+"""A segment's primary tasks, step by step: eq. 9 along a move's or screw's reference, or
+eq. 10's approach to a goal."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from .sequence import MoveReference, ScrewReference, pose_error
+from .step import StepState, Window
+from .tasks import RelativeDistance, RelativePose, RelativePosition, Task
+
+
+class Follow:
+    """A move or a screw: J_R qdot = the reference's secant twist over the coming step plus
+    the feedback gains (1/s) times the error to its pose at the step's start (`error`)."""
+
+    def __init__(self, reference: MoveReference | ScrewReference, gains: np.ndarray):
+        self.reference, self.goal, self.gains = reference, reference.end, gains
+        self.tau_ahead, self.ahead = -1.0, reference.end  # the last reference sample ahead
+        self.error = np.zeros(6)
+
+    def window(self, step: float, tau: float) -> Window:
+        if tau < self.reference.duration:
+            return Window(step, tau, self.reference.next_break(tau))
+        return Window(step, tau)
+
+    def primary(self, state: StepState, window: Window, seconds: float, goal_error) -> list[Task]:
+        tau = window.tau
+        # The sample ahead of the last step is this step's target when the step advanced the
+        # reference by a whole step (most steps).
+        target = self.ahead if tau == self.tau_ahead else self.reference.at(tau)[0]
+        self.tau_ahead = min(tau + seconds, window.next_break)
+        self.ahead = self.reference.at(self.tau_ahead)[0]
+        feedforward = pose_error(self.ahead, target) / seconds
+        self.error = pose_error(target, state.relative_pose)
+        return [RelativePose(feedforward, self.gains * self.error, window.tracking)]
+
+
+class Approach:
+    """Eq. 10's rates towards a goal pose: the distance, rotation and position errors closed
+    at one common rate (the gains, 1/s, capped by the speeds), so they finish together."""
+
+    def __init__(
+        self,
+        goal: pin.SE3,
+        linear_speed: float,
+        angular_speed: float,
+        position_gain: float,
+        orientation_gain: float,
+    ):
+        self.goal, self.linear_speed, self.angular_speed = goal, linear_speed, angular_speed
+        self.position_gain, self.orientation_gain = position_gain, orientation_gain
+        self.target_distance = float(np.linalg.norm(goal.translation))
+        self.last_rotation: np.ndarray | None = None
+
+    def window(self, step: float, tau: float) -> Window:
+        return Window(step, tau)
+
+    def primary(self, state: StepState, window: Window, seconds: float, goal_error) -> list[Task]:
+        error = goal_error.copy()
+        # A half turn has two directions: keep the one under way.
+        if (
+            self.last_rotation is not None
+            and np.linalg.norm(error[3:]) > math.pi - 0.05
+            and error[3:] @ self.last_rotation < 0
+        ):
+            error[3:] = -error[3:]
+        self.last_rotation = error[3:]
+        distance = float(np.linalg.norm(state.relative_pose.translation))
+        d_dot = self.position_gain * (self.target_distance - distance)
+        omega = self.orientation_gain * error[3:]
+        linear = self.position_gain * error[:3]
+        demand = max(
+            abs(d_dot) / self.linear_speed,
+            float(np.linalg.norm(linear)) / self.linear_speed,
+            float(np.linalg.norm(omega)) / self.angular_speed,
+            1.0,
+        )
+        rates = np.concatenate([[d_dot], omega]) / demand
+        return [RelativeDistance(rates), RelativePosition(linear / demand)]

@@ -1,0 +1,113 @@
+"""World-frame constraints on one tool (section 5), on its absolute Jacobian (eq. 16)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+import pinocchio as pin
+from numba import njit
+
+from . import Priority, TaskRows
+
+if TYPE_CHECKING:
+    from ..step import StepState
+
+
+@dataclass(frozen=True)
+class AbsolutePose:
+    """Six rows: tool `arm` (0 or 1) to a world pose, J_A qdot = gain [p_t - p; log3(R_t R^T)]
+    (m/s, rad/s; gain in 1/s)."""
+
+    arm: int
+    target: pin.SE3
+    gain: float = 10.0
+    level: ClassVar[Priority] = Priority.ABSOLUTE
+
+    @property
+    def name(self) -> str:
+        return f"absolute_pose/{self.arm}"
+
+    def rows(self, state: StepState) -> TaskRows:
+        T = state.tool_poses[self.arm]
+        error = np.concatenate(
+            [self.target.translation - T.translation, pin.log3(self.target.rotation @ T.rotation.T)]
+        )
+        return state.absolute_jacobian(self.arm), self.gain * error
+
+
+@dataclass(frozen=True)
+class AbsoluteOrientation:
+    """The three angular rows of J_A: w = gain log3(R_t R^T) (rad/s)."""
+
+    arm: int
+    target: np.ndarray  # rotation matrix
+    gain: float = 10.0
+    level: ClassVar[Priority] = Priority.ABSOLUTE
+
+    @property
+    def name(self) -> str:
+        return f"absolute_orientation/{self.arm}"
+
+    def rows(self, state: StepState) -> TaskRows:
+        R = state.tool_poses[self.arm].rotation
+        return state.absolute_jacobian(self.arm)[3:], self.gain * pin.log3(self.target @ R.T)
+
+
+@dataclass(frozen=True)
+class Pointing:
+    """Two rows keeping the tool axis u = R a parallel to `world_axis` w: b_k^T J_w qdot = z_k
+    for an orthonormal pair b_1, b_2 perpendicular to u (a turn about u leaves u alone),
+    z_k = gain angle b_k . (u x w) / |u x w| (rad/s)."""
+
+    arm: int
+    axis: np.ndarray  # unit, in the tool frame
+    world_axis: np.ndarray  # unit
+    gain: float = 10.0
+    level: ClassVar[Priority] = Priority.ABSOLUTE
+
+    @property
+    def name(self) -> str:
+        return f"pointing/{self.arm}"
+
+    def rows(self, state: StepState) -> TaskRows:
+        return _pointing_rows(
+            state.tool_poses[self.arm].rotation,
+            self.axis,
+            self.world_axis,
+            state.absolute_jacobian(self.arm)[3:],
+            self.gain,
+        )
+
+
+@njit(cache=True)
+def _pointing_rows(R, axis, world_axis, angular_jacobian, gain):
+    """Pointing's rows and rates (compiled: a few dozen scalar operations). At exactly
+    opposite axes any perpendicular turn works: b_1 is used."""
+    u = R @ axis
+    k = 0
+    for i in range(1, 3):
+        if abs(u[i]) < abs(u[k]):
+            k = i
+    helper = np.zeros(3)
+    helper[k] = 1.0
+    b1 = np.cross(u, helper)
+    b1 /= math.sqrt(b1 @ b1)
+    b2 = np.cross(u, b1)
+    normal = np.cross(u, world_axis)
+    sine = math.sqrt(normal @ normal)
+    angle = math.atan2(sine, u @ world_axis)
+    if sine > 1e-12:
+        omega = normal * (angle / sine)
+    elif angle > 1.0:
+        omega = b1 * angle
+    else:
+        omega = np.zeros(3)
+    rows = np.empty((2, angular_jacobian.shape[1]))
+    rows[0] = b1 @ angular_jacobian
+    rows[1] = b2 @ angular_jacobian
+    z = np.empty(2)
+    z[0], z[1] = gain * (b1 @ omega), gain * (b2 @ omega)
+    return rows, z
