@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import BaseModel, Field, NonNegativeFloat, PositiveFloat, model_validator
 
@@ -120,6 +120,17 @@ AbsoluteConstraint = Annotated[
     AbsolutePoseConstraint | AbsoluteOrientationConstraint | PointingConstraint,
     Field(discriminator="type"),
 ]
+
+
+def union_tags(union: object) -> frozenset[str]:
+    """The `type` values of a discriminated union's members (the tags pydantic puts in an
+    error's location)."""
+    members = get_args(get_args(union)[0])
+    return frozenset(get_args(m.model_fields["type"].annotation)[0] for m in members)
+
+
+TASK_TYPES = union_tags(Task)
+ABSOLUTE_TYPES = union_tags(AbsoluteConstraint)
 
 
 class Secondary(Strict):

@@ -13,6 +13,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import Response
 
 from schemas import FieldError, Problem
+from schemas.plan import ABSOLUTE_TYPES, TASK_TYPES
 from schemas.robot import DESCRIPTION_KEYS
 from solver.errors import DeadlineExceeded, InvalidInput
 
@@ -34,10 +35,6 @@ def problem_response(
         media_type=PROBLEM_MEDIA_TYPE,
         headers=headers,
     )
-
-
-TASK_TYPES = {"approach", "move", "screw"}
-ABSOLUTE_TYPES = {"pose", "orientation", "pointing"}
 
 
 def _field_path(loc) -> list[str | int]:

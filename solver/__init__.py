@@ -20,9 +20,9 @@ EQUATIONS: dict[int, str] = {
     9: _PINV,  # mating: J_R^+ [v_R; w_R] + qdot_H
     10: _PINV,  # approach: J_RD^+ [d_dot; w] + P_RD J_RP^+ v_R + qdot_H
     11: _PINV,  # qdot_H = P_JR J_C^+ z_H
-    12: "solver.stack.StepStack.composite",  # J_C and z_H stacked from the criteria
+    12: "solver.resolve.pinv.composite",  # J_C and z_H stacked from the criteria
     13: "solver.jacobians.KinematicState.point_jacobian",  # J_iO
-    14: "solver.tasks.ObstacleAvoidance.rows",  # z_iO = -n_hat / d
-    15: "solver.kernels.joint_limit_requests",  # J_iL rows and z_iL
+    14: "solver.tasks.avoidance.ObstacleAvoidance.rows",  # z_iO = -n_hat / d
+    15: "solver.tasks.joints.joint_limit_requests",  # J_iL rows and z_iL
     16: "solver.jacobians.KinematicState.absolute_jacobian",  # J_iA
 }

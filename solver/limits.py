@@ -82,8 +82,13 @@ class Constraints:
 
     @classmethod
     def box(cls, lower: np.ndarray, upper: np.ndarray) -> Constraints:
-        """Bounds alone, named by nothing (tests, and solving levels by hand)."""
-        return cls(lower, upper, np.zeros((0, lower.size)), np.zeros(0))
+        """Bounds alone (solving levels by hand): joints named q0, q1, ..., each bound a
+        velocity bound."""
+        n = lower.size
+        kinds = np.full(n, VELOCITY, np.int8)
+        names = [f"q{i}" for i in range(n)]
+        joints = JointBounds(lower, upper, kinds, kinds, names, np.maximum(-lower, upper), upper)
+        return cls(lower, upper, _no_rows(n), _NO_BOUNDS, joints)
 
     @classmethod
     def of(cls, parts: Sequence[JointBounds | Inequalities | None]) -> Constraints:

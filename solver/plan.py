@@ -16,14 +16,15 @@ from .convert import se3_from_pose, workcell_from_schema
 from .deliver import deliver
 from .errors import NO_DEADLINE, Deadline, InvalidInput
 from .jacobians import KinematicState
-from .metrics import trajectory_metrics
 from .limits import DistanceDampers, JointSpeedBounds, Limit
+from .metrics import trajectory_metrics
 from .planner import (
     ApproachSpec,
     MoveSpec,
     Planner,
     PlannerSettings,
     ScrewSpec,
+    SegmentOutcome,
     TaskSpec,
     velocity_cap,
 )
@@ -105,9 +106,7 @@ def _absolute_task(workcell: Workcell, constraint, i: int) -> Task:
     return Pointing(arm, _vector(constraint.axis), _vector(constraint.world_axis))
 
 
-def secondary_tasks(
-    request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray
-) -> list[Task]:
+def secondary_tasks(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray) -> list[Task]:
     """The request's secondary criteria as tasks (section 4), in the composite's row order:
     joint limits, absolute constraints, obstacles, the other arm, posture."""
     secondary = request.secondary
@@ -148,29 +147,30 @@ def hard_limits(
     return [speed, dampers]
 
 
-def _segment(s) -> schemas.Segment:
+def _segment(segment: SegmentOutcome) -> schemas.Segment:
     diagnostics = None
-    if s.diagnostics is not None:
+    diagnostics_of = segment.diagnostics
+    if diagnostics_of is not None:
         diagnostics = schemas.SegmentDiagnostics(
             levels=[
                 schemas.LevelDiagnostics(
                     name=r.name, max_residual=r.max_residual, final_residual=r.final_residual
                 )
-                for r in s.diagnostics.levels.values()
+                for r in diagnostics_of.levels.values()
             ],
             active_constraints=[
                 schemas.ActiveConstraint(name=str(bound), steps=steps)
-                for bound, steps in sorted(s.diagnostics.active.items(), key=lambda kv: -kv[1])
+                for bound, steps in sorted(diagnostics_of.active.items(), key=lambda kv: -kv[1])
             ],
         )
     return schemas.Segment(
-        task=s.task,
-        type=s.type,
-        start_index=s.start_index,
-        end_index=s.end_index,
-        converged=s.converged,
+        task=segment.task,
+        type=segment.type,
+        start_index=segment.start_index,
+        end_index=segment.end_index,
+        converged=segment.converged,
         final_error=schemas.SegmentError(
-            position=s.final_position_error, orientation=s.final_orientation_error
+            position=segment.final_position_error, orientation=segment.final_orientation_error
         ),
         diagnostics=diagnostics,
     )
@@ -374,7 +374,7 @@ def _trajectory(
                 timed.positions, timed.velocities, timed.accelerations, timed.times
             )
         ],
-        segments=[_segment(s) for s in delivered.segments],
+        segments=[_segment(segment) for segment in delivered.segments],
         metrics=metrics,
         warnings=warnings,
         ros2_joint_trajectory=_ros2(workcell.joint_names, timed) if request.timing.ros2 else None,

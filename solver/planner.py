@@ -100,8 +100,8 @@ class SegmentDiagnostics:
             report = self.levels.setdefault(name, LevelReport(name))
             report.max_residual = max(report.max_residual, value)
             report.final_residual = value
-        for name in active:
-            self.active[name] = self.active.get(name, 0) + 1
+        for bound in active:
+            self.active[bound] = self.active.get(bound, 0) + 1
 
 
 @dataclass
@@ -241,19 +241,19 @@ class Planner:
 
     def phase(self, task: TaskSpec, start: pin.SE3) -> Follow | Approach:
         """The segment's primary: a reference from where the last task ended, or an approach."""
-        s = self.settings
+        settings = self.settings
         if isinstance(task, ApproachSpec):
             return Approach(
                 task.target,
                 task.linear_speed,
                 task.angular_speed,
-                s.position_gain,
-                s.orientation_gain,
+                settings.position_gain,
+                settings.orientation_gain,
             )
-        gains = np.repeat([s.position_gain, s.orientation_gain], 3)
+        gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
         if isinstance(task, MoveSpec):
             move = MoveReference(
-                start, list(task.waypoints), task.linear_speed, task.angular_speed, s.step
+                start, list(task.waypoints), task.linear_speed, task.angular_speed, settings.step
             )
             return Follow(move, gains)
         screw = ScrewReference(
@@ -272,7 +272,7 @@ class _Segment:
     """One task's integration, step by step, and the progress it keeps."""
 
     def __init__(self, planner: Planner, index: int, task: TaskSpec):
-        s = self.settings = planner.settings
+        settings = self.settings = planner.settings
         self.planner, self.index, self.task = planner, index, task
         self.q = planner._path[-1].copy()
         self.start_index = len(planner._path) - 1
@@ -283,7 +283,7 @@ class _Segment:
         self.diagnostics = SegmentDiagnostics() if planner.resolver.reports else None
         self.tau = 0.0
         self.best, self.best_step = math.inf, 0
-        self.stall_steps = max(int(s.stall_time / s.step), 10)
+        self.stall_steps = max(int(settings.stall_time / settings.step), 10)
         self.failure: Failure | None = None
         self.position_error = self.orientation_error = math.inf
         self.goal_error = np.zeros(6)
@@ -317,18 +317,21 @@ class _Segment:
         self.goal_error = pose_error(self.phase.goal, T_R)
         self.position_error = norm3(self.goal_error[:3])
         self.orientation_error = norm3(self.goal_error[3:])
-        s = self.settings
+        settings = self.settings
         return (
-            self.position_error <= s.position_tolerance
-            and self.orientation_error <= s.orientation_tolerance
+            self.position_error <= settings.position_tolerance
+            and self.orientation_error <= settings.orientation_tolerance
         )
 
     def _off_path(self) -> bool:
         """Off the reference by more than the path tolerance: the segment fails here."""
         assert isinstance(self.phase, Follow) and self.reference is not None
-        error, s = self.phase.error, self.settings
+        error, settings = self.phase.error, self.settings
         position, orientation = norm3(error[:3]), norm3(error[3:])
-        if position <= s.max_position_tracking and orientation <= s.max_orientation_tracking:
+        if (
+            position <= settings.max_position_tracking
+            and orientation <= settings.max_orientation_tracking
+        ):
             return False
         blocked = _blocking(self.recent_active)
         self.failure = Failure(
@@ -368,7 +371,6 @@ class _Segment:
     def _stopped(self, T_R: pin.SE3, time_scale: float) -> bool:
         """Progress kept (the reference's while tracking, the goal's after); a stall or the
         step limit ends the segment as a failure."""
-        s = self.settings
         progress = self.position_error + 0.1 * self.orientation_error  # 0.1 m per rad
         if self.tracking:  # progress is the reference's: it must keep moving
             self.best = math.inf
@@ -377,7 +379,8 @@ class _Segment:
         elif progress < self.best * (1.0 - 1e-3):
             self.best, self.best_step = progress, self.steps
         stalled = self.steps - self.best_step > self.stall_steps
-        too_long = len(self.planner._path) > s.max_steps
+        max_steps = self.settings.max_steps
+        too_long = len(self.planner._path) > max_steps
         if self.tracking and (stalled or too_long):  # for the reason below
             self.position_error, self.orientation_error = error_norms(self.phase.goal, T_R)
         if stalled:
@@ -386,7 +389,7 @@ class _Segment:
             self.failure = Failure(
                 "step_limit",
                 self.index,
-                f"{self.label}: step limit ({s.max_steps}) reached {self.position_error:.3g} m "
+                f"{self.label}: step limit ({max_steps}) reached {self.position_error:.3g} m "
                 "from the target",
             )
         return stalled or too_long

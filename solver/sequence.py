@@ -36,9 +36,9 @@ def error_norms(target: pin.SE3, current: pin.SE3) -> tuple[float, float]:
 
 @dataclass(frozen=True)
 class TimeLaw:
-    """Progress u(t) along a piece of `length` (in seconds at cruise), at unit cruise rate,
+    """Progress u(t) along a leg of `length` (in seconds at cruise), at unit cruise rate,
     speeding up and slowing down at `acceleration` (1/s): a trapezoid, or a triangle when
-    the piece is too short to reach cruise. Starts and ends at rest."""
+    the leg is too short to reach cruise. Starts and ends at rest."""
 
     length: float
     acceleration: float
@@ -69,7 +69,7 @@ class TimeLaw:
 
 
 @dataclass(frozen=True)
-class _Piece:
+class _Leg:
     start: pin.SE3
     end: pin.SE3
     rotation_vector: np.ndarray  # log3(R_a^T R_b)
@@ -80,7 +80,7 @@ class _Piece:
 
 class MoveReference:
     """Straight lines in position and slerp in orientation through the waypoints, each
-    piece at the slower of its linear and angular speeds, starting and stopping at each
+    leg at the slower of its linear and angular speeds, starting and stopping at each
     waypoint with a trapezoidal time law (`acceleration`: how many times the cruise speed
     per second it gains), so corners are exact and no joint is asked to jump."""
 
@@ -93,7 +93,7 @@ class MoveReference:
         min_duration: float,
         acceleration: float = 5.0,
     ):
-        self.pieces: list[_Piece] = []
+        self.legs: list[_Leg] = []
         t0 = 0.0
         previous = start
         for waypoint in waypoints:
@@ -103,34 +103,33 @@ class MoveReference:
                 length / linear_speed, float(np.linalg.norm(phi)) / angular_speed, min_duration
             )
             law = TimeLaw(cruise_time, acceleration)
-            self.pieces.append(_Piece(previous, waypoint, phi, t0, law.duration, law))
+            self.legs.append(_Leg(previous, waypoint, phi, t0, law.duration, law))
             t0 += law.duration
             previous = waypoint
         self.duration = t0
         self.end = previous
-        self.corners = [start] + list(waypoints)
 
-    def _piece(self, tau: float) -> _Piece | None:
-        """The piece under way at tau; one landed on its end (to rounding) is done."""
-        return next((p for p in self.pieces if tau < p.t0 + p.duration - 1e-9), None)
+    def _leg(self, tau: float) -> _Leg | None:
+        """The leg under way at tau; one landed on its end (to rounding) is done."""
+        return next((p for p in self.legs if tau < p.t0 + p.duration - 1e-9), None)
 
     def next_break(self, tau: float) -> float:
         """The first waypoint time after tau."""
-        piece = self._piece(tau)
-        return self.duration if piece is None else piece.t0 + piece.duration
+        leg = self._leg(tau)
+        return self.duration if leg is None else leg.t0 + leg.duration
 
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:
-        piece = self._piece(tau)
-        if piece is None:
+        leg = self._leg(tau)
+        if leg is None:
             return self.end, np.zeros(6)
-        u, rate = piece.law.at(tau - piece.t0)
-        s, s_dot = u / piece.law.length, rate / piece.law.length
-        delta = piece.end.translation - piece.start.translation
+        u, rate = leg.law.at(tau - leg.t0)
+        fraction, fraction_rate = u / leg.law.length, rate / leg.law.length
+        delta = leg.end.translation - leg.start.translation
         pose = pin.SE3(
-            piece.start.rotation @ pin.exp3(s * piece.rotation_vector),
-            piece.start.translation + s * delta,
+            leg.start.rotation @ pin.exp3(fraction * leg.rotation_vector),
+            leg.start.translation + fraction * delta,
         )
-        twist = np.concatenate([delta, piece.start.rotation @ piece.rotation_vector]) * s_dot
+        twist = np.concatenate([delta, leg.start.rotation @ leg.rotation_vector]) * fraction_rate
         return pose, twist
 
 
@@ -182,7 +181,3 @@ class ScrewReference:
         w = theta_dot * self.axis
         v = cross(w, pose.translation - self.point) + theta_dot * self.lead * self.axis
         return pose, np.concatenate([v, w])
-
-    def advance(self, pose: pin.SE3) -> float:
-        """Progress along the axis of a relative pose, from the start (for metrics)."""
-        return float(self.axis @ (pose.translation - self.start.translation))

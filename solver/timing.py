@@ -29,8 +29,6 @@ from toppra.interpolator import AbstractGeometricPath
 
 from .errors import NO_DEADLINE, Deadline
 
-toppra.setup_logging("CRITICAL")
-
 VELOCITY_SLACK = 1e-3  # extra tightening when a retry is needed (velocity, acceleration)
 ACCELERATION_SLACK = 1e-2
 RETRIES = 3
@@ -95,7 +93,7 @@ class TooManyPoints(ValueError):
         self.count, self.duration, self.limit = count, duration, limit
 
 
-class _Piece:
+class _TimedPiece:
     """A timed segment: evaluate q, qd, qdd and tau at local times; `index_at(t)` is the
     last planner point of the segment reached by time t."""
 
@@ -152,9 +150,9 @@ def path_state(trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return ss[index] + dt * speeds[index] + 0.5 * dt * dt * u, speeds[index] + dt * u, u
 
 
-def rest_piece(q: np.ndarray, tau: float, index: int) -> _Piece:
+def rest_piece(q: np.ndarray, tau: float, index: int) -> _TimedPiece:
     n = q.size
-    return _Piece(
+    return _TimedPiece(
         0.0,
         lambda t: (
             np.tile(q, (len(t), 1)),
@@ -192,7 +190,7 @@ def _toppra_piece(
     grid: int,
     monotone: bool = False,
     deadline: Deadline = NO_DEADLINE,
-) -> _Piece | None:
+) -> _TimedPiece | None:
     """TOPP-RA over the segment's path, parameterised by joint-space arc length. A
     keep-speed segment carries the reference time tau(s) as a virtual coordinate with a rate
     limit of 1: the path speed never exceeds the planned rate, and stretches where tau stood
@@ -233,19 +231,19 @@ def _toppra_piece(
         path_s = path_state(trajectory, np.array([min(max(t, 0.0), trajectory.duration)]))[0][0]
         return int(keep[max(int(np.searchsorted(s, path_s, side="right")) - 1, 0)])
 
-    return _Piece(float(trajectory.duration), evaluate, index_at)
+    return _TimedPiece(float(trajectory.duration), evaluate, index_at)
 
 
-def _stretched(piece: _Piece, factor: float) -> _Piece:
+def _stretched(piece: _TimedPiece, factor: float) -> _TimedPiece:
     def evaluate(t: np.ndarray):
         q, qd, qdd, tau = piece.evaluate(t / factor)
         return q, qd / factor, qdd / factor**2, tau
 
-    return _Piece(piece.duration * factor, evaluate, lambda t: piece.index_at(t / factor))
+    return _TimedPiece(piece.duration * factor, evaluate, lambda t: piece.index_at(t / factor))
 
 
 def _worst_ratios(
-    piece: _Piece, velocity: np.ndarray, acceleration: np.ndarray, period: float
+    piece: _TimedPiece, velocity: np.ndarray, acceleration: np.ndarray, period: float
 ) -> tuple[float, float]:
     """Worst |qd|/limit and |qdd|/limit on a probe ten times denser than the samples, with a
     0.1% margin for what can lie between probe points."""
@@ -267,7 +265,7 @@ def _inset(segment: SegmentPath, lower: np.ndarray, upper: np.ndarray, inset: fl
     return SegmentPath(points, segment.tau, segment.keep_speed)
 
 
-def _leaves_range(piece: _Piece, lower: np.ndarray, upper: np.ndarray, period: float) -> bool:
+def _leaves_range(piece: _TimedPiece, lower: np.ndarray, upper: np.ndarray, period: float) -> bool:
     t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 10)) + 1))
     q = piece.evaluate(t)[0]
     return bool(np.any(q > upper) or np.any(q < lower))
@@ -281,7 +279,7 @@ def time_segment(
     limits_lower: np.ndarray,
     limits_upper: np.ndarray,
     deadline: Deadline = NO_DEADLINE,
-) -> _Piece | None:
+) -> _TimedPiece | None:
     """One segment timed, or None when TOPP-RA finds no parameterisation. The interpolated
     path must stay within the joint limits (widened to the segment's own points where a pinv
     path, or a start, is already outside): the C2 spline first; where it would overshoot a
@@ -300,7 +298,7 @@ def time_segment(
     return piece
 
 
-def slowdown_warning(segment: SegmentPath, piece: _Piece, label: str) -> str | None:
+def slowdown_warning(segment: SegmentPath, piece: _TimedPiece, label: str) -> str | None:
     planned = float(segment.tau[-1] - segment.tau[0])
     if segment.keep_speed and piece.duration > 1.01 * planned:
         return (
@@ -317,7 +315,7 @@ def _verified_timing(
     period: float,
     monotone: bool,
     deadline: Deadline,
-) -> _Piece | None:
+) -> _TimedPiece | None:
     """TOPP-RA, then verified on a dense probe: where the limits slipped between its grid
     points, tightened and densified (a few times), and what is left stretched away."""
     grid = int(np.clip(2 * len(segment.points), 200, 2000))
@@ -353,12 +351,12 @@ def _segment_times(duration: float, period: float) -> np.ndarray:
     return np.append(times, duration)
 
 
-def sample_count(pieces: list[_Piece], period: float) -> int:
+def sample_count(pieces: list[_TimedPiece], period: float) -> int:
     return 1 + sum(len(_segment_times(p.duration, period)) - 1 for p in pieces)
 
 
 def sample(
-    pieces: list[_Piece],
+    pieces: list[_TimedPiece],
     n: int,
     period: float,
     max_points: int | None = None,

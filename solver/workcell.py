@@ -75,7 +75,6 @@ class Workcell:
             )
         model = pin.Model()
         self.tool_frame_ids: list[int] = []
-        self.flange_frame_ids: list[int] = []
         self.arm_joint_ids: list[list[int]] = []
         self.capsules: list[LinkCapsule] = []
         self.joint_kinds: list[str] = []
@@ -92,7 +91,7 @@ class Workcell:
                 )
                 joint_ids.append(parent)
                 self.joint_kinds.append(joint.kind)
-            flange = model.addFrame(
+            model.addFrame(
                 pin.Frame(f"{arm.name}/flange", parent, arm.chain.tip, pin.FrameType.OP_FRAME)
             )
             tool = model.addFrame(
@@ -100,7 +99,6 @@ class Workcell:
                     f"{arm.name}/tool", parent, arm.chain.tip * arm.tool, pin.FrameType.OP_FRAME
                 )
             )
-            self.flange_frame_ids.append(flange)
             self.tool_frame_ids.append(tool)
             self.arm_joint_ids.append(joint_ids)
             ends = [j.placement.translation for j in arm.chain.joints[1:]] + [

@@ -11,22 +11,24 @@ from scipy.optimize import lsq_linear, minimize
 
 from conftest import UR5_DH, dh_description, pose
 from planning import example, positions, run, tool_poses
-from solver.resolve.hqp import HierarchicalQP, Level
-from solver.stack import HardConstraints
+from solver.limits import Constraints
+from solver.resolve.hqp import HierarchicalQP, Objective
 
 BACKENDS = ["proxqp", "osqp", "daqp"]
 N = 12
 
 
+DAMPING = Objective("damping", np.eye(N), np.zeros(N), 0.0)  # min ||x||^2 last: a unique optimum
+
+
 def random_levels(rng):
-    return [Level("l1", rng.normal(size=(6, N)), rng.normal(size=6)),
-            Level("l2", rng.normal(size=(4, N)), rng.normal(size=4)),
-            Level("l3", rng.normal(size=(5, N)), rng.normal(size=5))]
+    return [Objective("l1", rng.normal(size=(6, N)), rng.normal(size=6)),
+            Objective("l2", rng.normal(size=(4, N)), rng.normal(size=4)),
+            Objective("l3", rng.normal(size=(5, N)), rng.normal(size=5))]
 
 
-def box(limit: float) -> HardConstraints:
-    names = [f"q{i}" for i in range(N)]
-    return HardConstraints(-limit * np.ones(N), limit * np.ones(N), names, names, np.zeros((0, N)), np.zeros(0))
+def box(limit: float) -> Constraints:
+    return Constraints.box(-limit * np.ones(N), limit * np.ones(N))
 
 
 def null_space_hierarchy(levels) -> np.ndarray:
@@ -43,7 +45,7 @@ def null_space_hierarchy(levels) -> np.ndarray:
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_three_levels_equal_the_null_space_hierarchy_when_no_bound_binds(backend, rng):
     levels = random_levels(rng)
-    solution = HierarchicalQP(backend, shortcut=False).solve(levels, box(100.0))
+    solution = HierarchicalQP(backend, shortcut=False).solve(levels + [DAMPING], box(100.0))
     assert np.abs(solution.x - null_space_hierarchy(levels)).max() <= 1e-4
     assert solution.residuals[0][1] <= 1e-5 and solution.residuals[1][1] <= 1e-5  # 6 + 4 rows of 12 fit
 
@@ -52,7 +54,7 @@ def test_three_levels_equal_the_null_space_hierarchy_when_no_bound_binds(backend
 def test_three_level_conflict_under_active_bounds_is_lexicographic(backend, rng):
     levels = random_levels(rng)
     hard = box(0.3)
-    solution = HierarchicalQP(backend, shortcut=False).solve(levels, hard)
+    solution = HierarchicalQP(backend, shortcut=False).solve(levels + [DAMPING], hard)
     x = solution.x
     assert np.all(x <= 0.3 + 1e-12) and np.all(x >= -0.3 - 1e-12) and solution.active
     # Level 1: the best bounded least squares there is (scipy's lsq_linear, independently).
@@ -66,7 +68,7 @@ def test_three_level_conflict_under_active_bounds_is_lexicographic(backend, rng)
                        options={"ftol": 1e-12, "maxiter": 500})
     assert 0.5 * np.sum((levels[1].A @ x - levels[1].b) ** 2) <= level_2.fun + 1e-4
     # Every backend lands on the same point.
-    reference = HierarchicalQP("daqp", shortcut=False).solve(levels, hard).x
+    reference = HierarchicalQP("daqp", shortcut=False).solve(levels + [DAMPING], hard).x
     assert np.abs(x - reference).max() <= 1e-4
 
 
@@ -176,7 +178,7 @@ def test_velocity_dampers_keep_the_obstacle_distance():
 
 def test_closed_form_is_the_qp_optimum_when_no_bound_binds_and_steps_aside_when_one_does(rng):
     # Closed form (KKT of each level, level 1 exact) against the QPs, a second formulation.
-    damped = [Level(lv.name, lv.A, lv.b, 0.05 if k else 1e-6) for k, lv in enumerate(random_levels(rng))]
+    damped = [Objective(lv.name, lv.A, lv.b, 0.05 if k else 1e-6) for k, lv in enumerate(random_levels(rng))] + [DAMPING]
     for backend in BACKENDS:
         qp = HierarchicalQP(backend)
         loose = qp.solve(damped, box(100.0))
@@ -187,7 +189,7 @@ def test_closed_form_is_the_qp_optimum_when_no_bound_binds_and_steps_aside_when_
         assert np.all(np.abs(tight.x) <= 0.3) and tight.active
     # Dependent rows in one level (J_RD and J_RP share the distance direction in eq. 10).
     A = rng.normal(size=(3, N))
-    dependent = [Level("l1", np.vstack([A, A[0] + A[1]]), rng.normal(size=4)), Level("l2", rng.normal(size=(2, N)), rng.normal(size=2))]
+    dependent = [Objective("l1", np.vstack([A, A[0] + A[1]]), rng.normal(size=4)), Objective("l2", rng.normal(size=(2, N)), rng.normal(size=2)), DAMPING]
     qp = HierarchicalQP("daqp")
     x = qp.solve(dependent, box(100.0)).x
     assert qp.counts["QPs"] == 1 and np.all(np.isfinite(x))

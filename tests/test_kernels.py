@@ -1,15 +1,19 @@
-"""The compiled step kernels (solver/kernels.py) against independent formulations: the
-braking formula, finite differences of eq. 15's H, the geometry of the pointing rows, and a
-direct feasibility check of the time scale."""
+"""The compiled step kernels (each beside its concept: limits, tasks, the HQP) against
+independent formulations: the braking formula, finite differences of eq. 15's H, the
+geometry of the pointing rows, and a direct feasibility check of the time scale."""
 
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from solver import kernels
+from solver.limits import velocity_bounds
+from solver.resolve._qp_kernels import time_scale
+from solver.tasks.absolute import _pointing_rows
+from solver.tasks.joints import joint_limit_requests
 
 N = 12
 
@@ -21,7 +25,7 @@ def test_speed_bounds_kernel_against_the_braking_formula(rng):
     for _ in range(50):
         q = rng.uniform(lower - 0.01, upper + 0.01)  # a few just outside
         qdot = rng.uniform(-velocity, velocity)
-        lo, up, lo_kind, up_kind = kernels.velocity_bounds(q, qdot, lower, upper, velocity, acceleration, h)
+        lo, up, lo_kind, up_kind = velocity_bounds(q, qdot, lower, upper, velocity, acceleration, h)
         for i in range(N):
             room_up, room_down = max(upper[i] - q[i], 0.0), max(q[i] - lower[i], 0.0)
             # Braking speed: the largest v with v h + v^2 / (2 a) <= room (the step, then braking).
@@ -41,15 +45,16 @@ def test_joint_limit_rows_are_minus_the_gain_times_the_gradient_of_eq_15(rng):
     criterion = JointLimitAvoidance(gain=0.02, threshold=0.0, cap=1e9)
     lower, upper = -rng.uniform(1, 3, N), rng.uniform(1, 3, N)
     q = rng.uniform(lower * 0.95, upper * 0.95)
-    [rows] = criterion.rows(q, lower, upper)
+    state = SimpleNamespace(q=q, workcell=SimpleNamespace(lower=lower, upper=upper))
+    J, z = criterion.rows(state)
 
     def H(x, i):
         return (upper[i] - lower[i]) ** 2 / (4 * (upper[i] - x) * (x - lower[i]))
 
     eps = 1e-6
     gradient = [(H(q[i] + eps, i) - H(q[i] - eps, i)) / (2 * eps) for i in range(N)]
-    np.testing.assert_allclose(rows.z, -0.02 * np.array(gradient), rtol=1e-5, atol=1e-9)
-    np.testing.assert_array_equal(rows.J, np.eye(N))
+    np.testing.assert_allclose(z, -0.02 * np.array(gradient), rtol=1e-5, atol=1e-9)
+    np.testing.assert_array_equal(J, np.eye(N))
 
 
 def test_time_scale_kernel_is_the_largest_feasible_scale(rng):
@@ -61,7 +66,7 @@ def test_time_scale_kernel_is_the_largest_feasible_scale(rng):
         feedforward, feedback = rng.normal(size=6) * 2.0, rng.normal(size=6) * 1e-3
         qdot = rng.uniform(-0.01, 0.01, n)
         G, g = rng.normal(size=(2, n)), rng.uniform(0.1, 1.0, 2)
-        s = kernels.time_scale(J, feedforward, feedback, qdot, velocity, acceleration, h, G, g)
+        s = time_scale(J, feedforward, feedback, qdot, velocity, acceleration, h, G, g)
         J_pinv = np.linalg.pinv(J)
 
         def feasible(scale):
@@ -86,7 +91,7 @@ def test_pointing_rows_turn_the_axis_onto_the_world_axis_at_the_gain_rate(rng):
         R = Rotation.random(random_state=rng.integers(1 << 30)).as_matrix()
         axis, world_axis = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
         J_w = rng.normal(size=(3, N))
-        rows, z = kernels.pointing_rows(R, axis, world_axis, J_w, gain)
+        rows, z = _pointing_rows(R, axis, world_axis, J_w, gain)
         u = R @ axis
         basis = np.linalg.lstsq(J_w.T, rows.T, rcond=None)[0].T  # the b_k with rows = b_k^T J_w
         np.testing.assert_allclose(basis @ basis.T, np.eye(2), atol=1e-9)  # orthonormal...
@@ -101,9 +106,7 @@ def test_pointing_rows_turn_the_axis_onto_the_world_axis_at_the_gain_rate(rng):
 
 
 def test_joint_limit_rows_a_hair_from_a_limit_push_back_at_the_cap():
-    from solver import kernels
-
     lower, upper = np.array([-1e-300, 0.0]), np.array([1.0, 1.0])
     q = np.array([0.0, 1.0 - 1e-170])  # (q - l)^2 (u - q)^2 underflows to zero
-    J, z = kernels.joint_limit_requests(q, lower, upper, 0.02, 0.01, 0.5)
+    J, z = joint_limit_requests(q, lower, upper, 0.02, 0.01, 0.5)
     assert J.shape == (2, 2) and z.tolist() == [0.5, -0.5]

@@ -46,7 +46,7 @@ def test_move_pieces_are_timed_by_the_slower_speed():
     waypoints = [pin.SE3(np.eye(3), np.array([0.2, 0.0, 0.0])), pin.SE3(pin.utils.rotate("x", 1.0), np.array([0.2, 0.01, 0.0]))]
     move = MoveReference(start, waypoints, linear_speed=0.1, angular_speed=0.5, min_duration=0.01)
     # 2 s at cruise, plus the 0.2 s that speeding up and slowing down at 5 cruise-speeds/s cost.
-    assert [p.duration for p in move.pieces] == pytest.approx([2.2, 2.2])
+    assert [p.duration for p in move.legs] == pytest.approx([2.2, 2.2])
     middle, _ = move.at(2.2 + 1.1)
     assert np.allclose(middle.translation, [0.2, 0.005, 0.0])
     assert np.allclose(middle.rotation, pin.utils.rotate("x", 0.5))

@@ -237,7 +237,7 @@ def sphere_clearance(body: dict, trajectory, center: np.ndarray, radius: float) 
         gaps = []
         for arm, ids in enumerate(workcell.arm_joint_ids):
             points = [data.oMi[j].translation for j in ids]
-            points += [data.oMf[workcell.flange_frame_ids[arm]].translation, data.oMf[workcell.tool_frame_ids[arm]].translation]
+            points += [data.oMf[model.getFrameId(f"{workcell.arms[arm].name}/flange")].translation, data.oMf[workcell.tool_frame_ids[arm]].translation]
             gaps += [point_to_segment(center, a, b) - link_radius - radius for a, b in zip(points[:-1], points[1:])]
         out.append(min(gaps))
     return np.array(out)

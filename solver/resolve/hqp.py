@@ -133,9 +133,14 @@ class Hierarchy:
 
     @cached_property
     def levels(self) -> list[Objective]:
-        s = self.starts
+        starts = self.starts
         return [
-            Objective(name, self.A[s[k] : s[k + 1]], self.b[s[k] : s[k + 1]], float(self.damping[k]))
+            Objective(
+                name,
+                self.A[starts[k] : starts[k + 1]],
+                self.b[starts[k] : starts[k + 1]],
+                float(self.damping[k]),
+            )
             for k, name in enumerate(self.names)
         ]
 
@@ -326,7 +331,10 @@ class HierarchicalQP:
         # An ADMM/ALM solver can misjudge a tight degenerate QP: loosen, retry.
         for _attempt in range(3):
             if self.solver == "osqp":
-                z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
+                with warnings.catch_warnings():
+                    # osqp 1.x announces a future default on every solve.
+                    warnings.simplefilter("ignore", PendingDeprecationWarning)
+                    z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
             else:
                 z = _proxqp(P, q, G, h, options["eps_abs"])
             if z is not None:
@@ -399,16 +407,16 @@ class HQPResolver:
     def __call__(
         self, state: StepState, tasks: Sequence[Task], limits: Sequence[Limit], window: Window
     ) -> Step:
-        h = self.step
-        hard = Constraints.of([limit.constraint(state, h) for limit in limits])
+        dt = self.step
+        hard = Constraints.of([limit.constraint(state, dt) for limit in limits])
         primary, time_scale = tasks[0], 1.0
         if isinstance(primary, RelativePose) and primary.tracking:
-            time_scale = primary.time_scale = _time_scale(state, primary, hard, h)
+            time_scale = primary.time_scale = _time_scale(state, primary, hard, dt)
         solution = self.qp.solve(Hierarchy.of_tasks(state, tasks), hard)
-        return Step(solution.x, h, min(time_scale * h, window.to_break), time_scale, solution)
+        return Step(solution.x, dt, min(time_scale * dt, window.to_break), time_scale, solution)
 
 
-def _time_scale(state: StepState, primary: RelativePose, hard: Constraints, h: float) -> float:
+def _time_scale(state: StepState, primary: RelativePose, hard: Constraints, dt: float) -> float:
     """The largest s in [0, 1] keeping x = x_prev + J_R^+ (s ff + fb - J_R x_prev) (the step
     closest to the last one that does the task) within the speed bounds (velocity,
     acceleration) and the distance dampers: how fast the reference may advance (the path
@@ -423,7 +431,7 @@ def _time_scale(state: StepState, primary: RelativePose, hard: Constraints, h: f
         state.velocity,
         joints.velocity,
         joints.acceleration,
-        h,
+        dt,
         hard.G,
         hard.h,
     )

@@ -4,12 +4,13 @@ stepping policy: the whole step scaled under the velocity limits."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 
 from ..linalg import damped_pseudo_inverse
-from ..step import StepState, Step, Window
-from ..tasks import SECONDARY, Task
+from ..step import Step, StepState, Window
+from ..tasks import SECONDARY, Task, TaskRows
 
 
 def composite(state: StepState, tasks: Sequence[Task]) -> tuple[np.ndarray, np.ndarray] | None:
@@ -27,7 +28,9 @@ def composite(state: StepState, tasks: Sequence[Task]) -> tuple[np.ndarray, np.n
     return np.vstack(blocks), np.concatenate(rates)
 
 
-def resolve(state: StepState, tasks: Sequence[Task], self_motion: str = "constrained") -> np.ndarray:
+def resolve(
+    state: StepState, tasks: Sequence[Task], self_motion: str = "constrained"
+) -> np.ndarray:
     """qdot for one step (rad/s or m/s per joint): Lewis eqs. 9-11.
 
     Mating (eq. 9): qdot = J_R^+ [v_R; w_R] + qdot_H.
@@ -41,7 +44,8 @@ def resolve(state: StepState, tasks: Sequence[Task], self_motion: str = "constra
     parallel rows would otherwise ask for unbounded self-motion."""
     J_R = state.relative_jacobian()
     relative = damped_pseudo_inverse(J_R)
-    primary = [task.rows(state) for task in tasks if task.level < SECONDARY]
+    # The primary tasks always ask (their rows are J_R's, J_RD's, J_RP's).
+    primary = [cast(TaskRows, task.rows(state)) for task in tasks if task.level < SECONDARY]
     J_first, z_first = primary[0]  # J_R itself (mating), or J_RD (approach)
     first = relative if J_first is J_R else damped_pseudo_inverse(J_first)
     qdot = first.pinv @ z_first

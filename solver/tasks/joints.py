@@ -29,7 +29,9 @@ class JointLimitAvoidance:
 
     def rows(self, state: StepState) -> TaskRows | None:
         wc = state.workcell
-        J, z = joint_limit_requests(state.q, wc.lower, wc.upper, self.gain, self.threshold, self.cap)
+        J, z = joint_limit_requests(
+            state.q, wc.lower, wc.upper, self.gain, self.threshold, self.cap
+        )
         return (J, z) if z.size else None
 
 

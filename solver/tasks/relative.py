@@ -42,7 +42,9 @@ class RelativeDistance:
     level: ClassVar[Priority] = Priority.RELATIVE
 
     def rows(self, state: StepState) -> TaskRows:
-        return relative_distance_jacobian(state.relative_pose, state.relative_jacobian()), self.rates
+        return relative_distance_jacobian(
+            state.relative_pose, state.relative_jacobian()
+        ), self.rates
 
 
 @dataclass(slots=True)
