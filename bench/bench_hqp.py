@@ -15,9 +15,13 @@ from pink.tasks import RelativeFrameTask
 
 import schemas
 from common import SQUARE, best
+from solver.clearance import Clearance
 from solver.convert import workcell_from_schema
-from solver.plan import plan
+from solver.limits import Constraints
+from solver.plan import build_planner, plan, task_specs
+from solver.planner import Planner
 from solver.resolve import hqp
+from solver.tasks import SECONDARY
 
 
 
@@ -31,70 +35,65 @@ def three_level_request() -> schemas.PlanRequest:
     return schemas.PlanRequest.model_validate(body)
 
 
-def recorded_stacks(request: schemas.PlanRequest) -> list:
-    """The per-step stacks of a real hqp plan of the square."""
-    stacks = []
-    original = hqp.HQPResolver.__call__
-
-    def recording(self, stack):
-        stacks.append(copy.deepcopy(stack))
-        return original(self, stack)
-
-    hqp.HQPResolver.__call__ = recording
-    try:
-        plan(request)
-    finally:
-        hqp.HQPResolver.__call__ = original
-    return stacks
-
-
-def hqp_planner(request: schemas.PlanRequest, resolver: hqp.HQPResolver):
-    """The planner solver.plan builds for an hqp request (no obstacles), with `resolver`."""
-    from solver.clearance import Clearance
-    from solver.plan import HardLimits, PlannerSettings, secondary_criteria
-    from solver.planner import Planner
-
+def request_planner(request: schemas.PlanRequest, wrap=None) -> Planner:
+    """The planner solver.plan builds for `request` (no obstacles), its resolver optionally
+    wrapped (a recorder)."""
     workcell = workcell_from_schema(request.workcell)
-    settings = PlannerSettings(step=request.timing.sample_period, hard=HardLimits())
-    return Planner(workcell, Clearance(workcell, []), secondary_criteria(request, workcell, np.array(request.start)), resolver, settings)
+    planner = build_planner(request, workcell, Clearance(workcell, []), np.array(request.start))
+    if wrap is not None:
+        planner.resolver = wrap(planner.resolver)
+    return planner
+
+
+class Recorder:
+    """A resolver that records what each step was asked (q, the last velocity, the primary
+    tasks, the window) and lets the planner's own resolver answer."""
+
+    def __init__(self, resolver):
+        self.resolver, self.reports, self.steps = resolver, resolver.reports, []
+
+    def seconds(self, window):
+        return self.resolver.seconds(window)
+
+    def __call__(self, state, tasks, limits, window):
+        primary = [copy.copy(t) for t in tasks if t.level < SECONDARY]
+        self.steps.append((state.q.copy(), state.velocity.copy(), primary, window))
+        return self.resolver(state, tasks, limits, window)
+
+
+def recorded_steps(request: schemas.PlanRequest) -> tuple[Planner, list]:
+    """A real plan of `request`, and the inputs of each of its steps."""
+    planner = request_planner(request, Recorder)
+    planner.plan(np.array(request.start), task_specs(request))
+    return planner, planner.resolver.steps
 
 
 def hqp_step_replay(request: schemas.PlanRequest, shortcut: bool = True):
-    """A loop over the steps of a real hqp plan of `request` (configurations, previous
-    joint velocities, reference targets) doing, per step, what Pink's solve_ik + update does
-    for its one QP: the kinematics (J_R), the relative task's rates from the target pose
-    and feed-forward, the secondary rows, the hard bounds and the hierarchy's resolve.
-    Returns (loop, steps, resolver)."""
-    from solver.jacobians import KinematicState
-    from solver.plan import task_specs
-    from solver.sequence import pose_error
-    from solver.stack import MatingTask, StepStack
-
-    resolver = hqp.HQPResolver(request.solver)
+    """The planner's own steps of a real hqp plan of `request`, replayed: per step, what
+    Pink's solve_ik + update does for its one QP (the kinematics, the tasks' rows, the hard
+    bounds and the hierarchy's resolve). Returns (loop, steps, resolver)."""
+    planner, steps = recorded_steps(request)
+    resolver = planner.resolver.resolver
     resolver.qp.shortcut = shortcut
-    planner = hqp_planner(request, resolver)
-    workcell, settings = planner.workcell, planner.settings
-    outcome = planner.plan(np.array(request.start), task_specs(request))
-    h = settings.step
-    gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
-    steps = []
-    for k in range(1, len(outcome.path) - 1):
-        segment = outcome.segments[outcome.segment_of_point[k + 1]]
-        if segment.reference is None:
-            continue
-        target, twist = segment.reference.at(outcome.tau[k])
-        steps.append((outcome.path[k], (outcome.path[k] - outcome.path[k - 1]) / h, target, twist))
+    planner.resolver = resolver
 
     def loop():
-        for q, qdot, target, twist in steps:
-            planner.qdot = qdot
-            state = KinematicState(workcell, q)
-            J_R = state.relative_jacobian()
-            primary = MatingTask(J_R, twist + gains * pose_error(target, state.relative_pose))
-            stack = StepStack(primary, planner.secondary_rows(state, [], []), planner.hard_constraints(state, h, [], []))
-            resolver(stack)
+        for q, velocity, primary, window in steps:
+            planner.step(planner.state(q, velocity), primary, window)
 
     return loop, len(steps), resolver
+
+
+def recorded_problems(request: schemas.PlanRequest, count: int) -> list:
+    """The hierarchies and hard constraints of a real hqp plan's first `count` steps."""
+    planner, steps = recorded_steps(request)
+    problems = []
+    for q, velocity, primary, window in steps[:count]:
+        state = planner.state(q, velocity)
+        tasks = [*primary, *planner.tasks]
+        hard = Constraints.of([limit.constraint(state, window.step) for limit in planner.limits])
+        problems.append((hqp.Hierarchy.of_tasks(state, tasks), hard))
+    return problems
 
 
 def pink_step_replay(request: schemas.PlanRequest, steps: int, solver: str):
@@ -120,9 +119,7 @@ def pink_step_replay(request: schemas.PlanRequest, steps: int, solver: str):
 
 def planner_loop(request: schemas.PlanRequest) -> float:
     """The hqp planner's integration loop alone (no metrics, no timing), best of 3."""
-    from solver.plan import task_specs
-
-    planner = hqp_planner(request, hqp.HQPResolver(request.solver))
+    planner = request_planner(request)
     q0 = np.array(request.start)
     tasks = task_specs(request)
     return best(lambda: planner.plan(q0, tasks), 3)
@@ -190,8 +187,8 @@ def daqp_native_mode(problems: int = 5, seed: int = 3) -> tuple[float, float]:
 
 def main() -> None:
     request = three_level_request()
-    stacks = recorded_stacks(request)
-    levels = {len(hqp.levels_from_stack(s).levels) for s in stacks}
+    problems = recorded_problems(request, 100)
+    levels = {len(h.names) - 1 for h, _ in problems}  # less the damping level
     step, steps, resolver = hqp_step_replay(request)
     forced_step, _, forced = hqp_step_replay(request, shortcut=False)
     pink_steps = 200
@@ -206,11 +203,10 @@ def main() -> None:
     step()
     closed_form_share = resolver.qp.counts["closed form"] / max(sum(resolver.qp.counts.values()), 1)
     for backend in ("proxqp", "osqp"):
-        r = hqp.HQPResolver(backend)
-        r.qp.shortcut = False
+        qp = hqp.HierarchicalQP(backend, shortcut=False)
         times[f"tandem HQP resolve alone, {backend}, every level a QP (null-space form)"] = (
-            best(lambda: [r(s) for s in stacks[:100]], 2) / 100)
-    times["tandem hqp whole integration step (reference, time scaling, diagnostics too)"] = planner_loop(request) / len(stacks)
+            best(lambda: [qp.solve(h, hard) for h, hard in problems], 2) / len(problems))
+    times["tandem hqp whole integration step (reference, time scaling, diagnostics too)"] = planner_loop(request) / steps
     screw_step, screw_steps, screw_resolver = hqp_step_replay(limit_hitting_screw())
     screw_row = f"tandem HQP step, daqp, limit-hitting screw, same 3 levels ({screw_steps} steps)"
     times.update(interleaved({screw_row: (screw_step, screw_steps),

@@ -16,26 +16,19 @@ import schemas
 from common import SQUARE, best
 from solver.clearance import Clearance
 from solver.convert import workcell_from_schema
-from solver.plan import plan, task_specs
-from solver.planner import Planner, PlannerSettings, SecondaryCriteria
-from solver.resolve import pinv
+from solver.plan import build_planner, plan, task_specs
 from solver.sequence import error_norms
 
 REPEAT = 5
 
 
 
-def tandem_loop(request: schemas.PlanRequest, secondary: bool):
-    """The planner's integration loop alone (no metrics, no timing)."""
+def tandem_loop(request: schemas.PlanRequest):
+    """The planner's integration loop alone (no metrics, no timing), as solver.plan builds it."""
     workcell = workcell_from_schema(request.workcell)
-    criteria = SecondaryCriteria()
-    if secondary:
-        from solver.plan import secondary_criteria
-
-        criteria = secondary_criteria(request, workcell, np.array(request.start))
-    planner = Planner(workcell, Clearance(workcell, []), criteria, pinv.resolve, PlannerSettings())
-    outcome = planner.plan(np.array(request.start), task_specs(request))
-    return workcell, outcome
+    q0 = np.array(request.start)
+    planner = build_planner(request, workcell, Clearance(workcell, []), q0)
+    return workcell, planner.plan(q0, task_specs(request))
 
 
 def pink_loop(request: schemas.PlanRequest, reference, steps: int, solver: str):
@@ -63,9 +56,9 @@ def main() -> None:
     bare = schemas.PlanRequest.model_validate({**copy.deepcopy(body), "secondary": {}})
 
     full_plan = best(lambda: plan(request))
-    loop_secondary = best(lambda: tandem_loop(request, True))
-    loop_bare = best(lambda: tandem_loop(bare, False))
-    _, outcome = tandem_loop(bare, False)
+    loop_secondary = best(lambda: tandem_loop(request))
+    loop_bare = best(lambda: tandem_loop(bare))
+    _, outcome = tandem_loop(bare)
     steps = len(outcome.path) - 1
     reference = outcome.segments[0].reference
     rows = [("tandem pinv, relative task only", loop_bare / steps),

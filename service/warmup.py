@@ -1,6 +1,6 @@
 """Before reporting ready: build every catalog model, evaluate one workcell, and plan two
 short tasks in both modes with every secondary criterion, so the compiled step kernels
-(solver.kernels) are loaded, or compiled once into NUMBA_CACHE_DIR, before a request waits
+(numba, beside the tasks, limits and the HQP) are loaded, or compiled once into NUMBA_CACHE_DIR, before a request waits
 on them."""
 
 from __future__ import annotations
