@@ -1,7 +1,7 @@
 """Before reporting ready: build every catalog model, evaluate one workcell, and plan two
 short tasks in both modes with every secondary criterion, so the compiled step kernels
-(numba, beside the tasks, limits and the HQP) are loaded, or compiled once into NUMBA_CACHE_DIR, before a request waits
-on them."""
+(numba, beside the tasks, the limits and the HQP) are loaded, or compiled once into
+NUMBA_CACHE_DIR, before a request waits on them."""
 
 from __future__ import annotations
 
