@@ -138,19 +138,37 @@ class Clearance:
 
     def _distance(
         self, body_a: Body, tf_a: coal.Transform3s, body_b: Body, tf_b: coal.Transform3s
-    ) -> tuple[float, np.ndarray, np.ndarray]:
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """(distance, closest point on a, closest point on b, coal's normal from a to b)."""
         result = self._result
         result.clear()
         coal.distance(body_a.shape, tf_a, body_b.shape, tf_b, self._request, result)
-        return result.min_distance, result.getNearestPoint1(), result.getNearestPoint2()
+        return (
+            result.min_distance,
+            result.getNearestPoint1(),
+            result.getNearestPoint2(),
+            np.array(result.normal),
+        )
 
     @staticmethod
     def _normal(
-        point_a: np.ndarray, point_b: np.ndarray, center_a: np.ndarray, center_b: np.ndarray
+        distance: float,
+        point_a: np.ndarray,
+        point_b: np.ndarray,
+        coal_normal: np.ndarray,
+        center_a: np.ndarray,
+        center_b: np.ndarray,
     ) -> np.ndarray:
+        """The unit normal from a towards b: along the closest points while apart; coal's own
+        normal when touching or overlapping (the closest points then cross over, and their
+        difference points from b to a); the centre line if coal has none."""
         gap = point_b - point_a
         norm = math.sqrt(gap @ gap)
-        if norm < 1e-9:  # touching or overlapping: fall back to the centre line
+        if distance > 0.0 and norm >= 1e-9:
+            return gap / norm
+        gap = coal_normal
+        norm = math.sqrt(gap @ gap)
+        if norm < 1e-9:
             gap = center_b - center_a
             norm = math.sqrt(gap @ gap)
         return gap / norm if norm > 1e-12 else np.array([1.0, 0.0, 0.0])
@@ -185,20 +203,19 @@ class Clearance:
 
         obstacle_hits: list[Proximity] = []
         for i, k in zip(*np.nonzero(obstacle_bound < within)):
-            d, pa, pb = self._distance(
+            d, pa, pb, n = self._distance(
                 self.links[i], transform(i), self.obstacles[k], self._obstacle_transforms[k]
             )
             if d < within:
-                normal = self._normal(pa, pb, centers[i], self._obstacle_centers[k])
+                normal = self._normal(d, pa, pb, n, centers[i], self._obstacle_centers[k])
                 obstacle_hits.append(Proximity(int(i), int(k), d, pa, pb, normal))
         arm_hits: list[Proximity] = []
         for pair in np.flatnonzero(arm_bound < within):
             i, j = (int(index) for index in self.arm_pairs[pair])
-            d, pa, pb = self._distance(self.links[i], transform(i), self.links[j], transform(j))
+            d, pa, pb, n = self._distance(self.links[i], transform(i), self.links[j], transform(j))
             if d < within:
-                arm_hits.append(
-                    Proximity(i, j, d, pa, pb, self._normal(pa, pb, centers[i], centers[j]))
-                )
+                normal = self._normal(d, pa, pb, n, centers[i], centers[j])
+                arm_hits.append(Proximity(i, j, d, pa, pb, normal))
         return obstacle_hits, arm_hits
 
     def minimum_distances(self) -> tuple[float | None, float]:

@@ -57,7 +57,7 @@ class StepState(KinematicState):
         self._find_nearby = nearby
         self._nearby: Nearby | None = None
         self._relative_jacobian: np.ndarray | None = None
-        self._point_jacobians: dict[int, np.ndarray] = {}
+        self._point_jacobians: dict[tuple[int, int], np.ndarray] = {}
 
     @property
     def nearby(self) -> Nearby:
@@ -72,8 +72,9 @@ class StepState(KinematicState):
 
     def link_point_jacobian(self, link: int, point: np.ndarray) -> np.ndarray:
         """The 3xN Jacobian of a closest point (world coordinates) on clearance link `link`,
-        cached for the step by the point's identity (a pair's points live for the step)."""
-        key = id(point)
+        cached for the step by the link and the point's identity (a pair's points live for the
+        step; the task and the limit that both ask pass the same arrays)."""
+        key = (link, id(point))
         J = self._point_jacobians.get(key)
         if J is None:
             J = self._point_jacobians[key] = self.point_jacobian(self.link_joint_ids[link], point)

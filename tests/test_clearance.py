@@ -243,17 +243,7 @@ def test_normals_of_separated_pairs_are_unit_and_point_from_a_to_b(workcell, rng
 
 @pytest.mark.parametrize(
     "gap",
-    [
-        0.02,
-        pytest.param(
-            -0.01,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="overlapping: coal's nearest points cross over, point_b - point_a "
-                "points from b to a",
-            ),
-        ),
-    ],
+    [0.02, -0.01],
 )
 def test_normal_points_from_the_link_towards_a_sphere_beside_it(workcell, gap):
     """A sphere beside the middle of a link, its centre off the link's axis along a known
