@@ -54,13 +54,12 @@ def damped_pseudo_inverse(
     # Near a singularity: the smallest singular value of J's rank is small. Directions J
     # has no rank in (more rows than rank, as a composite J_C P_JR always has) are no
     # singularity: they get no gain at all, and no damping.
-    s_min = s[r - 1] if r else 0.0
-    damping2 = (
-        0.0 if s_min >= singular_region else (1.0 - (s_min / singular_region) ** 2) * max_damping**2
-    )
-    within_rank = np.arange(s.size) < r
-    gains = np.where(
-        within_rank, s / (s**2 + damping2) if damping2 > 0.0 else 1.0 / np.maximum(s, 1e-300), 0.0
-    )
-    pinv = (Vt.T * gains) @ U.T
+    s_r = s[:r]
+    s_min = s_r[-1] if r else 0.0
+    if s_min >= singular_region:
+        gains = 1.0 / s_r
+    else:
+        damping2 = (1.0 - (s_min / singular_region) ** 2) * max_damping**2
+        gains = s_r / (s_r**2 + damping2)
+    pinv = (Vt[:r].T * gains) @ U[:, :r].T
     return PseudoInverse(pinv, Vt[:r], s, r)

@@ -35,7 +35,7 @@ def tracking_errors(
             if relative_poses[k] is None:  # past a verifier's first violation: not measured
                 continue
             local = 0.0 if k == first else segment.reference.duration if k == last else tau[k]
-            target, _ = segment.reference.at(local)
+            target = segment.reference.pose(local)
             position, orientation = error_norms(target, relative_poses[k])
             worst_position = max(worst_position, position)
             worst_orientation = max(worst_orientation, orientation)

@@ -31,9 +31,9 @@ class Follow:
         tau = window.tau
         # The sample ahead of the last step is this step's target when the step advanced the
         # reference by a whole step (most steps).
-        target = self.ahead if tau == self.tau_ahead else self.reference.at(tau)[0]
+        target = self.ahead if tau == self.tau_ahead else self.reference.pose(tau)
         self.tau_ahead = min(tau + seconds, window.next_break)
-        self.ahead = self.reference.at(self.tau_ahead)[0]
+        self.ahead = self.reference.pose(self.tau_ahead)
         feedforward = pose_error(self.ahead, target) / seconds
         self.error = pose_error(target, state.relative_pose)
         return [RelativePose(feedforward, self.gains * self.error, window.tracking)]

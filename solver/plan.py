@@ -144,7 +144,7 @@ def hard_limits(
         if secondary.arm_clearance in (True, False)
         else float(secondary.arm_clearance),
     )
-    return [speed, dampers]
+    return [speed, dampers] if dampers.obstacles or dampers.arms else [speed]
 
 
 def _segment(segment: SegmentOutcome) -> schemas.Segment:

@@ -118,6 +118,18 @@ class MoveReference:
         leg = self._leg(tau)
         return self.duration if leg is None else leg.t0 + leg.duration
 
+    def pose(self, tau: float) -> pin.SE3:
+        """T_R(tau) alone (what the planner follows; `at` adds the twist)."""
+        leg = self._leg(tau)
+        if leg is None:
+            return self.end
+        u, _ = leg.law.at(tau - leg.t0)
+        fraction = u / leg.law.length
+        return pin.SE3(
+            leg.start.rotation @ pin.exp3(fraction * leg.rotation_vector),
+            leg.start.translation + fraction * (leg.end.translation - leg.start.translation),
+        )
+
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:
         leg = self._leg(tau)
         if leg is None:
@@ -171,6 +183,12 @@ class ScrewReference:
 
     def next_break(self, tau: float) -> float:
         return self.duration
+
+    def pose(self, tau: float) -> pin.SE3:
+        """T_R(tau) alone (what the planner follows; `at` adds the twist)."""
+        if tau >= self.duration:
+            return self.end
+        return self._pose(self.rate * self.law.at(tau)[0])
 
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:
         if tau >= self.duration:

@@ -57,7 +57,7 @@ class StepState(KinematicState):
         self._find_nearby = nearby
         self._nearby: Nearby | None = None
         self._relative_jacobian: np.ndarray | None = None
-        self._point_jacobians: dict[tuple[int, int], np.ndarray] = {}
+        self._point_jacobians: dict[tuple[int, int], np.ndarray] | None = None
 
     @property
     def nearby(self) -> Nearby:
@@ -74,6 +74,8 @@ class StepState(KinematicState):
         """The 3xN Jacobian of a closest point (world coordinates) on clearance link `link`,
         cached for the step by the link and the point's identity (a pair's points live for the
         step; the task and the limit that both ask pass the same arrays)."""
+        if self._point_jacobians is None:
+            self._point_jacobians = {}
         key = (link, id(point))
         J = self._point_jacobians.get(key)
         if J is None:
@@ -81,24 +83,18 @@ class StepState(KinematicState):
         return J
 
 
-@dataclass(frozen=True, slots=True)
 class Window:
     """Where the step starts on its reference: the nominal integration step (s), the reference
     time tau (s), and the next waypoint's time (inf once the reference has ended, or for an
-    approach, which has none)."""
+    approach, which has none); `tracking`: a reference is still under way (its time may be
+    slowed); `to_break`: the reference time left to the next waypoint (s)."""
 
-    step: float
-    tau: float
-    next_break: float = math.inf
+    __slots__ = ("step", "tau", "next_break", "tracking", "to_break")
 
-    @property
-    def tracking(self) -> bool:
-        """A reference is still under way (its time may be slowed)."""
-        return self.next_break != math.inf
-
-    @property
-    def to_break(self) -> float:
-        return self.next_break - self.tau
+    def __init__(self, step: float, tau: float, next_break: float = math.inf):
+        self.step, self.tau, self.next_break = step, tau, next_break
+        self.tracking = next_break != math.inf
+        self.to_break = next_break - tau
 
 
 @dataclass(slots=True)

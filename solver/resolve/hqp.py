@@ -7,13 +7,13 @@ optimum is unique and every backend lands on the same point.
 First the closed form: the levels as equality-constrained least squares (level 1 exactly,
 then each level with the rows above held), one small KKT solve each (_qp_kernels). When that
 point keeps every hard constraint it is the answer, since an active-set QP with nothing
-active stops there. Otherwise one QP per level: proxqp and osqp through qpsolvers on the
-null-space form (x = x* + Z z, Z an orthonormal basis of what the solved rows leave free);
-daqp through its own dense interface in joint space, the solved rows kept as equality
-constraints and level 1 tried exactly inside level 2's QP. DAQP's native hierarchical mode
-(break_points) is not used: it normalises each row, so an overdetermined level minimises a
-row-weighted residual (bench/bench_hqp.py: up to 0.81 above the unweighted optimum on
-random 3-level problems, 3e-11 once the rows are unit length), and it has no per-level damping.
+active stops there. Otherwise one QP per level: proxqp (proxsuite's dense solver, its
+iterations bounded) and osqp (through qpsolvers) on the null-space form (x = x* + Z z, Z an
+orthonormal basis of what the solved rows leave free); daqp through its own dense interface
+in joint space, the solved rows kept as equality constraints and level 1 tried exactly inside
+level 2's QP. DAQP's native hierarchical mode (break_points) is not used: it normalises each
+row, so an overdetermined level minimises a row-weighted residual instead of the unweighted
+one (the README gives the gap), and it has no per-level damping.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -163,20 +164,21 @@ class Hierarchy:
         level whose tasks ask nothing is left out."""
         names: list[str] = []
         blocks, rates, starts, damping = [], [], [0], []
-        current = None
+        current = -1
         for task in sorted(tasks, key=_level):
             rows = task.rows(state)
             if rows is None:
                 continue
-            if task.level != current:
-                current = task.level
-                names.append(level_name(current, task))
+            level = task.level
+            if level != current:
+                current = level
+                names.append(level_name(level, task))
                 starts.append(starts[-1])
-                damping.append(LEVEL_DAMPING[current])
+                damping.append(LEVEL_DAMPING[level])
             blocks.append(rows[0])
             rates.append(rows[1])
             starts[-1] += rows[0].shape[0]
-        reported = len(names) - (current == Priority.DAMPING)
+        reported = len(names) - (current == _DAMPING)
         return cls(
             names,
             np.concatenate(blocks),
@@ -187,8 +189,8 @@ class Hierarchy:
         )
 
 
-def _level(task: Task) -> int:
-    return task.level
+_level = attrgetter("level")
+_DAMPING = int(Priority.DAMPING)
 
 
 @dataclass(slots=True)
