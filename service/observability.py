@@ -109,8 +109,6 @@ def uvicorn_log_config(level: str = "info") -> dict:
             "uvicorn.error": {"level": level},
             "uvicorn.access": json_out,
             "tandem": json_out,
-            # TOPP-RA logs each parameterisation it fails; the timing retries or reports it.
-            "toppra": {"level": "CRITICAL"},
         },
         "root": {"handlers": ["json"], "level": "WARNING"},
     }

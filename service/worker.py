@@ -1,7 +1,7 @@
 """A worker process's entry point (service.runner spawns it). Light on purpose: logging is
-set up before the solver is imported, so what its libraries log while importing (matplotlib,
-under toppra, on a read-only root) is a JSON line like everything else; the server imports
-only this module, not the solver."""
+set up before the solver is imported, so what its libraries log while importing (numba's
+cache on a read-only root, say) is a JSON line like everything else; the server imports only
+this module, not the solver."""
 
 from __future__ import annotations
 

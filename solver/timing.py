@@ -1,7 +1,8 @@
 """Geometric joint path -> timed trajectory a controller can execute.
 
 `time_segment`: each segment of the path (a task's share, which starts and ends at rest) is
-timed as one 2-arm path by TOPP-RA under every joint's velocity and acceleration limits, so
+timed as one 2-arm path by TOPP-RA (solver/topp.py, compiled) under every joint's velocity and
+acceleration limits, so
 the arms stay coordinated and the relative motion keeps exactly its planned shape. Every
 segment is parameterised by its joint-space arc length, so the timed motion can only go
 where the path goes. A keep-speed segment (a screw's thread rate) also carries the
@@ -21,13 +22,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import toppra
-import toppra.algorithm as toppra_algorithm
-import toppra.constraint as toppra_constraint
-from scipy.interpolate import PchipInterpolator
-from toppra.interpolator import AbstractGeometricPath
+from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from .errors import NO_DEADLINE, Deadline
+from .topp import Parameterization, time_optimal
 
 VELOCITY_SLACK = 1e-3  # extra tightening when a retry is needed (velocity, acceleration)
 ACCELERATION_SLACK = 1e-2
@@ -56,31 +54,28 @@ class Timed:
     failure: str | None = None
 
 
-class MonotonePath(AbstractGeometricPath):
+class SplinePath:
+    """The joint path through the planner's points as a C2 cubic spline (not-a-knot ends), so
+    TOPP-RA sees smooth path accelerations; `path(s, order)` for order 0, 1, 2."""
+
+    def __init__(self, s: np.ndarray, points: np.ndarray):
+        self.knots, self.points = s, points
+        spline = CubicSpline(s, points, bc_type="not-a-knot", axis=0)
+        self._splines = [spline, spline.derivative(1), spline.derivative(2)]
+
+    def __call__(self, path_positions, order: int = 0) -> np.ndarray:
+        return self._splines[order](path_positions)
+
+
+class MonotonePath(SplinePath):
     """The joint path through the planner's points by PCHIP: each joint moves monotonically
     between neighbouring points, so the interpolated path never leaves the range the points
     span (a cubic spline could overshoot a joint limit the points sit on)."""
 
     def __init__(self, s: np.ndarray, points: np.ndarray):
-        self._s = s
-        self._points = points
-        self._splines = [PchipInterpolator(s, points, axis=0)]
-        self._splines += [self._splines[0].derivative(1), self._splines[0].derivative(2)]
-
-    def __call__(self, path_positions, order: int = 0) -> np.ndarray:
-        return self._splines[order](path_positions)
-
-    @property
-    def dof(self) -> int:
-        return self._points.shape[1]
-
-    @property
-    def path_interval(self) -> np.ndarray:
-        return np.array([self._s[0], self._s[-1]])
-
-    @property
-    def waypoints(self):
-        return self._s, self._points
+        self.knots, self.points = s, points
+        spline = PchipInterpolator(s, points, axis=0)
+        self._splines = [spline, spline.derivative(1), spline.derivative(2)]
 
 
 class TooManyPoints(ValueError):
@@ -101,22 +96,6 @@ class _TimedPiece:
         self.duration = duration
         self.evaluate = evaluate
         self.index_at = index_at or (lambda t: 0)
-
-
-class _DeadlineSolver:
-    """TOPP-RA's stage solver, checking the request's deadline as its passes go."""
-
-    def __init__(self, inner, deadline: Deadline):
-        self._inner, self._deadline, self._calls = inner, deadline, 0
-
-    def solve_stagewise_optim(self, *args):
-        self._calls += 1
-        if self._calls % 256 == 0:
-            self._deadline.check()
-        return self._inner.solve_stagewise_optim(*args)
-
-    def __getattr__(self, name):
-        return getattr(self._inner, name)
 
 
 def _arc_length(points: np.ndarray) -> np.ndarray:
@@ -140,16 +119,6 @@ def _distinct(key: np.ndarray, spacing: float) -> np.ndarray:
     return np.array(keep) if key[-1] - key[0] > 0 else np.array([0])
 
 
-def path_state(trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(s, ds/dt, d2s/dt2) of TOPP-RA's constant-acceleration parameterisation at times t,
-    as its own _eval_params computes them, without its Python loop over the times."""
-    ts, us, speeds, ss = trajectory._ts, trajectory._us, trajectory._velocities, trajectory._ss
-    index = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(us) - 1)
-    dt = t - ts[index]
-    u = us[index]
-    return ss[index] + dt * speeds[index] + 0.5 * dt * dt * u, speeds[index] + dt * u, u
-
-
 def rest_piece(q: np.ndarray, tau: float, index: int) -> _TimedPiece:
     n = q.size
     return _TimedPiece(
@@ -164,26 +133,21 @@ def rest_piece(q: np.ndarray, tau: float, index: int) -> _TimedPiece:
     )
 
 
-def _time_optimal(path, s: np.ndarray, velocity, acceleration, grid: int, deadline: Deadline):
+def _time_optimal(
+    path: SplinePath, s: np.ndarray, velocity, acceleration, grid: int, deadline: Deadline
+) -> Parameterization | None:
     """TOPP-RA on `path` (rest to rest) under the joints' velocity and acceleration boxes, on
     `grid` points plus a share of the path's own; None where it finds no parameterisation."""
-    constraints = [
-        toppra_constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
-        toppra_constraint.JointAccelerationConstraint(
-            np.column_stack([-acceleration, acceleration])
-        ),
-    ]
     gridpoints = np.unique(
         np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]])
     )
-    instance = toppra_algorithm.TOPPRA(
-        constraints, path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel"
+    deadline.check()
+    return time_optimal(
+        gridpoints, path(gridpoints, 1), path(gridpoints, 2), velocity, acceleration
     )
-    instance.solver_wrapper = _DeadlineSolver(instance.solver_wrapper, deadline)
-    return instance.compute_trajectory(0.0, 0.0)
 
 
-def _toppra_piece(
+def _topp_piece(
     segment: SegmentPath,
     velocity: np.ndarray,
     acceleration: np.ndarray,
@@ -210,7 +174,7 @@ def _toppra_piece(
         acceleration = np.append(acceleration, 1e12)
     # A C2 cubic spline gives TOPP-RA smooth path accelerations; the monotone interpolant
     # is the fallback where the spline would overshoot a limit the points sit on.
-    path = MonotonePath(s, points) if monotone else toppra.SplineInterpolator(s, points)
+    path = MonotonePath(s, points) if monotone else SplinePath(s, points)
     trajectory = _time_optimal(path, s, velocity, acceleration, grid, deadline)
     if trajectory is None:
         return None
@@ -218,7 +182,7 @@ def _toppra_piece(
     def evaluate(t: np.ndarray):
         t = np.clip(t, 0.0, trajectory.duration)
         # The path parameter at each time, to map samples back to reference time.
-        path_s, path_speed, path_acceleration = path_state(trajectory, t)
+        path_s, path_speed, path_acceleration = trajectory.state(t)
         first = path(path_s, 1)[:, :n]
         return (
             path(path_s, 0)[:, :n],
@@ -228,7 +192,7 @@ def _toppra_piece(
         )
 
     def index_at(t: float) -> int:
-        path_s = path_state(trajectory, np.array([min(max(t, 0.0), trajectory.duration)]))[0][0]
+        path_s = trajectory.state(np.array([min(max(t, 0.0), trajectory.duration)]))[0][0]
         return int(keep[max(int(np.searchsorted(s, path_s, side="right")) - 1, 0)])
 
     return _TimedPiece(float(trajectory.duration), evaluate, index_at)
@@ -323,7 +287,7 @@ def _verified_timing(
     piece = None
     for _ in range(RETRIES + 1):
         deadline.check()
-        piece = _toppra_piece(segment, v_limit, a_limit, grid, monotone, deadline)
+        piece = _topp_piece(segment, v_limit, a_limit, grid, monotone, deadline)
         if piece is None:
             return None
         v_ratio, a_ratio = _worst_ratios(piece, velocity, acceleration, period)

@@ -20,3 +20,18 @@ def test_no_function_in_solver_or_service_is_over_60_lines():
                     if lines > MAX_LINES:
                         long.append(f"{file.relative_to(ROOT)}:{node.lineno} {node.name} ({lines} lines)")
     assert not long, "\n".join(long)
+
+
+def test_nothing_at_run_time_imports_toppra():
+    """toppra ships Linux x86-64 wheels only: the service and a whole plan run without it (it
+    is the test oracle of solver/topp.py)."""
+    import subprocess
+    import sys
+
+    code = ("import json, sys, schemas, service.app, service.work\n"
+            "from solver.plan import plan\n"
+            "body = json.load(open('examples/square_two_ur5.json'))\n"
+            "assert plan(schemas.PlanRequest.model_validate(body)).status == 'succeeded'\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('toppra', 'matplotlib')))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout

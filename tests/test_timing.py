@@ -159,7 +159,7 @@ def test_limit_overrides_apply():
 def test_a_path_that_cannot_be_timed_is_a_failed_trajectory(monkeypatch):
     import solver.timing
 
-    monkeypatch.setattr(solver.timing, "_toppra_piece", lambda *args, **kwargs: None)  # TOPP-RA finds nothing
+    monkeypatch.setattr(solver.timing, "_topp_piece", lambda *args, **kwargs: None)  # TOPP-RA finds nothing
     trajectory = run(example("square_two_ur5"))
     assert trajectory.status == "failed" and trajectory.failure.kind == "timing" and trajectory.failure.task == 0
     assert trajectory.reason.startswith("task 0 (move): the path cannot be timed")
@@ -167,18 +167,50 @@ def test_a_path_that_cannot_be_timed_is_a_failed_trajectory(monkeypatch):
     assert len(trajectory.points) == 1 and not any(trajectory.points[0].velocities)
 
 
-def test_vectorised_path_state_is_toppras_own(rng):
-    import toppra
+@pytest.mark.parametrize("name", ["square_two_ur5", "screw_nut_bolt", "reversal_then_mate"])
+def test_every_segment_of_the_examples_times_as_toppra_does(name, monkeypatch):
+    """The compiled TOPP-RA (solver/topp.py) against the toppra package, the oracle, on every
+    path the examples' timing hands it (both modes): the same path, gridpoints and limits give
+    the same duration within 0.5% (measured: 1e-8, toppra's float32 velocity bound)."""
+    toppra = pytest.importorskip("toppra")
     import toppra.algorithm as algorithm
     import toppra.constraint as constraint
+    import toppra.interpolator as interpolator
 
-    from solver.timing import path_state
+    import solver.timing
 
-    s = np.linspace(0.0, 1.0, 12)
-    path = toppra.SplineInterpolator(s, rng.normal(size=(12, 3)))
-    limits = np.column_stack([-np.ones(3), np.ones(3)])
-    trajectory = algorithm.TOPPRA([constraint.JointVelocityConstraint(limits), constraint.JointAccelerationConstraint(2 * limits)],
-                                  path, parametrizer="ParametrizeConstAccel").compute_trajectory(0.0, 0.0)
-    t = np.concatenate([np.linspace(0.0, trajectory.duration, 777), [trajectory.duration]])
-    for ours, theirs in zip(path_state(trajectory, t), trajectory._eval_params(t)):
-        assert np.abs(ours - theirs).max() <= 1e-12
+    class Pchip(interpolator.AbstractGeometricPath):
+        def __init__(self, path):
+            self._path = path
+
+        def __call__(self, s, order=0):
+            return self._path(s, order)
+
+        dof = property(lambda self: self._path.points.shape[1])
+        path_interval = property(lambda self: np.array([self._path.knots[0], self._path.knots[-1]]))
+        waypoints = property(lambda self: (self._path.knots, self._path.points))
+
+    calls = []
+    original = solver.timing._time_optimal
+
+    def recording(path, s, velocity, acceleration, grid, deadline):
+        result = original(path, s, velocity, acceleration, grid, deadline)
+        calls.append((path, s, velocity, acceleration, grid, result))
+        return result
+
+    monkeypatch.setattr(solver.timing, "_time_optimal", recording)
+    for mode in ("pinv", "hqp"):
+        assert run({**example(name), "mode": mode}).status == "succeeded"
+    assert calls
+    for path, s, velocity, acceleration, grid, ours in calls:
+        gridpoints = np.unique(np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]]))
+        limits = [constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
+                  constraint.JointAccelerationConstraint(np.column_stack([-acceleration, acceleration]))]
+        oracle_path = (Pchip(path) if isinstance(path, solver.timing.MonotonePath)
+                       else toppra.SplineInterpolator(path.knots, path.points))
+        theirs = algorithm.TOPPRA(limits, oracle_path, gridpoints=gridpoints,
+                                  parametrizer="ParametrizeConstAccel").compute_trajectory(0.0, 0.0)
+        assert (ours is None) == (theirs is None)
+        if ours is not None:
+            assert ours.duration == pytest.approx(theirs.duration, rel=5e-3)
+
