@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 DEFAULT_RANK_TOLERANCE = 1e-8  # relative to the largest singular value
 
@@ -48,18 +49,38 @@ def damped_pseudo_inverse(
     """Damped least squares with damping that switches on only near a singularity
     (Nakamura & Hanafusa; Maciejewski & Klein): lambda^2 = (1 - (s_min/eps)^2) lambda_max^2
     when s_min < eps, else 0; J^+ = sum s_i / (s_i^2 + lambda^2) v_i u_i^T. The projector
-    stays the exact one of the rank-truncated J (damped J^+ J is not idempotent)."""
+    stays the exact one of the rank-truncated J (damped J^+ J is not idempotent). One SVD,
+    through LAPACK from compiled code (numpy's wrapper costs more than the 6x12 SVD itself)."""
+    if J.size == 0:
+        return PseudoInverse(
+            np.zeros((J.shape[1], J.shape[0])), np.zeros((0, J.shape[1])), np.zeros(0), 0
+        )
+    pinv, row_space, s, r = _damped_pseudo_inverse(
+        np.ascontiguousarray(J, dtype=np.float64), max_damping, singular_region, rank_tolerance
+    )
+    return PseudoInverse(pinv, row_space, s, r)
+
+
+@njit(cache=True)
+def _damped_pseudo_inverse(J, max_damping, singular_region, rank_tolerance):
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    r = _rank(s, rank_tolerance)
+    r = 0
+    if s.size and s[0] > 0.0:
+        for i in range(s.size):
+            if s[i] > rank_tolerance * s[0]:
+                r += 1
     # Near a singularity: the smallest singular value of J's rank is small. Directions J
     # has no rank in (more rows than rank, as a composite J_C P_JR always has) are no
     # singularity: they get no gain at all, and no damping.
-    s_r = s[:r]
-    s_min = s_r[-1] if r else 0.0
+    s_min = s[r - 1] if r else 0.0
+    gains = np.empty(r)
     if s_min >= singular_region:
-        gains = 1.0 / s_r
+        for i in range(r):
+            gains[i] = 1.0 / s[i]
     else:
         damping2 = (1.0 - (s_min / singular_region) ** 2) * max_damping**2
-        gains = s_r / (s_r**2 + damping2)
-    pinv = (Vt[:r].T * gains) @ U[:, :r].T
-    return PseudoInverse(pinv, Vt[:r], s, r)
+        for i in range(r):
+            gains[i] = s[i] / (s[i] * s[i] + damping2)
+    row_space = Vt[:r].copy()
+    pinv = (row_space.T * gains) @ np.ascontiguousarray(U[:, :r].T)
+    return pinv, row_space, s, r
