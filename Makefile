@@ -6,19 +6,24 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 BIN := $(VENV)/bin
 
-.PHONY: run test bench lock clean
+.PHONY: run test bench lock clean wheels-check
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-# One stamp per set of extras: the service needs only the runtime dependencies.
+# One stamp per set of extras: the service needs only the runtime dependencies. Each install
+# compiles the step kernels into numba's cache (the warm-up plans), so the first start is warm.
+WARM_UP := $(BIN)/python -c "from service.warmup import warm_up; warm_up()"
+
 $(BIN)/.runtime: pyproject.toml constraints.txt | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e .
+	$(WARM_UP)
 	touch $@
 
 $(BIN)/.dev: pyproject.toml constraints.txt | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test,bench,plot]'
+	$(WARM_UP)
 	touch $@ $(BIN)/.runtime
 
 run: $(BIN)/.runtime
@@ -36,6 +41,11 @@ bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_plan.py
 	$(BIN)/python bench/bench_hqp.py
 	$(BIN)/python bench/bench_timing.py
+
+# Every runtime wheel the lock pins, on Linux x86-64 and aarch64 and macOS arm64, for CPython
+# 3.11, 3.12 and 3.13 (pip download --only-binary=:all: per platform; needs the index).
+wheels-check: $(BIN)/.runtime
+	$(BIN)/python scripts/wheels_check.py
 
 # Re-resolve the lock from pyproject.toml's ranges (then commit constraints.txt).
 lock:
