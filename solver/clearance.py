@@ -127,6 +127,9 @@ class Clearance:
         self._obstacle_extent = np.array([o.half_length + o.radius for o in obstacles])
         self._link_extent = np.array([b.half_length + b.radius for b in self.links])
         # Two index arrays (empty when every pair is hand against hand, e.g. one-link arms).
+        self._lever = self._levers()
+        self._last: tuple[float, np.ndarray, float, float] | None = None
+        self._margins = (-np.inf, -np.inf)
         self._arm_pair_index = (
             np.array([i for i, _ in self.arm_pairs], dtype=int),
             np.array([j for _, j in self.arm_pairs], dtype=int),
@@ -188,12 +191,49 @@ class Clearance:
         )
         return obstacle, arm
 
+    def nearby(self, q: np.ndarray, within: float) -> tuple[list[Proximity], list[Proximity]]:
+        """evaluate(within) at q, or nothing, without looking, while the last evaluation's
+        bounding-sphere bounds, less how far the bodies can have moved since, stay beyond
+        `within`: a body's centre moves at most sum_j lever_j |q_j - q_j'| (lever: the arm's
+        length for a revolute joint, 1 for a prismatic one), so a pair's distance at q is at
+        least its bound at q' less both arms' moves."""
+        last = self._last
+        if last is not None and last[0] == within:
+            moved = np.abs(q - last[1]) * self._lever
+            first, second = (float(moved[s].sum()) for s in self.workcell.arm_slices)
+            if last[2] > max(first, second) and last[3] > first + second:
+                return [], []
+        obstacle_hits, arm_hits = self.evaluate(within)
+        self._last = (within, q.copy(), self._margins[0], self._margins[1])
+        return obstacle_hits, arm_hits
+
+    def _levers(self) -> np.ndarray:
+        """Per joint, a bound on how fast a body centre downstream moves per unit of joint
+        motion (m/rad, or 1 for a prismatic joint): the arm's whole length for a revolute
+        joint (link offsets, the prismatic joints' strokes, tip, tool)."""
+        wc = self.workcell
+        levers = np.empty(wc.dof)
+        for arm, part in zip(wc.arms, wc.arm_slices):
+            length = sum(float(np.linalg.norm(j.placement.translation)) for j in arm.chain.joints)
+            length += float(np.linalg.norm(arm.chain.tip.translation))
+            length += float(np.linalg.norm((arm.chain.tip * arm.tool).translation))
+            kinds = [j.kind for j in arm.chain.joints]
+            strokes = np.maximum(np.abs(wc.lower[part]), np.abs(wc.upper[part]))
+            length += float(sum(x for x, k in zip(strokes, kinds) if k == "prismatic"))
+            levers[part] = [1.0 if k == "prismatic" else length for k in kinds]
+        return levers
+
     def evaluate(self, within: float = np.inf) -> tuple[list[Proximity], list[Proximity]]:
         """(link-to-obstacle, arm-to-arm) proximities of pairs closer than `within`;
         pairs certainly farther are skipped. Indices: links for a, obstacles or links for b."""
         placements = self._placements()
         centers = np.array([M.translation for M in placements])
         obstacle_bound, arm_bound = self._bounds(centers)
+        # How far beyond `within` the nearest pair surely is (for `nearby`).
+        self._margins = (
+            float(obstacle_bound.min(initial=np.inf)) - within,
+            float(arm_bound.min(initial=np.inf)) - within,
+        )
         transforms: dict[int, coal.Transform3s] = {}
 
         def transform(i: int) -> coal.Transform3s:

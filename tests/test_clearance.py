@@ -321,3 +321,32 @@ def test_culling_asks_coal_about_fewer_pairs_than_there_are(workcell, rng):
             totals[kind] += pairs[kind]
     for (_, kind), count in asked.items():
         assert count < totals[kind] / 2
+
+
+def test_nearby_skips_only_when_brute_force_finds_nothing_within(workcell, rng):
+    """`nearby` looks away while the last bounds, less the bodies' possible motion, stay beyond
+    `within`: along random joint-space walks (steps of up to 3 mrad per joint, a planner step's
+    size), with and without obstacles near the arms, every step it skips is one where
+    brute-force coal finds no pair within, every step it looks gives evaluate's answer, and it
+    does skip."""
+    within, skipped, looked = 0.17, 0, 0
+    clearances = [clearance for clearance, _ in scenes(workcell, rng)]
+    clearances += [Clearance(workcell, []) for _ in range(3)]
+    for clearance in clearances:
+        q = random_positions(workcell, rng)
+        for _ in range(40):
+            q = q + rng.uniform(-0.003, 0.003, q.size)
+            forward_kinematics(workcell, q)
+            obstacle_hits, arm_hits = clearance.nearby(q, within)
+            obstacles, arms = brute_force(workcell, clearance)
+            truth_obstacles = {pair for pair, (d, _, _) in obstacles.items() if d < within}
+            truth_arms = {pair for pair, (d, _, _) in arms.items() if d < within}
+            if np.array_equal(clearance._last[1], q):  # it looked: exactly evaluate's answer
+                looked += 1
+                assert set(_proximities(obstacle_hits)) == truth_obstacles
+                assert set(_proximities(arm_hits)) == truth_arms
+            else:  # it skipped: nothing may be within
+                skipped += 1
+                assert not truth_obstacles and not truth_arms
+    print(f'nearby: {skipped} steps skipped, {looked} looked')
+    assert skipped > 0 and looked > 0
