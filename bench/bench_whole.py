@@ -100,7 +100,7 @@ def timing_share(request: schemas.PlanRequest) -> tuple[float, float]:
 
 def main() -> None:
     body = json.loads(SQUARE.read_text())
-    print(f"{'square (examples/square_two_ur5.json)':44s} {'ms':>8s} {'x pink+toppra':>14s}")
+    print(f"{'square (examples/square_two_ur5.json)':50s} {'ms':>8s} {'x pink+toppra':>14s}")
     reference, steps = reference_of(schemas.PlanRequest.model_validate(body))
     peer_request = schemas.PlanRequest.model_validate(body)
     pink_and_toppra(peer_request, reference, steps)  # warm
@@ -108,14 +108,17 @@ def main() -> None:
     rows = [(f"pink ({steps} steps, daqp) + toppra", peer)]
     shares = {}
     for mode in ("pinv", "hqp"):
-        request = schemas.PlanRequest.model_validate({**body, "mode": mode})
-        plan(request)  # warm
-        rows.append((f"tandem whole plan, {mode}", best(lambda: plan(request), 5)))
-        shares[mode] = timing_share(request)
+        for label, secondary in (("the example", body["secondary"]), ("relative task only", {})):
+            request = schemas.PlanRequest.model_validate(
+                {**body, "mode": mode, "secondary": secondary}
+            )
+            plan(request)  # warm
+            rows.append((f"tandem whole plan, {mode}, {label}", best(lambda: plan(request), 5)))
+            shares[f"{mode}, {label}"] = timing_share(request)
     for name, seconds in rows:
-        print(f"{name:44s} {seconds * 1e3:8.1f} {seconds / peer:14.2f}")
-    for mode, (total, timed) in shares.items():
-        print(f"timing share of tandem's {mode} plan: {timed * 1e3:.1f} of {total * 1e3:.1f} ms "
+        print(f"{name:50s} {seconds * 1e3:8.1f} {seconds / peer:14.2f}")
+    for name, (total, timed) in shares.items():
+        print(f"timing share of tandem's plan ({name}): {timed * 1e3:.1f} of {total * 1e3:.1f} ms "
               f"({timed / total:.0%})")
 
 
