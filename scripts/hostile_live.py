@@ -7,7 +7,14 @@ sys.path.insert(0, "tests")
 from live import children, rss_kib
 URL = "http://127.0.0.1:8130"
 lines = subprocess.run(["pgrep", "-af", "python -m service"], capture_output=True, text=True).stdout.splitlines()
-pid = next(int(l.split()[0]) for l in lines if l.split()[1].endswith("python"))  # not make's shell
+def _serves_here(line: str) -> bool:  # the server of `make run PORT=8130`, not make's shell
+    pid, command = line.split()[0], line.split()[1]
+    try:
+        environ = open(f"/proc/{pid}/environ", "rb").read().split(b"\0")
+    except OSError:
+        return False
+    return command.endswith("python") and b"TANDEM_PORT=8130" in environ
+pid = next(int(l.split()[0]) for l in lines if _serves_here(l))
 sq = json.load(open("examples/square_two_ur5.json"))
 def post(body=None, content=None, path="/v1/plan", timeout=60, headers={"content-type": "application/json"}):
     return httpx.post(URL + path, json=body, content=content, headers=headers, timeout=timeout)
