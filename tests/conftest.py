@@ -114,3 +114,41 @@ def random_positions(workcell, rng: np.random.Generator) -> np.ndarray:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261214)
+
+
+def coal_distance(workcell, body_a, body_b, q) -> float:
+    """Two clearance bodies' distance at q, asked of coal directly on their placements (world
+    for an obstacle), independently of solver.clearance's evaluation."""
+    import coal
+    import pinocchio as pin
+
+    pin.forwardKinematics(workcell.model, workcell.data, q)
+
+    def transform(body):
+        M = body.local if body.arm == -1 else workcell.data.oMi[body.joint_id] * body.local
+        return coal.Transform3s(M.rotation, M.translation)
+
+    result = coal.DistanceResult()
+    coal.distance(
+        body_a.shape, transform(body_a), body_b.shape, transform(body_b),
+        coal.DistanceRequest(), result,
+    )
+    return result.min_distance
+
+
+def close_arm_configurations(workcell, rng, count: int, low=0.01, high=0.2) -> list:
+    """Random configurations whose arms come within `high` (non-hand pairs) while no arm pair
+    is closer than `low` (smooth distances, clear of contact)."""
+    import pinocchio as pin
+
+    from solver.clearance import Clearance
+
+    bare = Clearance(workcell, [])
+    found = []
+    while len(found) < count:
+        q = random_positions(workcell, rng)
+        pin.forwardKinematics(workcell.model, workcell.data, q)
+        distances = [h.distance for h in bare.evaluate(within=high)[1]]
+        if distances and min(distances) > low:
+            found.append(q)
+    return found

@@ -8,12 +8,17 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
-import coal
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import build, random_positions, two_ur5_workcell_dict
+from conftest import (
+    build,
+    close_arm_configurations,
+    coal_distance,
+    random_positions,
+    two_ur5_workcell_dict,
+)
 from solver.clearance import Clearance, obstacle_body
 from solver.limits import (
     ActiveBound,
@@ -47,26 +52,6 @@ def state_at(workcell, q, clearance: Clearance, velocity=None) -> StepState:
         lambda: Nearby(*clearance.evaluate(within=WITHIN)),
         [b.joint_id for b in clearance.links],
     )
-
-
-def coal_distance(workcell, body_a, body_b, q) -> float:
-    """Two bodies' distance at q, asked of coal on their placements (world for an obstacle)."""
-    pin.forwardKinematics(workcell.model, workcell.data, q)
-
-    def transform(body):
-        M = body.local if body.arm == -1 else workcell.data.oMi[body.joint_id] * body.local
-        return coal.Transform3s(M.rotation, M.translation)
-
-    result = coal.DistanceResult()
-    coal.distance(
-        body_a.shape,
-        transform(body_a),
-        body_b.shape,
-        transform(body_b),
-        coal.DistanceRequest(),
-        result,
-    )
-    return result.min_distance
 
 
 def distance_gradient(workcell, body_a, body_b, q) -> np.ndarray:
@@ -132,20 +117,6 @@ def test_obstacle_dampers_are_minus_the_distance_rate_and_skip_pairs_out_of_rang
             gap = coal_distance(workcell, body, obstacle, q) - dampers.obstacle_safety
             assert bound == pytest.approx(dampers.speed * gap / dampers.influence, abs=1e-12)
     assert skipped > 0
-
-
-def close_arm_configurations(workcell, rng, count: int, low=0.01, high=0.15) -> list[np.ndarray]:
-    """Random configurations whose arms come within `high` (non-hand pairs) while no pair is
-    closer than `low` (smooth distances, clear of contact)."""
-    bare = Clearance(workcell, [])
-    found = []
-    while len(found) < count:
-        q = random_positions(workcell, rng)
-        pin.forwardKinematics(workcell.model, workcell.data, q)
-        distances = [h.distance for h in bare.evaluate(within=high)[1]]
-        if distances and min(distances) > low:
-            found.append(q)
-    return found
 
 
 @pytest.mark.parametrize("safety", [0.0, 0.03])

@@ -7,13 +7,18 @@ from __future__ import annotations
 
 import math
 
-import coal
 import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from conftest import build, random_positions, two_ur5_workcell_dict
+from conftest import (
+    build,
+    close_arm_configurations,
+    coal_distance,
+    random_positions,
+    two_ur5_workcell_dict,
+)
 from solver.clearance import Clearance, obstacle_body
 from solver.step import Nearby, StepState
 from solver.tasks import (
@@ -315,27 +320,6 @@ def spheres_beside_links(workcell, q, rng, count=3) -> list:
     return bodies
 
 
-def coal_distance(workcell, body_a, body_b, q) -> float:
-    """The distance of two bodies at q, asked of coal on their placements (world for an
-    obstacle)."""
-    pin.forwardKinematics(workcell.model, workcell.data, q)
-
-    def transform(body):
-        M = body.local if body.arm == -1 else workcell.data.oMi[body.joint_id] * body.local
-        return coal.Transform3s(M.rotation, M.translation)
-
-    result = coal.DistanceResult()
-    coal.distance(
-        body_a.shape,
-        transform(body_a),
-        body_b.shape,
-        transform(body_b),
-        coal.DistanceRequest(),
-        result,
-    )
-    return result.min_distance
-
-
 def point_on_joint(workcell, joint_id: int, world_point: np.ndarray, q: np.ndarray):
     """The world point fixed on joint `joint_id`'s link at q, as a function of x."""
     pin.forwardKinematics(workcell.model, workcell.data, q)
@@ -391,20 +375,6 @@ def test_obstacle_avoidance_blocks_are_jacobians_of_closest_points_and_push_away
             )
             assert rate == pytest.approx(np.linalg.norm(push), abs=ATOL)
     assert single > 0
-
-
-def close_arm_configurations(workcell, rng, count: int, low=0.01, high=0.2) -> list[np.ndarray]:
-    """Random configurations whose arms come within `high` (non-hand pairs) while no arm pair
-    is closer than `low` (smooth distances, clear of contact)."""
-    bare = Clearance(workcell, [])
-    found = []
-    while len(found) < count:
-        q = random_positions(workcell, rng)
-        pin.forwardKinematics(workcell.model, workcell.data, q)
-        distances = [h.distance for h in bare.evaluate(within=high)[1]]
-        if distances and min(distances) > low:
-            found.append(q)
-    return found
 
 
 @pytest.mark.parametrize("clearance_m", [0.0, 0.03])
