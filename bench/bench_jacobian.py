@@ -11,7 +11,7 @@ import pinocchio as pin
 import schemas
 from solver.convert import workcell_from_schema
 from solver.jacobians import KinematicState, relative_jacobian_from_u_chain
-from solver.linalg import pseudo_inverse
+from solver.linalg import damped_pseudo_inverse
 
 REPEAT, NUMBER = 7, 2000
 
@@ -46,7 +46,8 @@ def main() -> None:
         KinematicState(wc, q).relative_jacobian()
 
     def relative_jacobian_and_svd():
-        pseudo_inverse(KinematicState(wc, q).relative_jacobian())
+        J = damped_pseudo_inverse(KinematicState(wc, q).relative_jacobian())
+        J.projector
 
     def svd_only(J=KinematicState(wc, q).relative_jacobian()):
         np.linalg.svd(J, full_matrices=False)
@@ -58,7 +59,7 @@ def main() -> None:
     rows = [
         ("pinocchio: joint Jacobians + two frame Jacobians (raw)", raw),
         ("tandem: J_R fast path (pinocchio + relative twist)", best_microseconds(relative_jacobian)),
-        ("tandem: J_R + SVD pseudo-inverse and projector", best_microseconds(relative_jacobian_and_svd)),
+        ("tandem: J_R + damped pseudo-inverse (compiled SVD) and projector", best_microseconds(relative_jacobian_and_svd)),
         ("numpy: SVD of a 6x12 alone", best_microseconds(svd_only)),
         ("tandem: J_R from the paper's U_i chain (reference path)", best_microseconds(u_chain)),
     ]
