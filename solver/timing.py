@@ -142,9 +142,10 @@ def _time_optimal(
         np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]])
     )
     deadline.check()
-    return time_optimal(
-        gridpoints, path(gridpoints, 1), path(gridpoints, 2), velocity, acceleration
-    )
+    first, second = path(gridpoints, 1), path(gridpoints, 2)
+    if not (np.all(np.isfinite(first)) and np.all(np.isfinite(second))):
+        return None  # a path whose derivatives overflow cannot be timed
+    return time_optimal(gridpoints, first, second, velocity, acceleration)
 
 
 def _topp_piece(
