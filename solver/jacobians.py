@@ -42,8 +42,10 @@ class KinematicState:
         self.q = q
         model, data = workcell.model, workcell.data
         pin.computeJointJacobians(model, data, q)
-        self.tool_poses = tuple(
-            pin.updateFramePlacement(model, data, f) for f in workcell.tool_frame_ids
+        tool_1, tool_2 = workcell.tool_frame_ids
+        self.tool_poses = (
+            pin.updateFramePlacement(model, data, tool_1),
+            pin.updateFramePlacement(model, data, tool_2),
         )
         self.relative_pose = self.tool_poses[0].actInv(self.tool_poses[1])  # T_R
 

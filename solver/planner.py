@@ -351,7 +351,7 @@ class _Segment:
             detail = f"the hard constraints cannot all hold at t = {self.tau:.2f} s ({error})"
             self.failure = Failure("infeasible", self.index, f"{self.label}: {detail}")
             return None
-        if not np.all(np.isfinite(step.qdot)):
+        if not np.isfinite(step.qdot).all():
             detail = "the resolver returned a non-finite joint velocity"
             self.failure = Failure("numerical", self.index, f"{self.label}: {detail}")
             return None

@@ -77,6 +77,19 @@ class _Leg:
     duration: float
     law: TimeLaw
 
+    @cached_property
+    def start_rotation(self) -> np.ndarray:
+        return self.start.rotation
+
+    @cached_property
+    def start_translation(self) -> np.ndarray:
+        return self.start.translation
+
+    @cached_property
+    def delta(self) -> np.ndarray:
+        """The leg's displacement, end less start (m)."""
+        return self.end.translation - self.start.translation
+
 
 class MoveReference:
     """Straight lines in position and slerp in orientation through the waypoints, each
@@ -126,8 +139,8 @@ class MoveReference:
         u, _ = leg.law.at(tau - leg.t0)
         fraction = u / leg.law.length
         return pin.SE3(
-            leg.start.rotation @ pin.exp3(fraction * leg.rotation_vector),
-            leg.start.translation + fraction * (leg.end.translation - leg.start.translation),
+            leg.start_rotation @ pin.exp3(fraction * leg.rotation_vector),
+            leg.start_translation + fraction * leg.delta,
         )
 
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:

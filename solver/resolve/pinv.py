@@ -77,7 +77,7 @@ class PinvResolver:
 
     def __call__(self, state: StepState, tasks: Sequence[Task], limits, window: Window) -> Step:
         qdot = resolve(state, tasks, self.self_motion)
-        peak = np.max(np.abs(qdot) / self.velocity_limit)
+        peak = (np.abs(qdot) / self.velocity_limit).max()
         time_scale = 1.0 / peak if peak > 1.0 else 1.0
         seconds = min(time_scale * self.step, self.seconds(window))
         return Step(qdot, seconds, seconds, time_scale)
