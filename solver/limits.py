@@ -83,11 +83,12 @@ class Constraints:
     @classmethod
     def box(cls, lower: np.ndarray, upper: np.ndarray) -> Constraints:
         """Bounds alone (solving levels by hand): joints named q0, q1, ..., each bound a
-        velocity bound."""
+        velocity bound, no acceleration limit."""
         n = lower.size
         kinds = np.full(n, VELOCITY, np.int8)
         names = [f"q{i}" for i in range(n)]
-        joints = JointBounds(lower, upper, kinds, kinds, names, np.maximum(-lower, upper), upper)
+        speed, no_limit = np.maximum(-lower, upper), np.full(n, np.inf)
+        joints = JointBounds(lower, upper, kinds, kinds, names, speed, no_limit)
         return cls(lower, upper, _no_rows(n), _NO_BOUNDS, joints)
 
     @classmethod
