@@ -148,34 +148,52 @@ def _time_optimal(
     return time_optimal(gridpoints, first, second, velocity, acceleration)
 
 
-def _topp_piece(
-    segment: SegmentPath,
-    velocity: np.ndarray,
-    acceleration: np.ndarray,
-    grid: int,
-    monotone: bool = False,
-    deadline: Deadline = NO_DEADLINE,
-) -> _TimedPiece | None:
-    """TOPP-RA over the segment's path, parameterised by joint-space arc length. A
-    keep-speed segment carries the reference time tau(s) as a virtual coordinate with a rate
-    limit of 1: the path speed never exceeds the planned rate, and stretches where tau stood
-    still (a reference held at a limit while the joints moved) are paced by the joints."""
-    n = segment.points.shape[1]
+@dataclass(frozen=True)
+class _ArcPath:
+    """A segment's path parameterised by its joint-space arc length s in [0, 1]: the planner
+    points kept (indices `keep`), their reference times, and the interpolant through them. A
+    keep-speed segment carries the reference time tau(s) as a virtual last coordinate."""
+
+    dof: int  # the joints (the virtual coordinate excluded)
+    keep: np.ndarray
+    s: np.ndarray
+    tau: np.ndarray
+    path: SplinePath
+    keep_speed: bool
+
+
+def _arc_path(segment: SegmentPath, monotone: bool) -> _ArcPath | None:
+    """The segment's arc-length path; None when it does not move (a rest)."""
     key = _arc_length(segment.points)
     keep = _distinct(key, MIN_SPACING)
     if keep.size < 2:
-        return rest_piece(segment.points[-1], segment.tau[-1], len(segment.points) - 1)
+        return None
     span = float(key[keep][-1] - key[keep][0])
     s = (key[keep] - key[keep][0]) / span
     points = segment.points[keep]
     tau = segment.tau[keep]
     if segment.keep_speed:
         points = np.column_stack([points, tau - tau[0]])
-        velocity = np.append(velocity, 1.0 + 1e-9)
-        acceleration = np.append(acceleration, 1e12)
     # A C2 cubic spline gives TOPP-RA smooth path accelerations; the monotone interpolant
     # is the fallback where the spline would overshoot a limit the points sit on.
     path = MonotonePath(s, points) if monotone else SplinePath(s, points)
+    return _ArcPath(segment.points.shape[1], keep, s, tau, path, segment.keep_speed)
+
+
+def _topp_piece(
+    arc: _ArcPath,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    grid: int,
+    deadline: Deadline = NO_DEADLINE,
+) -> _TimedPiece | None:
+    """TOPP-RA over the arc-length path. The keep-speed coordinate has a rate limit of 1: the
+    path speed never exceeds the planned rate, and stretches where tau stood still (a
+    reference held at a limit while the joints moved) are paced by the joints."""
+    n, keep, s, tau, path = arc.dof, arc.keep, arc.s, arc.tau, arc.path
+    if arc.keep_speed:
+        velocity = np.append(velocity, 1.0 + 1e-9)
+        acceleration = np.append(acceleration, 1e12)
     trajectory = _time_optimal(path, s, velocity, acceleration, grid, deadline)
     if trajectory is None:
         return None
@@ -283,12 +301,15 @@ def _verified_timing(
 ) -> _TimedPiece | None:
     """TOPP-RA, then verified on a dense probe: where the limits slipped between its grid
     points, tightened and densified (a few times), and what is left stretched away."""
+    arc = _arc_path(segment, monotone)  # the same path at every retry
+    if arc is None:
+        return rest_piece(segment.points[-1], segment.tau[-1], len(segment.points) - 1)
     grid = int(np.clip(2 * len(segment.points), 200, 2000))
     v_limit, a_limit = velocity.copy(), acceleration.copy()
     piece = None
     for _ in range(RETRIES + 1):
         deadline.check()
-        piece = _topp_piece(segment, v_limit, a_limit, grid, monotone, deadline)
+        piece = _topp_piece(arc, v_limit, a_limit, grid, deadline)
         if piece is None:
             return None
         v_ratio, a_ratio = _worst_ratios(piece, velocity, acceleration, period)
