@@ -129,7 +129,6 @@ class Clearance:
         # Two index arrays (empty when every pair is hand against hand, e.g. one-link arms).
         self._lever = self._levers()
         self._last: tuple[float, np.ndarray, float, float] | None = None
-        self._margins = (-np.inf, -np.inf)
         self._arm_pair_index = (
             np.array([i for i, _ in self.arm_pairs], dtype=int),
             np.array([j for _, j in self.arm_pairs], dtype=int),
@@ -203,8 +202,8 @@ class Clearance:
             first, second = (float(moved[s].sum()) for s in self.workcell.arm_slices)
             if last[2] > max(first, second) and last[3] > first + second:
                 return [], []
-        obstacle_hits, arm_hits = self.evaluate(within)
-        self._last = (within, q.copy(), self._margins[0], self._margins[1])
+        obstacle_hits, arm_hits, (obstacle_margin, arm_margin) = self._evaluate(within)
+        self._last = (within, q.copy(), obstacle_margin, arm_margin)
         return obstacle_hits, arm_hits
 
     def _levers(self) -> np.ndarray:
@@ -226,11 +225,18 @@ class Clearance:
     def evaluate(self, within: float = np.inf) -> tuple[list[Proximity], list[Proximity]]:
         """(link-to-obstacle, arm-to-arm) proximities of pairs closer than `within`;
         pairs certainly farther are skipped. Indices: links for a, obstacles or links for b."""
+        obstacle_hits, arm_hits, _ = self._evaluate(within)
+        return obstacle_hits, arm_hits
+
+    def _evaluate(
+        self, within: float
+    ) -> tuple[list[Proximity], list[Proximity], tuple[float, float]]:
+        """evaluate's proximities, and how far beyond `within` the nearest obstacle pair and
+        the nearest arm pair surely are (their bounding-sphere bounds, for `nearby`)."""
         placements = self._placements()
         centers = np.array([M.translation for M in placements])
         obstacle_bound, arm_bound = self._bounds(centers)
-        # How far beyond `within` the nearest pair surely is (for `nearby`).
-        self._margins = (
+        margins = (
             float(obstacle_bound.min(initial=np.inf)) - within,
             float(arm_bound.min(initial=np.inf)) - within,
         )
@@ -256,7 +262,7 @@ class Clearance:
             if d < within:
                 normal = self._normal(d, pa, pb, n, centers[i], centers[j])
                 arm_hits.append(Proximity(i, j, d, pa, pb, normal))
-        return obstacle_hits, arm_hits
+        return obstacle_hits, arm_hits, margins
 
     def minimum_distances(self) -> tuple[float | None, float]:
         """(min link-to-obstacle distance or None without obstacles, min arm-to-arm distance),
