@@ -90,6 +90,13 @@ class _Leg:
         """The leg's displacement, end less start (m)."""
         return self.end.translation - self.start.translation
 
+    def pose(self, fraction: float) -> pin.SE3:
+        """The pose a fraction of the way along: straight in position, slerp in rotation."""
+        return pin.SE3(
+            self.start_rotation @ pin.exp3(fraction * self.rotation_vector),
+            self.start_translation + fraction * self.delta,
+        )
+
 
 class MoveReference:
     """Straight lines in position and slerp in orientation through the waypoints, each
@@ -136,26 +143,15 @@ class MoveReference:
         leg = self._leg(tau)
         if leg is None:
             return self.end
-        u, _ = leg.law.at(tau - leg.t0)
-        fraction = u / leg.law.length
-        return pin.SE3(
-            leg.start_rotation @ pin.exp3(fraction * leg.rotation_vector),
-            leg.start_translation + fraction * leg.delta,
-        )
+        return leg.pose(leg.law.at(tau - leg.t0)[0] / leg.law.length)
 
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:
         leg = self._leg(tau)
         if leg is None:
             return self.end, np.zeros(6)
         u, rate = leg.law.at(tau - leg.t0)
-        fraction, fraction_rate = u / leg.law.length, rate / leg.law.length
-        delta = leg.end.translation - leg.start.translation
-        pose = pin.SE3(
-            leg.start.rotation @ pin.exp3(fraction * leg.rotation_vector),
-            leg.start.translation + fraction * delta,
-        )
-        twist = np.concatenate([delta, leg.start.rotation @ leg.rotation_vector]) * fraction_rate
-        return pose, twist
+        twist = np.concatenate([leg.delta, leg.start_rotation @ leg.rotation_vector])
+        return leg.pose(u / leg.law.length), twist * (rate / leg.law.length)
 
 
 class ScrewReference:
