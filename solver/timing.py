@@ -60,8 +60,12 @@ class SplinePath:
 
     def __init__(self, s: np.ndarray, points: np.ndarray):
         self.knots, self.points = s, points
-        spline = CubicSpline(s, points, bc_type="not-a-knot", axis=0)
+        spline = self._interpolant(s, points)
         self._splines = [spline, spline.derivative(1), spline.derivative(2)]
+
+    @staticmethod
+    def _interpolant(s: np.ndarray, points: np.ndarray):
+        return CubicSpline(s, points, bc_type="not-a-knot", axis=0)
 
     def __call__(self, path_positions, order: int = 0) -> np.ndarray:
         return self._splines[order](path_positions)
@@ -72,10 +76,9 @@ class MonotonePath(SplinePath):
     between neighbouring points, so the interpolated path never leaves the range the points
     span (a cubic spline could overshoot a joint limit the points sit on)."""
 
-    def __init__(self, s: np.ndarray, points: np.ndarray):
-        self.knots, self.points = s, points
-        spline = PchipInterpolator(s, points, axis=0)
-        self._splines = [spline, spline.derivative(1), spline.derivative(2)]
+    @staticmethod
+    def _interpolant(s: np.ndarray, points: np.ndarray):
+        return PchipInterpolator(s, points, axis=0)
 
 
 class TooManyPoints(ValueError):
