@@ -155,7 +155,7 @@ class Hierarchy:
             np.concatenate([lv.b for lv in levels]),
             starts,
             np.array([lv.damping for lv in levels]),
-            sum(lv.name != "damping" for lv in levels),
+            len(levels),  # levels given by hand: every one reported
         )
 
     @classmethod
