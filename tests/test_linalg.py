@@ -87,3 +87,52 @@ def test_a_composite_with_more_rows_than_rank_is_not_damped_far_from_singulariti
     s = np.linalg.svd(composite, compute_uv=False)
     assert s[5] > 0.5 and s[6] < 1e-12  # rank 6 of 15 rows, well conditioned within it
     assert np.allclose(damped_pseudo_inverse(composite).pinv, np.linalg.pinv(composite, rcond=1e-8), atol=1e-10)
+
+
+def test_each_factorisation_gives_numpys_pseudo_inverse_and_bases(rng):
+    # Cholesky (no null space asked), QR (asked), and tall matrices: Moore-Penrose through
+    # numpy's SVD, orthonormal row- and null-space bases that split R^n between them.
+    wc = build(two_ur5_workcell_dict())
+    checked = 0
+    for _ in range(30):
+        J = KinematicState(wc, random_positions(wc, rng)).relative_jacobian()
+        if np.linalg.svd(J, compute_uv=False)[-1] <= 0.05:
+            continue
+        checked += 1
+        for wanted in (False, True):
+            result = damped_pseudo_inverse(J, null_space=wanted)
+            assert result.rank == 6
+            assert np.allclose(result.pinv, np.linalg.pinv(J), atol=1e-11)
+            V = result.row_space
+            assert np.abs(V @ V.T - np.eye(6)).max() <= 1e-12
+            assert np.abs(J - J @ V.T @ V).max() <= 1e-12  # V spans J's rows
+            check_projector(J, result.projector, 6)
+            x = rng.normal(size=12)
+            assert np.allclose(result.project(x), result.projector @ x, atol=1e-13)
+        N = damped_pseudo_inverse(J, null_space=True).null_space
+        assert N.shape == (12, 6)
+        assert np.abs(N.T @ N - np.eye(6)).max() <= 1e-12 and np.abs(J @ N).max() <= 1e-12
+        tall = np.vstack([J.T, rng.normal(size=(3, 6))])  # 15 x 6, full column rank
+        assert np.allclose(damped_pseudo_inverse(tall).pinv, np.linalg.pinv(tall), atol=1e-11)
+    assert checked >= 10
+
+
+def test_composite_through_the_null_space_basis_is_the_composites_pseudo_inverse(rng):
+    # The self-motion's (J_C P_JR)^+ taken as N (J_C N)^+ with P_JR = N N^T (resolve).
+    wc = build(two_ur5_workcell_dict())
+    J_R = KinematicState(wc, random_positions(wc, rng)).relative_jacobian()
+    N = damped_pseudo_inverse(J_R, null_space=True).null_space
+    P = pseudo_inverse(J_R).projector
+    for J_C in (np.eye(12)[[0, 4, 7]], np.vstack([np.eye(12), rng.normal(size=(3, 12))])):
+        via_basis = N @ damped_pseudo_inverse(J_C @ N).pinv
+        assert np.allclose(via_basis, np.linalg.pinv(J_C @ P, rcond=1e-8), atol=1e-10)
+
+
+def test_a_rank_deficient_matrix_falls_back_to_the_svd():
+    _, J = outstretched_pair()
+    for wanted in (False, True):
+        result = damped_pseudo_inverse(J, null_space=wanted)
+        assert result.rank == 5
+        check_projector(J, result.projector, 5)
+        assert np.abs(J @ result.null_space).max() <= 1e-10
+        assert result.null_space.shape == (12, 7)

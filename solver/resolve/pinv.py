@@ -43,22 +43,29 @@ def resolve(
     Inverses are damped only near a singularity (exact elsewhere): a composite of nearly
     parallel rows would otherwise ask for unbounded self-motion."""
     J_R = state.relative_jacobian()
-    relative = damped_pseudo_inverse(J_R)
+    stacked = composite(state, tasks)
+    constrained = stacked is not None and self_motion != "projected"
     # The primary tasks always ask (their rows are J_R's, J_RD's, J_RP's).
     primary = [cast(TaskRows, task.rows(state)) for task in tasks if task.level < SECONDARY]
     J_first, z_first = primary[0]  # J_R itself (mating), or J_RD (approach)
+    relative = (  # J_R's inverse: the mating primary's, and the self-motion's projector
+        damped_pseudo_inverse(J_R, null_space=constrained)
+        if J_first is J_R or stacked is not None
+        else None
+    )
     first = relative if J_first is J_R else damped_pseudo_inverse(J_first)
     qdot = first.pinv @ z_first
     if len(primary) > 1:  # approach: J_RP within J_RD's null space
         J_position, linear = primary[1]
-        qdot = qdot + first.projector @ (damped_pseudo_inverse(J_position).pinv @ linear)
-    stacked = composite(state, tasks)
+        qdot = qdot + first.project(damped_pseudo_inverse(J_position).pinv @ linear)
     if stacked is not None:
+        assert relative is not None
         J_C, z_H = stacked
         if self_motion == "projected":
-            qdot = qdot + relative.projector @ (damped_pseudo_inverse(J_C).pinv @ z_H)
-        else:
-            qdot = qdot + damped_pseudo_inverse(J_C @ relative.projector).pinv @ z_H
+            qdot = qdot + relative.project(damped_pseudo_inverse(J_C).pinv @ z_H)
+        else:  # (J_C P_JR)^+ = N (J_C N)^+ with P_JR = N N^T: the same singular values
+            N = relative.null_space
+            qdot = qdot + N @ (damped_pseudo_inverse(J_C @ N).pinv @ z_H)
     return qdot
 
 
