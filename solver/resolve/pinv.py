@@ -53,7 +53,7 @@ def resolve(
         if J_first is J_R or stacked is not None
         else None
     )
-    first = relative if J_first is J_R else damped_pseudo_inverse(J_first)
+    first = damped_pseudo_inverse(J_first) if relative is None or J_first is not J_R else relative
     qdot = first.pinv @ z_first
     if len(primary) > 1:  # approach: J_RP within J_RD's null space
         J_position, linear = primary[1]
