@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from .sequence import MoveReference, ScrewReference, pose_error
+from .rotations import follow_rows
+from .sequence import MoveReference, ScrewReference
 from .step import StepState, Window
 from .tasks import RelativeDistance, RelativePose, RelativePosition, Task
 
@@ -19,7 +20,7 @@ class Follow:
 
     def __init__(self, reference: MoveReference | ScrewReference, gains: np.ndarray):
         self.reference, self.goal, self.gains = reference, reference.end, gains
-        self.tau_ahead, self.ahead = -1.0, reference.end  # the last reference sample ahead
+        self.tau_ahead, self.ahead = -1.0, reference.end_arrays  # the last sample ahead, (R, p)
         self.error = np.zeros(6)
 
     def window(self, step: float, tau: float) -> Window:
@@ -31,12 +32,14 @@ class Follow:
         tau = window.tau
         # The sample ahead of the last step is this step's target when the step advanced the
         # reference by a whole step (most steps).
-        target = self.ahead if tau == self.tau_ahead else self.reference.pose(tau)
+        target = self.ahead if tau == self.tau_ahead else self.reference.pose_arrays(tau)
         self.tau_ahead = min(tau + seconds, window.next_break)
-        self.ahead = self.reference.pose(self.tau_ahead)
-        feedforward = pose_error(self.ahead, target) / seconds
-        self.error = pose_error(target, state.relative_pose)
-        return [RelativePose(feedforward, self.gains * self.error, window.tracking)]
+        self.ahead = self.reference.pose_arrays(self.tau_ahead)
+        T_R = state.relative_pose
+        feedforward, self.error, feedback = follow_rows(
+            *self.ahead, *target, T_R.rotation, T_R.translation, seconds, self.gains
+        )
+        return [RelativePose(feedforward, feedback, window.tracking)]
 
 
 class Approach:

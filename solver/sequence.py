@@ -13,14 +13,17 @@ from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
+from . import rotations
 from .jacobians import cross
+from .rotations import exp3
 
 
 def pose_error(target: pin.SE3, current: pin.SE3) -> np.ndarray:
     """[p_t - p; log3(R_t R^T)]: the relative twist that closes the gap in unit time."""
-    return np.concatenate(
-        [target.translation - current.translation, pin.log3(target.rotation @ current.rotation.T)]
+    return rotations.pose_error(
+        target.rotation, target.translation, current.rotation, current.translation
     )
 
 
@@ -92,10 +95,17 @@ class _Leg:
 
     def pose(self, fraction: float) -> pin.SE3:
         """The pose a fraction of the way along: straight in position, slerp in rotation."""
-        return pin.SE3(
-            self.start_rotation @ pin.exp3(fraction * self.rotation_vector),
-            self.start_translation + fraction * self.delta,
+        return pin.SE3(*self.pose_arrays(fraction))
+
+    def pose_arrays(self, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+        return _leg_pose(
+            self.start_rotation, self.start_translation, self.rotation_vector, self.delta, fraction
         )
+
+
+@njit(cache=True)
+def _leg_pose(R0, p0, rotation_vector, delta, fraction):
+    return R0 @ exp3(fraction * rotation_vector), p0 + fraction * delta
 
 
 class MoveReference:
@@ -145,6 +155,17 @@ class MoveReference:
             return self.end
         return leg.pose(leg.law.at(tau - leg.t0)[0] / leg.law.length)
 
+    def pose_arrays(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
+        """T_R(tau) as (R, p), for the step loop."""
+        leg = self._leg(tau)
+        if leg is None:
+            return self.end_arrays
+        return leg.pose_arrays(leg.law.at(tau - leg.t0)[0] / leg.law.length)
+
+    @cached_property
+    def end_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.end.rotation, self.end.translation
+
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:
         leg = self._leg(tau)
         if leg is None:
@@ -186,9 +207,24 @@ class ScrewReference:
         self.end = self._pose(self.total_angle)
 
     def _pose(self, theta: float) -> pin.SE3:
-        R = pin.AngleAxis(theta, self.axis).matrix()
-        p = self.point + R @ (self.start.translation - self.point) + self.lead * theta * self.axis
-        return pin.SE3(R @ self.start.rotation, p)
+        return pin.SE3(*self._pose_arrays(theta))
+
+    def _pose_arrays(self, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        return _screw_pose(
+            self.axis, self.point, self.start_rotation, self.start_translation, self.lead, theta
+        )
+
+    @cached_property
+    def start_rotation(self) -> np.ndarray:
+        return self.start.rotation
+
+    @cached_property
+    def start_translation(self) -> np.ndarray:
+        return self.start.translation
+
+    @cached_property
+    def end_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.end.rotation, self.end.translation
 
     def next_break(self, tau: float) -> float:
         return self.duration
@@ -199,6 +235,12 @@ class ScrewReference:
             return self.end
         return self._pose(self.rate * self.law.at(tau)[0])
 
+    def pose_arrays(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
+        """T_R(tau) as (R, p), for the step loop."""
+        if tau >= self.duration:
+            return self.end_arrays
+        return self._pose_arrays(self.rate * self.law.at(tau)[0])
+
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:
         if tau >= self.duration:
             return self.end, np.zeros(6)
@@ -208,3 +250,11 @@ class ScrewReference:
         w = theta_dot * self.axis
         v = cross(w, pose.translation - self.point) + theta_dot * self.lead * self.axis
         return pose, np.concatenate([v, w])
+
+
+@njit(cache=True)
+def _screw_pose(axis, point, R0, p0, lead, theta):
+    """H(theta) T_start: rotation by theta about the axis through `point`, advanced lead * theta
+    along it."""
+    R = exp3(theta * axis)
+    return R @ R0, point + R @ (p0 - point) + lead * theta * axis

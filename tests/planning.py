@@ -20,6 +20,12 @@ def example(name: str) -> dict:
     return json.loads((EXAMPLES / f"{name}.json").read_text())
 
 
+def long_plan() -> dict:
+    """A plan that keeps a worker busy for seconds (the screw sampled at 1 ms: ~3 s here), for
+    tests that need one in flight."""
+    return {**example("screw_nut_bolt"), "timing": {"sample_period": 0.001}}
+
+
 def run(body: dict) -> schemas.Trajectory:
     return plan(schemas.PlanRequest.model_validate(copy.deepcopy(body)))
 

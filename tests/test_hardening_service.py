@@ -23,7 +23,7 @@ import httpx
 import pytest
 
 from live import ROOT, LiveServer, children, peak_rss_kib
-from planning import example
+from planning import example, long_plan
 
 BODY_TIMEOUT = 1.0
 JSON = {"content-type": "application/json"}
@@ -146,19 +146,19 @@ def test_big_bodies_are_validated_off_the_event_loop(server, tmp_path):
 
 
 def test_cheap_refusals_and_kinematics_do_not_wait_behind_plans(server):
-    long_plan = example("screw_nut_bolt")
-    wrong_count = copy.deepcopy(long_plan)
+    in_flight = long_plan()
+    wrong_count = copy.deepcopy(in_flight)
     wrong_count["start"] = wrong_count["start"][:5]
-    kinematics = {"workcell": long_plan["workcell"], "positions": long_plan["start"]}
+    kinematics = {"workcell": in_flight["workcell"], "positions": in_flight["start"]}
     with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        running = pool.submit(httpx.post, server.url + "/v1/plan", json=long_plan, timeout=30)
+        running = pool.submit(httpx.post, server.url + "/v1/plan", json=in_flight, timeout=30)
         time.sleep(0.3)  # the only planning thread is busy, and the queue holds nothing
         with httpx.Client(base_url=server.url, timeout=10) as client:
             started = time.perf_counter()
             refused = client.post("/v1/plan", json=wrong_count)
             refused_after = time.perf_counter() - started
             evaluated = client.post("/v1/kinematics", json=kinematics)
-            busy = client.post("/v1/plan", json=long_plan)
+            busy = client.post("/v1/plan", json=in_flight)
         assert running.result().status_code == 200
     assert problem(refused, 422)["errors"][0]["loc"] == ["body", "start"] and refused_after < 0.5
     assert evaluated.status_code == 200, evaluated.text
@@ -264,7 +264,7 @@ def test_a_500_keeps_the_connection_and_logs_one_json_line():
 def test_sigterm_lets_the_request_in_flight_finish():
     with LiveServer(TANDEM_DEADLINE="10") as live:
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
-            in_flight = pool.submit(httpx.post, live.url + "/v1/plan", json=example("screw_nut_bolt"), timeout=30)
+            in_flight = pool.submit(httpx.post, live.url + "/v1/plan", json=long_plan(), timeout=30)
             time.sleep(0.3)
             live.terminate()
             started = time.monotonic()
@@ -306,8 +306,8 @@ def test_a_worker_that_stops_answering_is_killed_at_the_deadline_and_replaced():
         workers = children(live.process.pid)
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
             started = time.monotonic()
-            frozen = pool.submit(httpx.post, live.url + "/v1/plan", json=example("screw_nut_bolt"), timeout=30)
-            time.sleep(0.3)  # the screw plans for ~0.6 s
+            frozen = pool.submit(httpx.post, live.url + "/v1/plan", json=long_plan(), timeout=30)
+            time.sleep(0.3)  # the plan runs for seconds
             _signal_all(workers, signal.SIGSTOP)
             response = frozen.result()
             elapsed = time.monotonic() - started
@@ -323,7 +323,7 @@ def test_a_worker_that_dies_is_a_500_problem_and_is_replaced():
     with LiveServer() as live:
         workers = children(live.process.pid)
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
-            crashed = pool.submit(httpx.post, live.url + "/v1/plan", json=example("screw_nut_bolt"), timeout=30)
+            crashed = pool.submit(httpx.post, live.url + "/v1/plan", json=long_plan(), timeout=30)
             time.sleep(0.3)
             _signal_all(workers, signal.SIGKILL)  # as a segfault in a C library would end it
             response = crashed.result()
