@@ -15,8 +15,23 @@ from dataclasses import dataclass
 import coal
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from .workcell import Workcell
+
+
+@njit(cache=True)
+def _arm_moves(q, q_last, lever, split):
+    """sum_j lever_j |q_j - q_last_j| over each arm's joints (arm 1: j < split)."""
+    first = second = 0.0
+    for j in range(q.size):
+        move = lever[j] * abs(q[j] - q_last[j])
+        if j < split:
+            first += move
+        else:
+            second += move
+    return first, second
+
 
 _Z = np.array([0.0, 0.0, 1.0])
 
@@ -128,6 +143,7 @@ class Clearance:
         self._link_extent = np.array([b.half_length + b.radius for b in self.links])
         # Two index arrays (empty when every pair is hand against hand, e.g. one-link arms).
         self._lever = self._levers()
+        self._split = self.workcell.arm_slices[0].stop  # the first joint of the second arm
         self._last: tuple[float, np.ndarray, float, float] | None = None
         self._arm_pair_index = (
             np.array([i for i, _ in self.arm_pairs], dtype=int),
@@ -198,8 +214,7 @@ class Clearance:
         least its bound at q' less both arms' moves."""
         last = self._last
         if last is not None and last[0] == within:
-            moved = np.abs(q - last[1]) * self._lever
-            first, second = (float(moved[s].sum()) for s in self.workcell.arm_slices)
+            first, second = _arm_moves(q, last[1], self._lever, self._split)
             if last[2] > max(first, second) and last[3] > first + second:
                 return [], []
         obstacle_hits, arm_hits, (obstacle_margin, arm_margin) = self._evaluate(within)

@@ -351,7 +351,7 @@ class _Segment:
             detail = f"the hard constraints cannot all hold at t = {self.tau:.2f} s ({error})"
             self.failure = Failure("infeasible", self.index, f"{self.label}: {detail}")
             return None
-        if not np.isfinite(step.qdot).all():
+        if not math.isfinite(step.qdot @ step.qdot):  # a NaN or inf (or beyond 1e154)
             detail = "the resolver returned a non-finite joint velocity"
             self.failure = Failure("numerical", self.index, f"{self.label}: {detail}")
             return None

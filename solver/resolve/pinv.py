@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from typing import cast
 
 import numpy as np
+from numba import njit
 
 from ..linalg import damped_pseudo_inverse
 from ..step import Step, StepState, Window
@@ -84,7 +85,16 @@ class PinvResolver:
 
     def __call__(self, state: StepState, tasks: Sequence[Task], limits, window: Window) -> Step:
         qdot = resolve(state, tasks, self.self_motion)
-        peak = (np.abs(qdot) / self.velocity_limit).max()
+        peak = _peak_ratio(qdot, self.velocity_limit)
         time_scale = 1.0 / peak if peak > 1.0 else 1.0
         seconds = min(time_scale * self.step, self.seconds(window))
         return Step(qdot, seconds, seconds, time_scale)
+
+
+@njit(cache=True)
+def _peak_ratio(qdot, limit):
+    """max_j |qdot_j| / limit_j."""
+    peak = 0.0
+    for j in range(qdot.size):
+        peak = max(peak, abs(qdot[j]) / limit[j])
+    return peak
