@@ -285,7 +285,13 @@ class Clearance:
         placements = self._placements()
         centers = np.array([M.translation for M in placements])
         obstacle_bound, arm_bound = self._bounds(centers)
-        tf = [coal.Transform3s(M.rotation, M.translation) for M in placements]
+        transforms: dict[int, coal.Transform3s] = {}
+
+        def transform(i: int) -> coal.Transform3s:
+            if i not in transforms:
+                transforms[i] = coal.Transform3s(placements[i].rotation, placements[i].translation)
+            return transforms[i]
+
         min_obstacle = None
         if self.obstacles:
             best = np.inf
@@ -297,7 +303,7 @@ class Clearance:
                 best = min(
                     best,
                     self._distance(
-                        self.links[i], tf[i], self.obstacles[k], self._obstacle_transforms[k]
+                        self.links[i], transform(i), self.obstacles[k], self._obstacle_transforms[k]
                     )[0],
                 )
             min_obstacle = float(best)
@@ -306,5 +312,7 @@ class Clearance:
             if arm_bound[pair] >= best:
                 break
             i, j = self.arm_pairs[pair]
-            best = min(best, self._distance(self.links[i], tf[i], self.links[j], tf[j])[0])
+            best = min(
+                best, self._distance(self.links[i], transform(i), self.links[j], transform(j))[0]
+            )
         return min_obstacle, float(best)
