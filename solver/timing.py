@@ -70,6 +70,25 @@ class SplinePath:
     def __call__(self, path_positions, order: int = 0) -> np.ndarray:
         return self._splines[order](path_positions)
 
+    def within(self, lower: np.ndarray, upper: np.ndarray) -> bool:
+        """Whether the first len(lower) coordinates stay within [lower, upper] all along the
+        path, exactly: each cubic piece's extremes are at its ends or where its derivative
+        3 c0 x^2 + 2 c1 x + c2 vanishes."""
+        spline = self._splines[0]
+        dof = lower.size
+        c = spline.c[:, :, :dof]  # (4, pieces, dof): c0 x^3 + c1 x^2 + c2 x + c3
+        h = np.broadcast_to(np.diff(spline.x)[:, None], c.shape[1:])
+        a, b, d = 3.0 * c[0], 2.0 * c[1], c[2]
+        discriminant = b * b - 4.0 * a * d
+        root = np.sqrt(np.maximum(discriminant, 0.0))
+        q = -0.5 * (b + np.copysign(root, b))  # the stable quadratic formula
+        with np.errstate(divide="ignore", invalid="ignore"):
+            roots = np.stack([q / a, d / q])
+        inside = np.isfinite(roots) & (roots > 0.0) & (roots < h) & (discriminant >= 0.0)
+        x = np.concatenate([np.zeros((1, *h.shape)), h[None], np.where(inside, roots, 0.0)])
+        values = ((c[0] * x + c[1]) * x + c[2]) * x + c[3]
+        return bool(np.all(values <= upper) and np.all(values >= lower))
+
 
 class MonotonePath(SplinePath):
     """The joint path through the planner's points by PCHIP: each joint moves monotonically
@@ -251,12 +270,6 @@ def _inset(segment: SegmentPath, lower: np.ndarray, upper: np.ndarray, inset: fl
     return SegmentPath(points, segment.tau, segment.keep_speed)
 
 
-def _leaves_range(piece: _TimedPiece, lower: np.ndarray, upper: np.ndarray, period: float) -> bool:
-    t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 10)) + 1))
-    q = piece.evaluate(t)[0]
-    return bool(np.any(q > upper) or np.any(q < lower))
-
-
 def time_segment(
     segment: SegmentPath,
     velocity: np.ndarray,
@@ -273,15 +286,16 @@ def time_segment(
     hair (up to 1e-3 rad); the monotone interpolant last."""
     lower = np.minimum(limits_lower, segment.points.min(axis=0))
     upper = np.maximum(limits_upper, segment.points.max(axis=0))
-    piece = None
+    arc = None
     for monotone, inset in [(False, inset) for inset in (0.0, 1e-5, 1e-4, 1e-3)] + [(True, 0.0)]:
         deadline.check()
-        piece = _verified_timing(
-            _inset(segment, lower, upper, inset), velocity, acceleration, period, monotone, deadline
-        )
-        if piece is None or not _leaves_range(piece, lower, upper, period):
+        arc = _arc_path(_inset(segment, lower, upper, inset), monotone)
+        if arc is None:
+            return rest_piece(segment.points[-1], segment.tau[-1], len(segment.points) - 1)
+        if arc.path.within(lower, upper):  # the monotone path always is
             break
-    return piece
+    assert arc is not None
+    return _verified_timing(arc, len(segment.points), velocity, acceleration, period, deadline)
 
 
 def slowdown_warning(segment: SegmentPath, piece: _TimedPiece, label: str) -> str | None:
@@ -295,19 +309,16 @@ def slowdown_warning(segment: SegmentPath, piece: _TimedPiece, label: str) -> st
 
 
 def _verified_timing(
-    segment: SegmentPath,
+    arc: _ArcPath,
+    point_count: int,
     velocity: np.ndarray,
     acceleration: np.ndarray,
     period: float,
-    monotone: bool,
     deadline: Deadline,
 ) -> _TimedPiece | None:
     """TOPP-RA, then verified on a dense probe: where the limits slipped between its grid
     points, tightened and densified (a few times), and what is left stretched away."""
-    arc = _arc_path(segment, monotone)  # the same path at every retry
-    if arc is None:
-        return rest_piece(segment.points[-1], segment.tau[-1], len(segment.points) - 1)
-    grid = int(np.clip(2 * len(segment.points), 200, 2000))
+    grid = int(np.clip(2 * point_count, 200, 2000))
     v_limit, a_limit = velocity.copy(), acceleration.copy()
     piece = None
     for _ in range(RETRIES + 1):

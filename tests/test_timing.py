@@ -214,3 +214,33 @@ def test_every_segment_of_the_examples_times_as_toppra_does(name, monkeypatch):
         if ours is not None:
             assert ours.duration == pytest.approx(theirs.duration, rel=5e-3)
 
+
+
+def test_the_exact_range_check_of_a_spline_finds_the_extremes_scipy_finds(rng):
+    # SplinePath.within against each coordinate's extremes from scipy's own root finder on the
+    # derivative (PPoly.roots), plus the ends: bounds a hair outside pass, a hair inside fail.
+    from scipy.interpolate import CubicSpline, PchipInterpolator
+
+    from solver.timing import MonotonePath, SplinePath
+
+    for trial in range(40):
+        count = int(rng.integers(4, 30))
+        s = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0, 1, count - 2)]))
+        points = np.cumsum(rng.normal(scale=0.1, size=(count, 3)), axis=0)
+        for ours, theirs in ((SplinePath, lambda y: CubicSpline(s, y, bc_type="not-a-knot")),
+                             (MonotonePath, lambda y: PchipInterpolator(s, y))):
+            path = ours(s, points)
+            low, high = np.empty(3), np.empty(3)
+            for j in range(3):
+                spline = theirs(points[:, j])
+                x = np.concatenate([[0.0, 1.0], spline.derivative().roots(extrapolate=False)])
+                values = spline(x[np.isfinite(x)])
+                low[j], high[j] = values.min(), values.max()
+            assert path.within(low - 1e-12, high + 1e-12)
+            j = trial % 3
+            for bound in (high, low):
+                tighter = bound.copy()
+                tighter[j] += -1e-9 if bound is high else 1e-9
+                assert not (path.within(low - 1e-12, tighter) if bound is high else path.within(tighter, high + 1e-12))
+        # The PCHIP path never leaves the points' own range.
+        assert MonotonePath(s, points).within(points.min(axis=0) - 1e-12, points.max(axis=0) + 1e-12)
