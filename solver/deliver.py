@@ -21,6 +21,7 @@ from .clearance import Clearance
 from .errors import NO_DEADLINE, Deadline, Failure, InvalidInput
 from .jacobians import KinematicState
 from .planner import ApproachSpec, MoveSpec, PathOutcome, SegmentOutcome, TaskSpec
+from .sequence import MoveReference
 from .timing import (
     SegmentPath,
     Timed,
@@ -172,7 +173,7 @@ class _Delivery:
             and segment.type != "approach"
         )
         points = outcome.path[segment.start_index : segment.end_index + 1]
-        return SegmentPath(points, tau, keep_speed)
+        return SegmentPath(points, tau, keep_speed, _rests(segment.reference, tau))
 
     def keep_the_planners_prefix(self) -> None:
         """The planner stopped in the last segment: keep what is clear and on the path."""
@@ -323,7 +324,21 @@ class _Delivery:
 
 
 def _truncated(path: SegmentPath, last: int) -> SegmentPath:
-    return SegmentPath(path.points[: last + 1], path.tau[: last + 1], path.keep_speed)
+    rests = tuple(k for k in path.rests if k < last)
+    return SegmentPath(path.points[: last + 1], path.tau[: last + 1], path.keep_speed, rests)
+
+
+def _rests(reference, tau: np.ndarray) -> tuple[int, ...]:
+    """The points where a move's reference stands at an interior waypoint: the last point
+    whose reference time is the waypoint's (the planner lands each step on it)."""
+    if not isinstance(reference, MoveReference):
+        return ()
+    rests = []
+    for leg in reference.legs[:-1]:
+        at = np.flatnonzero(np.abs(tau - (leg.t0 + leg.duration)) <= 1e-9)
+        if at.size:
+            rests.append(int(at[-1]))
+    return tuple(rests)
 
 
 def _sampled(pieces, dof: int, period: float, max_points: int, deadline: Deadline) -> Timed:

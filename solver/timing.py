@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from .errors import NO_DEADLINE, Deadline
@@ -30,6 +31,7 @@ from .topp import Parameterization, time_optimal
 VELOCITY_SLACK = 1e-3  # extra tightening when a retry is needed (velocity, acceleration)
 ACCELERATION_SLACK = 1e-2
 RETRIES = 3
+PROBE_MARGIN = 1.0 + 1e-3  # for what can lie between the probe's points
 MIN_SPACING = 1e-4  # rad (or m) of joint-space arc length between spline knots
 
 
@@ -40,6 +42,15 @@ class SegmentPath:
     points: np.ndarray  # (K, N)
     tau: np.ndarray  # (K,) the planner's reference time along it
     keep_speed: bool  # time it by tau (screw) rather than time-optimally
+    rests: tuple[int, ...] = ()  # interior points where the reference stops (a move's waypoints)
+
+    def legs(self) -> list[SegmentPath]:
+        """The path cut at its rests, each leg from rest to rest."""
+        ends = [0, *(k for k in self.rests if 0 < k < len(self.points) - 1), len(self.points) - 1]
+        return [
+            SegmentPath(self.points[a : b + 1], self.tau[a : b + 1], self.keep_speed)
+            for a, b in zip(ends[:-1], ends[1:])
+        ]
 
 
 @dataclass
@@ -72,22 +83,36 @@ class SplinePath:
 
     def within(self, lower: np.ndarray, upper: np.ndarray) -> bool:
         """Whether the first len(lower) coordinates stay within [lower, upper] all along the
-        path, exactly: each cubic piece's extremes are at its ends or where its derivative
-        3 c0 x^2 + 2 c1 x + c2 vanishes."""
+        path, exactly (`_cubics_within`)."""
         spline = self._splines[0]
-        dof = lower.size
-        c = spline.c[:, :, :dof]  # (4, pieces, dof): c0 x^3 + c1 x^2 + c2 x + c3
-        h = np.broadcast_to(np.diff(spline.x)[:, None], c.shape[1:])
-        a, b, d = 3.0 * c[0], 2.0 * c[1], c[2]
-        discriminant = b * b - 4.0 * a * d
-        root = np.sqrt(np.maximum(discriminant, 0.0))
-        q = -0.5 * (b + np.copysign(root, b))  # the stable quadratic formula
-        with np.errstate(divide="ignore", invalid="ignore"):
-            roots = np.stack([q / a, d / q])
-        inside = np.isfinite(roots) & (roots > 0.0) & (roots < h) & (discriminant >= 0.0)
-        x = np.concatenate([np.zeros((1, *h.shape)), h[None], np.where(inside, roots, 0.0)])
-        values = ((c[0] * x + c[1]) * x + c[2]) * x + c[3]
-        return bool(np.all(values <= upper) and np.all(values >= lower))
+        return _cubics_within(np.ascontiguousarray(spline.c), np.diff(spline.x), lower, upper)
+
+
+@njit(cache=True)
+def _cubics_within(c, widths, lower, upper):
+    """Whether each cubic piece c0 x^3 + c1 x^2 + c2 x + c3 (x in [0, width]) of the first
+    len(lower) coordinates stays within [lower, upper]: its extremes are at its ends or where
+    its derivative 3 c0 x^2 + 2 c1 x + c2 vanishes (roots by the stable quadratic formula)."""
+    candidates = np.empty(4)
+    for i in range(widths.size):
+        h = widths[i]
+        for j in range(lower.size):
+            c0, c1, c2, c3 = c[0, i, j], c[1, i, j], c[2, i, j], c[3, i, j]
+            a, b, d = 3.0 * c0, 2.0 * c1, c2
+            candidates[0], candidates[1], count = 0.0, h, 2
+            discriminant = b * b - 4.0 * a * d
+            if discriminant >= 0.0:
+                q = -0.5 * (b + math.copysign(math.sqrt(discriminant), b))
+                for root in (q / a if a != 0.0 else -1.0, d / q if q != 0.0 else -1.0):
+                    if 0.0 < root < h:
+                        candidates[count] = root
+                        count += 1
+            for k in range(count):
+                x = candidates[k]
+                value = ((c0 * x + c1) * x + c2) * x + c3
+                if not lower[j] <= value <= upper[j]:  # NaN too
+                    return False
+    return True
 
 
 class MonotonePath(SplinePath):
@@ -254,7 +279,7 @@ def _worst_ratios(
     0.1% margin for what can lie between probe points."""
     t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 10)) + 1))
     _, qd, qdd, _ = piece.evaluate(t)
-    margin = 1.0 + 1e-3
+    margin = PROBE_MARGIN
     return float((np.abs(qd) / velocity).max()) * margin, float(
         (np.abs(qdd) / acceleration).max()
     ) * margin
@@ -279,11 +304,64 @@ def time_segment(
     limits_upper: np.ndarray,
     deadline: Deadline = NO_DEADLINE,
 ) -> _TimedPiece | None:
-    """One segment timed, or None when TOPP-RA finds no parameterisation. The interpolated
-    path must stay within the joint limits (widened to the segment's own points where a pinv
-    path, or a start, is already outside): the C2 spline first; where it would overshoot a
-    limit the points sit on, the same spline through points drawn in from the limit by a
-    hair (up to 1e-3 rad); the monotone interpolant last."""
+    """One segment timed, or None when TOPP-RA finds no parameterisation: each leg between
+    the rests on its own (a spline through a waypoint's corner would bend it, and its path
+    accelerations would slow the whole segment), the legs then run one after another."""
+    legs = segment.legs()
+    pieces = []
+    for leg in legs:
+        piece = _time_leg(leg, velocity, acceleration, period, limits_lower, limits_upper, deadline)
+        if piece is None:
+            return None
+        pieces.append(piece)
+    if len(pieces) == 1:
+        return pieces[0]
+    return _in_sequence(pieces, [len(leg.points) - 1 for leg in legs])
+
+
+def _in_sequence(pieces: list[_TimedPiece], lengths: list[int]) -> _TimedPiece:
+    """Pieces one after another as one piece (each starts where the last ended, at rest);
+    `lengths`: the planner points each one spans (its index_at counts from its own start)."""
+    starts = np.concatenate([[0.0], np.cumsum([p.duration for p in pieces])])
+    offsets = np.concatenate([[0], np.cumsum(lengths)])
+
+    def which(t: np.ndarray) -> np.ndarray:
+        return np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
+
+    def evaluate(t: np.ndarray):
+        t = np.asarray(t, dtype=float)
+        leg = which(t)
+        parts = [None] * len(pieces)
+        for k in np.unique(leg):
+            parts[k] = pieces[k].evaluate(t[leg == k] - starts[k])
+        q, qd, qdd, tau = (np.empty((t.size, *p.shape[1:])) for p in parts[leg[0]])
+        for k in np.unique(leg):
+            mask = leg == k
+            q[mask], qd[mask], qdd[mask], tau[mask] = parts[k]
+        return q, qd, qdd, tau
+
+    def index_at(t: float) -> int:
+        k = int(which(np.array([t]))[0])
+        return int(offsets[k]) + pieces[k].index_at(t - starts[k])
+
+    return _TimedPiece(float(starts[-1]), evaluate, index_at)
+
+
+def _time_leg(
+    segment: SegmentPath,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    period: float,
+    limits_lower: np.ndarray,
+    limits_upper: np.ndarray,
+    deadline: Deadline,
+) -> _TimedPiece | None:
+    """One leg timed. The interpolated path must stay within the joint limits (widened to
+    the leg's own points where a pinv path, or a start, is already outside): the C2 spline
+    first; where it would overshoot a limit the points sit on, the same spline through points
+    drawn in from the limit by a hair (up to 1e-3 rad); the monotone interpolant last."""
+    if len(segment.points) == 1:
+        return rest_piece(segment.points[0], segment.tau[0], 0)
     lower = np.minimum(limits_lower, segment.points.min(axis=0))
     upper = np.maximum(limits_upper, segment.points.max(axis=0))
     arc = None
@@ -319,7 +397,10 @@ def _verified_timing(
     """TOPP-RA, then verified on a dense probe: where the limits slipped between its grid
     points, tightened and densified (a few times), and what is left stretched away."""
     grid = int(np.clip(2 * point_count, 200, 2000))
-    v_limit, a_limit = velocity.copy(), acceleration.copy()
+    # TOPP-RA saturates the limits at its grid points: from the start, leave the room the
+    # probe's margin and the slack would take on a retry, so most legs are timed once.
+    v_limit = velocity * ((1.0 - VELOCITY_SLACK) / PROBE_MARGIN)
+    a_limit = acceleration * ((1.0 - ACCELERATION_SLACK) / PROBE_MARGIN)
     piece = None
     for _ in range(RETRIES + 1):
         deadline.check()
