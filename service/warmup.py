@@ -8,7 +8,6 @@ from __future__ import annotations
 import schemas
 from solver.catalog import CATALOG, catalog_chain
 from solver.kinematics import evaluate_kinematics
-from solver.plan import plan
 
 _UR5_PAIR = [
     {"name": "left", "description": {"catalog": "ur5"}, "tool": {"position": {"z": 0.1}}},
@@ -37,6 +36,7 @@ _FLIPPED = {"x": 0.0, "y": 1.0, "z": 0.0, "w": 0.0}
 
 
 def _warm_plans() -> list[schemas.PlanRequest]:
+    """Two short plans (both modes) with every secondary criterion."""
     workcell = {
         "robots": _UR5_PAIR,
         "obstacles": [{"type": "sphere", "center": {"x": 0.5, "y": 0.4, "z": 0.5}, "radius": 0.05}],
@@ -90,6 +90,8 @@ def warm_kinematics() -> None:
 
 
 def warm_up() -> None:
+    from solver.plan import plan  # the planner's imports: only the planning workers need them
+
     warm_kinematics()
     for request in _warm_plans():
         plan(request)

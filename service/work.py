@@ -23,11 +23,9 @@ from schemas import (
     Trajectory,
     TrajectoryPoint,
 )
+from solver.admission import PlanLimits, prepare
 from solver.errors import Deadline
 from solver.kinematics import evaluate_kinematics
-from solver.plan import PlanLimits, prepare
-from solver.plan import compare as compare_modes
-from solver.plan import plan as plan_trajectory
 from solver.urdf import URDFLimits
 
 from .body import validate_body
@@ -96,12 +94,16 @@ def check_plan(deadline: Deadline, raw: bytes, limits: PlanLimits) -> None:
 
 
 def plan(deadline: Deadline, raw: bytes, limits: PlanLimits) -> tuple[bytes, list[PlanRecord]]:
+    from solver.plan import plan as plan_trajectory  # the planning workers' (warmed up) only
+
     trajectory = plan_trajectory(validate_body(PlanRequest, raw), deadline, limits)
     deadline.check()
     return trajectory_json(trajectory, deadline), [_record(trajectory)]
 
 
 def compare(deadline: Deadline, raw: bytes, limits: PlanLimits) -> tuple[bytes, list[PlanRecord]]:
+    from solver.plan import compare as compare_modes
+
     comparison = compare_modes(validate_body(PlanRequest, raw), deadline, limits)
     deadline.check()
     return comparison_json(comparison, deadline), [

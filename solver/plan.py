@@ -2,20 +2,18 @@
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 import schemas
 
+from .admission import PlanLimits, prepare
 from .clearance import Clearance, obstacle_body
-from .convert import se3_from_pose, workcell_from_schema
+from .convert import se3_from_pose
 from .deliver import deliver
 from .errors import NO_DEADLINE, Deadline, InvalidInput
-from .jacobians import KinematicState
 from .limits import DistanceDampers, JointSpeedBounds, Limit
 from .metrics import trajectory_metrics
 from .planner import (
@@ -43,7 +41,6 @@ from .tasks import (
     Task,
 )
 from .timing import Timed
-from .urdf import URDFLimits
 from .verify import LIMIT_ROUNDING
 from .workcell import Workcell
 
@@ -215,20 +212,6 @@ def compare(
     return schemas.Comparison(pinv=runs["pinv"], hqp=runs["hqp"], table=table)
 
 
-def _apply_limit_overrides(workcell: Workcell, overrides: list[schemas.JointLimitOverride]) -> None:
-    for i, override in enumerate(overrides):
-        if override.joint not in workcell.joint_names:
-            raise InvalidInput(
-                ("timing", "limits", i, "joint"),
-                f"unknown joint {override.joint!r}; joints are {', '.join(workcell.joint_names)}",
-            )
-        k = workcell.joint_names.index(override.joint)
-        if override.velocity is not None:
-            workcell.velocity_limit[k] = override.velocity
-        if override.acceleration is not None:
-            workcell.acceleration_limit[k] = override.acceleration
-
-
 def _ros2(joint_names: list[str], timed: Timed) -> schemas.Ros2JointTrajectory:
     points = []
     for t, q, v, a in zip(timed.times, timed.positions, timed.velocities, timed.accelerations):
@@ -244,105 +227,6 @@ def _ros2(joint_names: list[str], timed: Timed) -> schemas.Ros2JointTrajectory:
             )
         )
     return schemas.Ros2JointTrajectory(joint_names=joint_names, points=points)
-
-
-@dataclass(frozen=True)
-class PlanLimits:
-    """What one request may ask for (the service sets them from its settings)."""
-
-    max_steps: int = 60_000
-    max_path_length: float = 20.0  # m of relative path per move
-    max_step_joints: int = 1_000_000  # integration steps x joints (the planner's work)
-    max_points: int = 100_000  # samples of the timed trajectory
-    urdf: URDFLimits = URDFLimits()
-
-
-def _recovery_seconds(
-    request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray, limits: PlanLimits
-) -> float:
-    """How long hqp's recovery of joints that start outside their limits takes, at least:
-    rest to rest over the excess e, e / v + v / a once cruising is reached, else 2 sqrt(e / a)."""
-    excess = np.maximum(np.maximum(q0 - workcell.upper, workcell.lower - q0), 0.0)
-    velocity = workcell.velocity_limit * request.timing.velocity_scale
-    acceleration = workcell.acceleration_limit * request.timing.acceleration_scale
-    cruising = excess >= velocity**2 / acceleration
-    rest_to_rest = np.where(
-        cruising,
-        excess / velocity + velocity / acceleration,
-        2.0 * np.sqrt(excess / acceleration),
-    )
-    seconds = float(rest_to_rest.max(initial=0.0))
-    step = request.timing.sample_period
-    if seconds / step > limits.max_steps:
-        raise InvalidInput(
-            ("start",),
-            f"joints start up to {excess.max():.3g} outside their limits: bringing them back "
-            f"takes about {seconds / step:.3g} integration steps; the limit is "
-            f"{limits.max_steps}",
-        )
-    return seconds
-
-
-def _task_seconds(request: schemas.PlanRequest, start: pin.SE3, limits: PlanLimits) -> float:
-    """The tasks' durations at their speeds (a move's path length checked on the way)."""
-    seconds = 0.0
-    previous = start.translation
-    for i, task in enumerate(request.tasks):
-        if task.type == "move":
-            points = [previous] + [_vector(w.position) for w in task.waypoints]
-            length = float(sum(np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:])))
-            if length > limits.max_path_length:
-                raise InvalidInput(
-                    ("tasks", i, "waypoints"),
-                    f"the relative path is {length:.3g} m long; the limit is "
-                    f"{limits.max_path_length:g} m",
-                )
-            turning = np.pi * len(task.waypoints) / task.angular_speed / 4
-            seconds += length / task.linear_speed + turning
-            previous = points[-1]
-        elif task.type == "screw":
-            seconds += 2 * np.pi * abs(task.turns) / task.angular_speed
-        else:
-            target = _vector(task.target.position)
-            distance = float(np.linalg.norm(target - previous))
-            seconds += distance / task.linear_speed + np.pi / task.angular_speed
-            previous = target
-    return seconds
-
-
-def _check_size(
-    request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray, limits: PlanLimits
-) -> None:
-    """Refuse (422, naming the field) what would run past the limits, before running it."""
-    step, dof = request.timing.sample_period, workcell.dof
-    seconds = _recovery_seconds(request, workcell, q0, limits) if request.mode == "hqp" else 0.0
-    seconds += _task_seconds(request, KinematicState(workcell, q0).relative_pose, limits)
-    steps = seconds / step
-    if not math.isfinite(steps) or steps > limits.max_steps:
-        raise InvalidInput(
-            ("timing", "sample_period"),
-            f"the tasks need about {steps:.3g} integration steps of {step:g} s; "
-            f"the limit is {limits.max_steps}: use a longer sample_period or fewer, shorter tasks",
-        )
-    if steps * dof > limits.max_step_joints:
-        raise InvalidInput(
-            ("timing", "sample_period"),
-            f"the tasks need about {steps:.3g} integration steps of {dof} joints; "
-            f"the limit is {limits.max_step_joints} steps x joints",
-        )
-
-
-def prepare(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell, np.ndarray]:
-    """The refusals that need no planning (InvalidInput, 422 naming the field): the workcell
-    builds, `start` fits it, `timing.limits` name its joints, and the tasks fit the limits."""
-    try:
-        workcell = workcell_from_schema(request.workcell, limits.urdf)
-    except InvalidInput as error:
-        raise error.under("workcell") from None
-    q0 = workcell.check_positions(request.start, ("start",))
-    _apply_limit_overrides(workcell, request.timing.limits)
-    _check_size(request, workcell, q0, limits)
-    return workcell, q0
 
 
 def _trajectory(

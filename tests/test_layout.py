@@ -35,3 +35,21 @@ def test_nothing_at_run_time_imports_toppra():
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('toppra', 'matplotlib')))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_the_server_and_its_checking_workers_import_no_planner():
+    """Start-up (issue 13: the first plan within 3 s): the server process imports neither the
+    kinematics nor numba (only the catalog, for /v1/robots); the kinematics and check workers (service.work, warmed by
+    warm_kinematics) not the planner, its timing (scipy.interpolate) or the QP solvers."""
+    import subprocess
+    import sys
+
+    heavy = ("solver.plan", "solver.timing", "solver.planner", "scipy.interpolate", "qpsolvers")
+    code = ("import sys, service.__main__, service.app\n"
+            "print(sorted(m for m in sys.modules if m in ('solver.jacobians', 'numba')))\n"
+            "import service.work\n"
+            "from service.warmup import warm_kinematics\n"
+            "warm_kinematics()\n"
+            f"print(sorted(m for m in sys.modules if m in {heavy!r}))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[:2] == ["[]", "[]"], out.stdout

@@ -7,7 +7,7 @@ from fastapi import APIRouter, Request
 from starlette.responses import Response
 
 from schemas import Comparison, PlanRequest, Trajectory
-from solver.plan import PlanLimits
+from solver.request_limits import PlanLimits
 
 from ..body import OffLoopRoute, RawBody, raw
 from ..observability import PLAN_FAILURES, PLAN_SECONDS
