@@ -7,6 +7,7 @@ quantities J_R maps joint rates to.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -141,7 +142,12 @@ class MoveReference:
 
     def _leg(self, tau: float) -> _Leg | None:
         """The leg under way at tau; one landed on its end (to rounding) is done."""
-        return next((p for p in self.legs if tau < p.t0 + p.duration - 1e-9), None)
+        k = bisect.bisect_right(self._leg_ends, tau)  # the first leg ending after tau
+        return self.legs[k] if k < len(self.legs) else None
+
+    @cached_property
+    def _leg_ends(self) -> list[float]:
+        return [leg.t0 + leg.duration - 1e-9 for leg in self.legs]
 
     def next_break(self, tau: float) -> float:
         """The first waypoint time after tau."""

@@ -162,31 +162,44 @@ class Hierarchy:
     def of_tasks(cls, state: StepState, tasks: Sequence[Task]) -> Hierarchy:
         """The tasks' rows grouped by level (tasks of one level in their given order); a
         level whose tasks ask nothing is left out."""
-        names: list[str] = []
-        blocks, rates, starts, damping = [], [], [0], []
-        current = -1
+        blocks, rates, shape = [], [], []
         for task in sorted(tasks, key=_level):
             rows = task.rows(state)
             if rows is None:
                 continue
-            level = task.level
-            if level != current:
-                current = level
-                names.append(level_name(level, task))
-                starts.append(starts[-1])
-                damping.append(LEVEL_DAMPING[level])
             blocks.append(rows[0])
             rates.append(rows[1])
-            starts[-1] += rows[0].shape[0]
-        reported = len(names) - (current == _DAMPING)
-        return cls(
-            names,
-            np.concatenate(blocks),
-            np.concatenate(rates),
-            np.array(starts),
-            np.array(damping),
-            reported,
-        )
+            shape.append((task.level, task.name, rows[0].shape[0]))
+        names, starts, damping, reported = _layout(tuple(shape))
+        return cls(names, np.concatenate(blocks), np.concatenate(rates), starts, damping, reported)
+
+
+_LAYOUTS: dict[tuple, tuple[list[str], np.ndarray, np.ndarray, int]] = {}
+
+
+def _layout(shape: tuple) -> tuple[list[str], np.ndarray, np.ndarray, int]:
+    """A hierarchy's level names, row starts, damping and reported count from its tasks'
+    (level, name, rows), in level order; the same shape recurs step after step (kept, up to
+    a bounded number of shapes; the arrays are read only)."""
+    layout = _LAYOUTS.get(shape)
+    if layout is not None:
+        return layout
+    names: list[str] = []
+    starts, damping = [0], []
+    current = -1
+    for level, name, count in shape:
+        if level != current:
+            current = level
+            names.append(level_name(level, name))
+            starts.append(starts[-1])
+            damping.append(LEVEL_DAMPING[level])
+        starts[-1] += count
+    reported = len(names) - (current == _DAMPING)
+    layout = (names, np.array(starts), np.array(damping), reported)
+    if len(_LAYOUTS) >= 4096:
+        _LAYOUTS.clear()
+    _LAYOUTS[shape] = layout
+    return layout
 
 
 _level = attrgetter("level")

@@ -61,8 +61,9 @@ class Task(Protocol):
     def rows(self, state: StepState) -> TaskRows | None: ...
 
 
-def level_name(level: Priority, task: Task) -> str:
-    return task.name if level < SECONDARY else LEVEL_NAMES[level]
+def level_name(level: Priority, task_name: str) -> str:
+    """A level's name in reports: a primary task's own, a secondary level's shared one."""
+    return task_name if level < SECONDARY else LEVEL_NAMES[level]
 
 
 from .absolute import AbsoluteOrientation, AbsolutePose, Pointing  # noqa: E402
