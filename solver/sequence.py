@@ -72,14 +72,11 @@ class TimeLaw:
         return self.length - 0.5 * a * left * left, a * left
 
 
-@dataclass(frozen=True)
-class _Leg:
+class _FromStart:
+    """The start pose's rotation and translation as arrays, read once (pin.SE3's accessors
+    copy on every read)."""
+
     start: pin.SE3
-    end: pin.SE3
-    rotation_vector: np.ndarray  # log3(R_a^T R_b)
-    t0: float
-    duration: float
-    law: TimeLaw
 
     @cached_property
     def start_rotation(self) -> np.ndarray:
@@ -88,6 +85,16 @@ class _Leg:
     @cached_property
     def start_translation(self) -> np.ndarray:
         return self.start.translation
+
+
+@dataclass(frozen=True)
+class _Leg(_FromStart):
+    start: pin.SE3
+    end: pin.SE3
+    rotation_vector: np.ndarray  # log3(R_a^T R_b)
+    t0: float
+    duration: float
+    law: TimeLaw
 
     @cached_property
     def delta(self) -> np.ndarray:
@@ -181,7 +188,7 @@ class MoveReference:
         return leg.pose(u / leg.law.length), twist * (rate / leg.law.length)
 
 
-class ScrewReference:
+class ScrewReference(_FromStart):
     """Rotation by theta about `axis` through `point`, advancing pitch * theta / 2pi along
     the axis (right-handed for positive turns and pitch): T(theta) = H(theta) T_start."""
 
@@ -219,14 +226,6 @@ class ScrewReference:
         return _screw_pose(
             self.axis, self.point, self.start_rotation, self.start_translation, self.lead, theta
         )
-
-    @cached_property
-    def start_rotation(self) -> np.ndarray:
-        return self.start.rotation
-
-    @cached_property
-    def start_translation(self) -> np.ndarray:
-        return self.start.translation
 
     @cached_property
     def end_arrays(self) -> tuple[np.ndarray, np.ndarray]:
