@@ -244,3 +244,19 @@ def test_the_exact_range_check_of_a_spline_finds_the_extremes_scipy_finds(rng):
                 assert not (path.within(low - 1e-12, tighter) if bound is high else path.within(tighter, high + 1e-12))
         # The PCHIP path never leaves the points' own range.
         assert MonotonePath(s, points).within(points.min(axis=0) - 1e-12, points.max(axis=0) + 1e-12)
+
+
+@pytest.mark.parametrize("mode", ["pinv", "hqp"])
+def test_a_move_comes_to_rest_at_each_waypoint(mode):
+    """Each leg of a move is timed on its own, from rest to rest: between the square's corners
+    the returned joint speed, read from the samples, falls to what one sample period of
+    braking leaves (|qd| <= a_max * dt) once per interior waypoint, and no spline bends the
+    corner (the time-optimal square takes what its four legs take, not a smoothed whole)."""
+    body = {**example("square_two_ur5"), "mode": mode, "secondary": {}}
+    trajectory = run(body)
+    assert trajectory.status == "succeeded", trajectory.reason
+    t, _, v, _ = samples(trajectory)
+    speed = np.abs(v / UR5_ACCELERATION).max(axis=1)  # seconds of braking left, per sample
+    interior = speed[2:-2] <= 0.01 * (1 + 1e-9)  # past the first and before the last braking
+    runs = np.flatnonzero(np.diff(np.concatenate([[0], interior.astype(int), [0]])) == 1)
+    assert len(runs) == len(body["tasks"][0]["waypoints"]) - 1, (runs, t[2:-2][interior])
