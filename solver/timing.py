@@ -136,13 +136,14 @@ class TooManyPoints(ValueError):
 
 
 class _TimedPiece:
-    """A timed segment: evaluate q, qd, qdd and tau at local times; `index_at(t)` is the
-    last planner point of the segment reached by time t."""
+    """A timed segment: evaluate q, qd, qdd and tau at local times; `rates(t)`: qd and qdd
+    alone; `index_at(t)` is the last planner point of the segment reached by time t."""
 
-    def __init__(self, duration: float, evaluate, index_at=None):
+    def __init__(self, duration: float, evaluate, index_at=None, rates=None):
         self.duration = duration
         self.evaluate = evaluate
         self.index_at = index_at or (lambda t: 0)
+        self.rates = rates or (lambda t: evaluate(t)[1:3])
 
 
 def _arc_length(points: np.ndarray) -> np.ndarray:
@@ -245,23 +246,24 @@ def _topp_piece(
     if trajectory is None:
         return None
 
-    def evaluate(t: np.ndarray):
+    def rates(t: np.ndarray, with_positions: bool = False):
         t = np.clip(t, 0.0, trajectory.duration)
-        # The path parameter at each time, to map samples back to reference time.
         path_s, path_speed, path_acceleration = trajectory.state(t)
         first = path(path_s, 1)[:, :n]
-        return (
-            path(path_s, 0)[:, :n],
-            first * path_speed[:, None],
-            path(path_s, 2)[:, :n] * (path_speed**2)[:, None] + first * path_acceleration[:, None],
-            np.interp(path_s, s, tau),
-        )
+        qd = first * path_speed[:, None]
+        qdd = path(path_s, 2)[:, :n] * (path_speed**2)[:, None] + first * path_acceleration[:, None]
+        return (qd, qdd, path_s) if with_positions else (qd, qdd)
+
+    def evaluate(t: np.ndarray):
+        qd, qdd, path_s = rates(t, with_positions=True)
+        # The path parameter at each time maps samples back to reference time.
+        return path(path_s, 0)[:, :n], qd, qdd, np.interp(path_s, s, tau)
 
     def index_at(t: float) -> int:
         path_s = trajectory.state(np.array([min(max(t, 0.0), trajectory.duration)]))[0][0]
         return int(keep[max(int(np.searchsorted(s, path_s, side="right")) - 1, 0)])
 
-    return _TimedPiece(float(trajectory.duration), evaluate, index_at)
+    return _TimedPiece(float(trajectory.duration), evaluate, index_at, rates)
 
 
 def _stretched(piece: _TimedPiece, factor: float) -> _TimedPiece:
@@ -278,7 +280,7 @@ def _worst_ratios(
     """Worst |qd|/limit and |qdd|/limit on a probe ten times denser than the samples, with a
     0.1% margin for what can lie between probe points."""
     t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 10)) + 1))
-    _, qd, qdd, _ = piece.evaluate(t)
+    qd, qdd = piece.rates(t)
     margin = PROBE_MARGIN
     return float((np.abs(qd) / velocity).max()) * margin, float(
         (np.abs(qdd) / acceleration).max()
