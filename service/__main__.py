@@ -9,6 +9,7 @@ import tempfile
 import uvicorn
 
 from .observability import uvicorn_log_config
+from .runner import start_fork_server
 from .server import ProblemH11Protocol
 from .settings import Settings
 
@@ -35,6 +36,8 @@ def main(app: str = "service.app:app") -> None:
     if settings.workers > 1 and not os.environ.get("PROMETHEUS_MULTIPROC_DIR"):
         # prometheus-client's multiprocess mode: each worker writes here, /metrics sums them.
         os.environ["PROMETHEUS_MULTIPROC_DIR"] = tempfile.mkdtemp(prefix="tandem-metrics-")
+    if settings.workers == 1:  # the worker processes' fork server imports while the app does
+        start_fork_server()
     uvicorn.run(app, **uvicorn_options(settings))
 
 

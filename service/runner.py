@@ -41,15 +41,31 @@ class WorkerStopped(RuntimeError):
     """The worker process died during the job (it was replaced)."""
 
 
+# Workers fork from one fork server (a fresh interpreter, sharing no state with the server)
+# that has imported the solver once: each start, and each replacement, skips that import.
+_PRELOAD = ["service.work", "service.preload"]
+_CONTEXT = multiprocessing.get_context("forkserver")
+_CONTEXT.set_forkserver_preload(_PRELOAD)
+
+
+def start_fork_server() -> None:
+    """Start the fork server now (its import overlaps the server's own); else the first
+    worker starts it."""
+    from multiprocessing import forkserver
+
+    forkserver.ensure_running()
+
+
 class Worker:
-    """One worker process (spawned: no state shared with the server) and its pipe."""
+    """One worker process (forked from the fork server: no state shared with the server) and
+    its pipe."""
 
     def __init__(self, warm: str, log_level: str):
         self.warm, self.log_level = warm, log_level
         self._start()
 
     def _start(self) -> None:
-        context = multiprocessing.get_context("spawn")
+        context = _CONTEXT
         self.connection, child = context.Pipe()
         self.process = context.Process(
             target=worker.serve,

@@ -1,7 +1,6 @@
-"""A worker process's entry point (service.runner spawns it). Light on purpose: logging is
-set up before the solver is imported, so what its libraries log while importing (numba's
-cache on a read-only root, say) is a JSON line like everything else; the server imports only
-this module, not the solver."""
+"""A worker process's entry point (service.runner forks it from its fork server). Light on
+purpose: the server imports only this module, not the solver. Logging is set up first, so
+what the worker logs is a JSON line like everything else."""
 
 from __future__ import annotations
 

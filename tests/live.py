@@ -30,18 +30,30 @@ def rss_kib(pid: int, field: str = "VmHWM") -> int:
     return 0
 
 
-def children(pid: int) -> list[int]:
-    """The process's child processes (the service's workers)."""
+def _direct_children(pid: int) -> list[int]:
     found: list[int] = []
     for task in Path(f"/proc/{pid}/task").iterdir():
         found += [int(child) for child in (task / "children").read_text().split()]
     return found
 
 
+def descendants(pid: int) -> list[int]:
+    """Every process below pid: the service's fork server, its resource tracker, its workers."""
+    found = []
+    for child in _direct_children(pid):
+        found += [child, *descendants(child)]
+    return found
+
+
+def children(pid: int) -> list[int]:
+    """The service's worker processes: the fork server's children (service.runner)."""
+    return [worker for server in _direct_children(pid) for worker in _direct_children(server)]
+
+
 def peak_rss_kib(pid: int) -> tuple[int, int]:
-    """(the process's own peak, the sum of its own and its live children's peaks), in KiB."""
+    """(the process's own peak, the sum of its own and every live descendant's peaks), KiB."""
     own = rss_kib(pid)
-    return own, own + sum(rss_kib(child) for child in children(pid))
+    return own, own + sum(rss_kib(child) for child in descendants(pid))
 
 
 class LiveServer:

@@ -14,7 +14,7 @@ from typing import Iterator
 
 import httpx
 
-from live import children, rss_kib
+from live import descendants, rss_kib
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -36,7 +36,7 @@ class LiveServer:
     def status_kb(self, field: str) -> int:
         """A memory figure from /proc (VmHWM: peak RSS, VmRSS: now), kB: the server process and
         its worker processes (where bodies are validated and models built), summed."""
-        return sum(rss_kib(pid, field) for pid in [self.process.pid, *children(self.process.pid)])
+        return sum(rss_kib(pid, field) for pid in [self.process.pid, *descendants(self.process.pid)])
 
 
 @contextmanager
