@@ -1,7 +1,9 @@
-"""Before reporting ready: build every catalog model, evaluate one workcell, and plan two
-short tasks in both modes with every secondary criterion, so the compiled step kernels
-(numba, beside the tasks, the limits and the HQP) are loaded, or compiled once into
-NUMBA_CACHE_DIR, before a request waits on them."""
+"""Before reporting ready: build every catalog model, evaluate one workcell, plan short
+tasks of every type in both modes with every secondary criterion, and take the singular
+fallback once, so the compiled step kernels (numba, beside the tasks, the limits and the
+HQP) are loaded, or compiled once into NUMBA_CACHE_DIR, before a request waits on them: a
+request that compiled one would stall on it, and fail where the cache is read-only (the
+image). tests/test_warmup.py holds that true."""
 
 from __future__ import annotations
 
@@ -36,7 +38,7 @@ _FLIPPED = {"x": 0.0, "y": 1.0, "z": 0.0, "w": 0.0}
 
 
 def _warm_plans() -> list[schemas.PlanRequest]:
-    """Two short plans (both modes) with every secondary criterion."""
+    """Two short plans (both modes) with every task type and every secondary criterion."""
     workcell = {
         "robots": _UR5_PAIR,
         "obstacles": [{"type": "sphere", "center": {"x": 0.5, "y": 0.4, "z": 0.5}, "radius": 0.05}],
@@ -49,6 +51,13 @@ def _warm_plans() -> list[schemas.PlanRequest]:
         {
             "type": "move",
             "waypoints": [{"position": {"x": 0.0, "y": 0.01, "z": 0.23}, "orientation": _FLIPPED}],
+        },
+        {
+            "type": "screw",
+            "axis": {"x": 0, "y": 0, "z": -1},
+            "point": {"x": 0, "y": 0.01, "z": 0},
+            "pitch": 0.0015,
+            "turns": 0.02,
         },
     ]
     secondary = {
@@ -90,8 +99,13 @@ def warm_kinematics() -> None:
 
 
 def warm_up() -> None:
+    import numpy as np
+
+    from solver.linalg import damped_pseudo_inverse
     from solver.plan import plan  # the planner's imports: only the planning workers need them
 
     warm_kinematics()
     for request in _warm_plans():
         plan(request)
+    # The singular fallback (an SVD), which regular plans rarely reach.
+    damped_pseudo_inverse(np.zeros((6, 12)))

@@ -177,7 +177,8 @@ class MoveReference:
 
     @cached_property
     def end_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.end.rotation, self.end.translation
+        """C-ordered, as the poses the kernels make (one compiled signature for all)."""
+        return np.ascontiguousarray(self.end.rotation), self.end.translation
 
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:
         leg = self._leg(tau)
@@ -229,7 +230,8 @@ class ScrewReference(_FromStart):
 
     @cached_property
     def end_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.end.rotation, self.end.translation
+        """C-ordered, as the poses the kernels make (one compiled signature for all)."""
+        return np.ascontiguousarray(self.end.rotation), self.end.translation
 
     def next_break(self, tau: float) -> float:
         return self.duration

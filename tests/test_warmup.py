@@ -1,0 +1,50 @@
+"""The warm-up (service.warmup) compiles every kernel signature the requests use: after it,
+the examples in every mode, backend and self-motion, with and without their secondary
+criteria, and a keep-speed move, compile nothing new. A compile at request time would stall
+the request and, where numba's cache is read-only (the image), fail it."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from live import ROOT
+
+CODE = """
+import sys
+sys.path.insert(0, "tests")
+import numba
+from service.warmup import warm_up
+from planning import example, run
+
+def signatures():
+    found = {}
+    for name, module in list(sys.modules.items()):
+        if name.startswith("solver"):
+            for value in vars(module).values():
+                if isinstance(value, numba.core.registry.CPUDispatcher):
+                    found[f"{value.__module__}.{value.__name__}"] = len(value.signatures)
+    return found
+
+warm_up()
+before = signatures()
+variants = [{"mode": "pinv"}, {"mode": "pinv", "secondary": {}}, {"mode": "hqp", "solver": "daqp"},
+            {"mode": "hqp", "secondary": {}}, {"mode": "hqp", "solver": "osqp"}]
+for name in ("square_two_ur5", "screw_nut_bolt", "reversal_then_mate"):
+    for variant in variants:
+        run({**example(name), **variant})
+projected = example("square_two_ur5")
+projected["secondary"]["self_motion"] = "projected"
+run(projected)
+keep_speed = example("square_two_ur5")
+keep_speed["tasks"][0]["keep_speed"] = True
+run(keep_speed)
+after = signatures()
+print({name: (before.get(name, 0), count) for name, count in after.items() if count != before.get(name, 0)})
+"""
+
+
+def test_after_the_warm_up_no_request_compiles_a_kernel():
+    out = subprocess.run([sys.executable, "-c", CODE], cwd=ROOT, capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip().splitlines()[-1] == "{}", out.stdout
