@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Build the service image and check what the image promises (issue 11):
-#   - it answers /healthz and a real /v1/plan on a read-only root
+#   - it answers /healthz and every example's /v1/plan on a read-only root
 #     (docker run --read-only --tmpfs /tmp --cap-drop ALL), ready within 15 s;
 #   - the step kernels load from the cache compiled at build (no compile at start);
 #   - a numeric non-root USER (10001), an exec-form HEALTHCHECK that turns healthy;
@@ -55,10 +55,14 @@ done
 seconds=$(python3 -c "print(f'{$ready - $started:.1f}')")
 echo "ready after $seconds s"
 python3 -c "import sys; sys.exit($ready - $started > 15)" || fail "ready after $seconds s (limit 15 s)"
-status=$(curl -sf -X POST "http://127.0.0.1:$port/v1/plan" -H 'content-type: application/json' \
-  -d @examples/square_two_ur5.json | python3 -c 'import json,sys; t=json.load(sys.stdin); print(t["status"], len(t["points"]), "points")')
-echo "plan: $status"
-case "$status" in succeeded*) ;; *) fail "plan did not succeed";; esac
+# Every plan example (each task type): a kernel compiled at request time would fail on the
+# read-only cache.
+for example in examples/square_two_ur5.json examples/screw_nut_bolt.json examples/reversal_then_mate.json; do
+  status=$(curl -sf -X POST "http://127.0.0.1:$port/v1/plan" -H 'content-type: application/json' \
+    -d @"$example" | python3 -c 'import json,sys; t=json.load(sys.stdin); print(t["status"], len(t["points"]), "points")') || status="error"
+  echo "plan $(basename "$example"): $status"
+  case "$status" in succeeded*) ;; *) docker logs "$name" | tail -5; fail "plan $example did not succeed";; esac
+done
 [ "$(docker exec "$name" id -u)" = "10001" ] || fail "the process does not run as 10001"
 docker exec "$name" sh -c 'touch /opt/x' 2>/dev/null && fail "the root filesystem is writable"
 
