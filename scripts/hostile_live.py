@@ -4,7 +4,7 @@ plan. Run from the repository root: .venv/bin/python scripts/hostile_live.py"""
 import json, socket, subprocess, sys, time, concurrent.futures as cf
 import httpx
 sys.path.insert(0, "tests")
-from live import children, rss_kib
+from live import descendants, rss_kib
 URL = "http://127.0.0.1:8130"
 lines = subprocess.run(["pgrep", "-af", "python -m service"], capture_output=True, text=True).stdout.splitlines()
 def _serves_here(line: str) -> bool:  # the server of `make run PORT=8130`, not make's shell
@@ -35,6 +35,6 @@ long = dict(sq, timing={"sample_period": 0.001, "velocity_scale": 0.01, "acceler
 t = time.monotonic(); r = post(long, path="/v1/compare", timeout=120)
 print("compare at 1 ms, scales 0.01:", r.status_code, "%.1f MB" % (len(r.content)/1e6), "in %.1f s" % (time.monotonic() - t),
       r.json().get("pinv", {}).get("status") if r.status_code == 200 else r.json().get("detail"))
-own = rss_kib(pid); total = own + sum(rss_kib(c) for c in children(pid))
+own = rss_kib(pid); total = own + sum(rss_kib(c) for c in descendants(pid))
 print("peak RSS: server %d MiB, with workers %d MiB; alive:" % (own / 1024, total / 1024), httpx.get(URL + "/healthz").status_code)
 print("a plan afterwards:", post(sq).json()["status"])
