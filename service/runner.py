@@ -42,7 +42,8 @@ class WorkerStopped(RuntimeError):
 
 
 # Workers fork from one fork server (a fresh interpreter, sharing no state with the server)
-# that has imported the solver once: each start, and each replacement, skips that import.
+# that has imported the solver and run the warm-up once (service.preload): each start, and
+# each replacement, begins warm.
 _PRELOAD = ["service.work", "service.preload"]
 _CONTEXT = multiprocessing.get_context("forkserver")
 _CONTEXT.set_forkserver_preload(_PRELOAD)
