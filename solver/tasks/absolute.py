@@ -10,6 +10,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from ..sequence import pose_error
 from . import Priority, TaskRows
 
 if TYPE_CHECKING:
@@ -31,10 +32,7 @@ class AbsolutePose:
         return f"absolute_pose/{self.arm}"
 
     def rows(self, state: StepState) -> TaskRows:
-        T = state.tool_poses[self.arm]
-        error = np.concatenate(
-            [self.target.translation - T.translation, pin.log3(self.target.rotation @ T.rotation.T)]
-        )
+        error = pose_error(self.target, state.tool_poses[self.arm])
         return state.absolute_jacobian(self.arm), self.gain * error
 
 
