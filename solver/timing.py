@@ -333,14 +333,15 @@ def _in_sequence(pieces: list[_TimedPiece], lengths: list[int]) -> _TimedPiece:
     def evaluate(t: np.ndarray):
         t = np.asarray(t, dtype=float)
         leg = which(t)
-        parts = [None] * len(pieces)
-        for k in np.unique(leg):
-            parts[k] = pieces[k].evaluate(t[leg == k] - starts[k])
-        q, qd, qdd, tau = (np.empty((t.size, *p.shape[1:])) for p in parts[leg[0]])
+        whole: list[np.ndarray] = []
         for k in np.unique(leg):
             mask = leg == k
-            q[mask], qd[mask], qdd[mask], tau[mask] = parts[k]
-        return q, qd, qdd, tau
+            part = pieces[k].evaluate(t[mask] - starts[k])
+            if not whole:
+                whole = [np.empty((t.size, *p.shape[1:])) for p in part]
+            for into, values in zip(whole, part):
+                into[mask] = values
+        return tuple(whole)
 
     def index_at(t: float) -> int:
         k = int(which(np.array([t]))[0])
