@@ -84,7 +84,12 @@ def _warm_plans() -> list[schemas.PlanRequest]:
     ]
 
 
+_WARMED: set[str] = set()  # what this process (or the fork server it came from) has warmed
+
+
 def warm_kinematics() -> None:
+    if "kinematics" in _WARMED:
+        return
     for name in CATALOG:
         catalog_chain(name)
     robots = [
@@ -96,9 +101,12 @@ def warm_kinematics() -> None:
             {"workcell": {"robots": robots}, "positions": [0.1] * 12}
         )
     )
+    _WARMED.add("kinematics")
 
 
 def warm_up() -> None:
+    if "plan" in _WARMED:  # a worker forked from the warm fork server (service.preload)
+        return
     import numpy as np
 
     from solver.linalg import damped_pseudo_inverse
@@ -109,3 +117,4 @@ def warm_up() -> None:
         plan(request)
     # The singular fallback (an SVD), which regular plans rarely reach.
     damped_pseudo_inverse(np.zeros((6, 12)))
+    _WARMED.add("plan")
