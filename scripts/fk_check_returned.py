@@ -1,28 +1,15 @@
 """The changed plan (reversal_then_mate, hqp on proxqp) posted to a live `make run PORT=8130`,
 its returned samples checked by pinocchio FK on example-robot-data's UR5 URDF: goals, the
 straight move, joint and speed limits, rest. Run: .venv/bin/python scripts/fk_check_returned.py"""
-import json, sys
+import json
 import numpy as np, pinocchio as pin, httpx
-sys.path.insert(0, "tests")
-from conftest import example_robot_data_dir
+from fk_reference import model, relative_poses, se3
 body = json.load(open("examples/reversal_then_mate.json")); body.update(mode="hqp", solver="proxqp")
 t = httpx.post("http://127.0.0.1:8130/v1/plan", json=body, timeout=60).json()
 print("status", t["status"], "points", len(t["points"]))
-urdf = example_robot_data_dir() / "ur_description/urdf/ur5_robot.urdf"
-model = pin.buildModelFromUrdf(str(urdf)); data = model.createData()
-tool0 = model.getFrameId("tool0")
-def se3(p):
-    pos = p.get("position", {}); o = p.get("orientation", {"w": 1})
-    q = pin.Quaternion(o.get("w", 0.0), o.get("x", 0.0), o.get("y", 0.0), o.get("z", 0.0)); q.normalize()
-    return pin.SE3(q.matrix(), np.array([pos.get(k, 0.0) for k in "xyz"]))
-robots = body["workcell"]["robots"]
-bases = [se3(r.get("base", {})) for r in robots]; tools = [se3(r.get("tool", {})) for r in robots]
-def tool_pose(arm, q):
-    pin.framesForwardKinematics(model, data, q)
-    return bases[arm] * data.oMf[tool0] * tools[arm]
 Q = np.array([p["positions"] for p in t["points"]]); V = np.array([p["velocities"] for p in t["points"]])
 T = np.array([p["time_from_start"] for p in t["points"]])
-rel = [tool_pose(0, q[:6]).actInv(tool_pose(1, q[6:])) for q in Q]
+rel = relative_poses(body, Q)
 goal = se3(body["tasks"][1]["waypoints"][0])
 err = pin.log6(goal.actInv(rel[-1])).vector
 print("end: %.2e m, %.2e rad from the move's goal" % (np.linalg.norm(err[:3]), np.linalg.norm(err[3:])))

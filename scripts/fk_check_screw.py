@@ -7,40 +7,14 @@ the end. Run: .venv/bin/python scripts/fk_check_screw.py"""
 
 import json
 import math
-import sys
 
 import httpx
 import numpy as np
 import pinocchio as pin
 
-sys.path.insert(0, "tests")
-from conftest import example_robot_data_dir  # noqa: E402
+from fk_reference import model, relative_poses  # noqa: E402
 
 body = json.load(open("examples/screw_nut_bolt.json"))
-model = pin.buildModelFromUrdf(
-    str(example_robot_data_dir() / "ur_description/urdf/ur5_robot.urdf")
-)
-data = model.createData()
-tool0 = model.getFrameId("tool0")
-
-
-def se3(p):
-    pos = p.get("position", {})
-    o = p.get("orientation", {"w": 1})
-    q = pin.Quaternion(o.get("w", 0.0), o.get("x", 0.0), o.get("y", 0.0), o.get("z", 0.0))
-    q.normalize()
-    return pin.SE3(q.matrix(), np.array([pos.get(k, 0.0) for k in "xyz"]))
-
-
-robots = body["workcell"]["robots"]
-bases = [se3(r.get("base", {})) for r in robots]
-tools = [se3(r.get("tool", {})) for r in robots]
-
-
-def tool_pose(arm, q):
-    pin.framesForwardKinematics(model, data, q)
-    return bases[arm] * data.oMf[tool0] * tools[arm]
-
 
 screw = body["tasks"][-1]
 axis = np.array([screw["axis"].get(k, 0.0) for k in "xyz"], dtype=float)
@@ -51,7 +25,7 @@ for mode in ("pinv", "hqp"):
     Q = np.array([p["positions"] for p in t["points"]])
     V = np.array([p["velocities"] for p in t["points"]])
     T = np.array([p["time_from_start"] for p in t["points"]])
-    rel = [tool_pose(0, q[:6]).actInv(tool_pose(1, q[6:])) for q in Q]
+    rel = relative_poses(body, Q)
     first = t["segments"][-1]["start_index"]
     start = rel[first]
     thetas, deviation, previous = [], 0.0, 0.0

@@ -6,26 +6,14 @@ the end. Run: .venv/bin/python scripts/fk_check_square.py"""
 
 import copy
 import json
-import sys
 
 import httpx
 import numpy as np
 import pinocchio as pin
 
-sys.path.insert(0, "tests")
-from conftest import example_robot_data_dir  # noqa: E402
+from fk_reference import model, relative_poses, se3  # noqa: E402
 
 base_body = json.load(open("examples/square_two_ur5.json"))
-model = pin.buildModelFromUrdf(str(example_robot_data_dir() / "ur_description/urdf/ur5_robot.urdf"))
-data = model.createData()
-tool0 = model.getFrameId("tool0")
-
-
-def se3(p):
-    pos, o = p.get("position", {}), p.get("orientation", {"w": 1})
-    q = pin.Quaternion(o.get("w", 0.0), o.get("x", 0.0), o.get("y", 0.0), o.get("z", 0.0))
-    q.normalize()
-    return pin.SE3(q.matrix(), np.array([pos.get(k, 0.0) for k in "xyz"]))
 
 
 def segment_distance(p, a, b):
@@ -38,18 +26,10 @@ for mode in ("pinv", "hqp"):
     for label, secondary in (("the example", base_body["secondary"]), ("relative only", {})):
         body = {**copy.deepcopy(base_body), "mode": mode, "secondary": secondary}
         t = httpx.post("http://127.0.0.1:8130/v1/plan", json=body, timeout=60).json()
-        robots = body["workcell"]["robots"]
-        bases = [se3(r.get("base", {})) for r in robots]
-        tools = [se3(r.get("tool", {})) for r in robots]
-
-        def tool_pose(arm, q):
-            pin.framesForwardKinematics(model, data, q)
-            return bases[arm] * data.oMf[tool0] * tools[arm]
-
         Q = np.array([p["positions"] for p in t["points"]])
         V = np.array([p["velocities"] for p in t["points"]])
         T = np.array([p["time_from_start"] for p in t["points"]])
-        rel = [tool_pose(0, q[:6]).actInv(tool_pose(1, q[6:])) for q in Q]
+        rel = relative_poses(body, Q)
         corners = [rel[0].translation] + [se3(w).translation for w in body["tasks"][0]["waypoints"]]
         off = max(min(segment_distance(r.translation, a, b) for a, b in zip(corners[:-1], corners[1:]))
                   for r in rel)
