@@ -40,6 +40,12 @@ def workcell():
     return build(two_ur5_workcell_dict())
 
 
+
+def workcell_speed_bounds(workcell) -> JointSpeedBounds:
+    """The workcell's own position, velocity and acceleration limits as speed bounds."""
+    return JointSpeedBounds(workcell.lower, workcell.upper, workcell.velocity_limit,
+                            workcell.acceleration_limit, workcell.joint_names)
+
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
@@ -245,13 +251,7 @@ def test_active_records_read_as_the_diagnostics_name_them(workcell, rng):
     center = (a + b) / 2 + side * (bare.links[3].radius + 0.05 + 0.03)
     clearance = Clearance(workcell, [obstacle_body("sphere", {"center": center, "radius": 0.05})])
     state = state_at(workcell, q, clearance)
-    speed = JointSpeedBounds(
-        workcell.lower,
-        workcell.upper,
-        workcell.velocity_limit,
-        workcell.acceleration_limit,
-        workcell.joint_names,
-    )
+    speed = workcell_speed_bounds(workcell)
     merged = Constraints.of(
         [speed.constraint(state, 0.01), DistanceDampers(obstacles=True).constraint(state, 0.01)]
     )
@@ -321,13 +321,7 @@ def test_speed_box_from_a_real_state_reads_its_velocity_and_names(workcell, rng)
     q[2] = workcell.upper[2] - 1e-3
     last = np.zeros(workcell.dof)
     last[2] = workcell.velocity_limit[2]
-    speed = JointSpeedBounds(
-        workcell.lower,
-        workcell.upper,
-        workcell.velocity_limit,
-        workcell.acceleration_limit,
-        workcell.joint_names,
-    )
+    speed = workcell_speed_bounds(workcell)
     box = speed.constraint(state_at(workcell, q, Clearance(workcell, []), last), 0.01)
     assert box.joint_names == workcell.joint_names
     np.testing.assert_array_equal(box.velocity, workcell.velocity_limit)
