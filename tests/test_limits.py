@@ -40,7 +40,6 @@ def workcell():
     return build(two_ur5_workcell_dict())
 
 
-
 def workcell_speed_bounds(workcell) -> JointSpeedBounds:
     """The workcell's own position, velocity and acceleration limits as speed bounds."""
     return JointSpeedBounds(workcell.lower, workcell.upper, workcell.velocity_limit,
