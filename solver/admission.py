@@ -12,15 +12,11 @@ import pinocchio as pin
 
 import schemas
 
-from .convert import workcell_from_schema
+from .convert import vector_from_schema, workcell_from_schema
 from .errors import InvalidInput
 from .jacobians import KinematicState
 from .request_limits import PlanLimits
 from .workcell import Workcell
-
-
-def _vector(v: schemas.Vector3) -> np.ndarray:
-    return np.array(v.as_list())
 
 
 def _recovery_seconds(
@@ -55,7 +51,7 @@ def _task_seconds(request: schemas.PlanRequest, start: pin.SE3, limits: PlanLimi
     previous = start.translation
     for i, task in enumerate(request.tasks):
         if task.type == "move":
-            points = [previous] + [_vector(w.position) for w in task.waypoints]
+            points = [previous] + [vector_from_schema(w.position) for w in task.waypoints]
             length = float(sum(np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:])))
             if length > limits.max_path_length:
                 raise InvalidInput(
@@ -69,7 +65,7 @@ def _task_seconds(request: schemas.PlanRequest, start: pin.SE3, limits: PlanLimi
         elif task.type == "screw":
             seconds += 2 * np.pi * abs(task.turns) / task.angular_speed
         else:
-            target = _vector(task.target.position)
+            target = vector_from_schema(task.target.position)
             distance = float(np.linalg.norm(target - previous))
             seconds += distance / task.linear_speed + np.pi / task.angular_speed
             previous = target

@@ -15,6 +15,10 @@ from .urdf import URDFLimits
 from .workcell import Arm, Workcell, link_radii
 
 
+def vector_from_schema(v: schemas.Vector3) -> np.ndarray:
+    return np.array(v.as_list())
+
+
 def se3_from_pose(pose: schemas.Pose) -> pin.SE3:
     q = pose.orientation
     rotation = pin.Quaternion(q.w, q.x, q.y, q.z).normalized().toRotationMatrix()

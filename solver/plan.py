@@ -11,7 +11,7 @@ import schemas
 
 from .admission import PlanLimits, prepare
 from .clearance import Clearance, obstacle_body
-from .convert import se3_from_pose
+from .convert import se3_from_pose, vector_from_schema
 from .deliver import deliver
 from .errors import NO_DEADLINE, Deadline, InvalidInput
 from .limits import DistanceDampers, JointSpeedBounds, Limit
@@ -45,24 +45,31 @@ from .verify import LIMIT_ROUNDING
 from .workcell import Workcell
 
 
-def _vector(v: schemas.Vector3) -> np.ndarray:
-    return np.array(v.as_list())
-
-
 def _obstacles(workcell: schemas.Workcell):
     bodies = []
     for o in workcell.obstacles:
         if o.type == "sphere":
             bodies.append(
-                obstacle_body("sphere", {"center": _vector(o.center), "radius": o.radius})
+                obstacle_body(
+                    "sphere", {"center": vector_from_schema(o.center), "radius": o.radius}
+                )
             )
         elif o.type == "capsule":
             bodies.append(
-                obstacle_body("capsule", {"a": _vector(o.a), "b": _vector(o.b), "radius": o.radius})
+                obstacle_body(
+                    "capsule",
+                    {
+                        "a": vector_from_schema(o.a),
+                        "b": vector_from_schema(o.b),
+                        "radius": o.radius,
+                    },
+                )
             )
         else:
             bodies.append(
-                obstacle_body("box", {"pose": se3_from_pose(o.pose), "size": _vector(o.size)})
+                obstacle_body(
+                    "box", {"pose": se3_from_pose(o.pose), "size": vector_from_schema(o.size)}
+                )
             )
     return bodies
 
@@ -75,8 +82,8 @@ def _task_spec(task) -> TaskSpec:
             tuple(se3_from_pose(w) for w in task.waypoints), task.linear_speed, task.angular_speed
         )
     return ScrewSpec(
-        _vector(task.axis),
-        _vector(task.point),
+        vector_from_schema(task.axis),
+        vector_from_schema(task.point),
         task.pitch,
         task.turns,
         task.angular_speed,
@@ -100,7 +107,9 @@ def _absolute_task(workcell: Workcell, constraint, i: int) -> Task:
     if constraint.type == "orientation":
         t = constraint.target
         return AbsoluteOrientation(arm, pin.Quaternion(t.w, t.x, t.y, t.z).toRotationMatrix())
-    return Pointing(arm, _vector(constraint.axis), _vector(constraint.world_axis))
+    return Pointing(
+        arm, vector_from_schema(constraint.axis), vector_from_schema(constraint.world_axis)
+    )
 
 
 def secondary_tasks(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray) -> list[Task]:
