@@ -99,6 +99,19 @@ def obstacle_body(kind: str, params: dict) -> Body:
     return Body(-1, 0, coal.Box(*size), params["pose"], 0.0, float(np.linalg.norm(size)) / 2)
 
 
+def _lazy_transforms(placements: list[pin.SE3]):
+    """i -> coal's transform of placements[i], built on first ask (most pairs are ruled out
+    by their bounds before coal sees them)."""
+    transforms: dict[int, coal.Transform3s] = {}
+
+    def transform(i: int) -> coal.Transform3s:
+        if i not in transforms:
+            transforms[i] = coal.Transform3s(placements[i].rotation, placements[i].translation)
+        return transforms[i]
+
+    return transform
+
+
 class Clearance:
     """The bodies of a workcell and its obstacles, and their distances at a configuration
     (after pinocchio's forward kinematics has filled data.oMi)."""
@@ -255,12 +268,7 @@ class Clearance:
             float(obstacle_bound.min(initial=np.inf)) - within,
             float(arm_bound.min(initial=np.inf)) - within,
         )
-        transforms: dict[int, coal.Transform3s] = {}
-
-        def transform(i: int) -> coal.Transform3s:
-            if i not in transforms:
-                transforms[i] = coal.Transform3s(placements[i].rotation, placements[i].translation)
-            return transforms[i]
+        transform = _lazy_transforms(placements)
 
         obstacle_hits: list[Proximity] = []
         for i, k in zip(*np.nonzero(obstacle_bound < within)):
@@ -285,12 +293,7 @@ class Clearance:
         placements = self._placements()
         centers = np.array([M.translation for M in placements])
         obstacle_bound, arm_bound = self._bounds(centers)
-        transforms: dict[int, coal.Transform3s] = {}
-
-        def transform(i: int) -> coal.Transform3s:
-            if i not in transforms:
-                transforms[i] = coal.Transform3s(placements[i].rotation, placements[i].translation)
-            return transforms[i]
+        transform = _lazy_transforms(placements)
 
         min_obstacle = None
         if self.obstacles:
