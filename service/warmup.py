@@ -38,7 +38,8 @@ _FLIPPED = {"x": 0.0, "y": 1.0, "z": 0.0, "w": 0.0}
 
 
 def _warm_plans() -> list[schemas.PlanRequest]:
-    """Two short plans (both modes) with every task type and every secondary criterion."""
+    """Short plans with every task type: both modes with every secondary criterion, and
+    hqp with none (the default request, its closed form compiled apart)."""
     workcell = {
         "robots": _UR5_PAIR,
         "obstacles": [{"type": "sphere", "center": {"x": 0.5, "y": 0.4, "z": 0.5}, "radius": 0.05}],
@@ -81,6 +82,10 @@ def _warm_plans() -> list[schemas.PlanRequest]:
             }
         )
         for mode in ("pinv", "hqp")
+    ] + [
+        schemas.PlanRequest.model_validate(
+            {"workcell": workcell, "start": _START, "tasks": tasks, "mode": "hqp"}
+        )
     ]
 
 

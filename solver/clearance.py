@@ -33,6 +33,20 @@ def _arm_moves(q, q_last, lever, split):
     return first, second
 
 
+@njit(cache=True)
+def _sphere_gaps(centers_a, extent_a, centers_b, extent_b, first, second):
+    """|c_a[first[k]] - c_b[second[k]]| - e_a[first[k]] - e_b[second[k]] for each pair k:
+    a lower bound of the pair's distance (bounding spheres)."""
+    gaps = np.empty(first.size)
+    for k in range(first.size):
+        i, j = first[k], second[k]
+        dx = centers_a[i, 0] - centers_b[j, 0]
+        dy = centers_a[i, 1] - centers_b[j, 1]
+        dz = centers_a[i, 2] - centers_b[j, 2]
+        gaps[k] = math.sqrt(dx * dx + dy * dy + dz * dz) - extent_a[i] - extent_b[j]
+    return gaps
+
+
 _Z = np.array([0.0, 0.0, 1.0])
 
 
@@ -159,9 +173,11 @@ class Clearance:
         self._split = self.workcell.arm_slices[0].stop  # the first joint of the second arm
         self._last: tuple[float, np.ndarray, float, float] | None = None
         self._arm_pair_index = (
-            np.array([i for i, _ in self.arm_pairs], dtype=int),
-            np.array([j for _, j in self.arm_pairs], dtype=int),
+            np.array([i for i, _ in self.arm_pairs], dtype=np.int64),
+            np.array([j for _, j in self.arm_pairs], dtype=np.int64),
         )
+        link_index, obstacle_index = np.indices((len(self.links), len(obstacles)), dtype=np.int64)
+        self._link_obstacle_index = (link_index.ravel(), obstacle_index.ravel())
 
     def _placements(self) -> list[pin.SE3]:
         oMi = self.workcell.data.oMi
@@ -206,17 +222,17 @@ class Clearance:
 
     def _bounds(self, centers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lower bounds of every link-obstacle and arm pair distance (bounding spheres)."""
-        obstacle = (
-            np.linalg.norm(centers[:, None, :] - self._obstacle_centers[None], axis=2)
-            - self._link_extent[:, None]
-            - self._obstacle_extent[None]
-        )
+        links, obstacles = self._link_obstacle_index
+        obstacle = _sphere_gaps(
+            centers,
+            self._link_extent,
+            self._obstacle_centers,
+            self._obstacle_extent,
+            links,
+            obstacles,
+        ).reshape(len(self.links), len(self.obstacles))
         i, j = self._arm_pair_index
-        arm = (
-            np.linalg.norm(centers[i] - centers[j], axis=1)
-            - self._link_extent[i]
-            - self._link_extent[j]
-        )
+        arm = _sphere_gaps(centers, self._link_extent, centers, self._link_extent, i, j)
         return obstacle, arm
 
     def nearby(self, q: np.ndarray, within: float) -> tuple[list[Proximity], list[Proximity]]:

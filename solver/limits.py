@@ -94,6 +94,9 @@ class Constraints:
     @classmethod
     def of(cls, parts: Sequence[JointBounds | Inequalities | None]) -> Constraints:
         """The step's set from its limits' parts: one JointBounds, any Inequalities."""
+        if len(parts) == 1 and isinstance(parts[0], JointBounds):  # the planner's default
+            joints = parts[0]
+            return cls(joints.lower, joints.upper, _no_rows(joints.lower.size), _NO_BOUNDS, joints)
         joints = next(p for p in parts if isinstance(p, JointBounds))
         rows = [p for p in parts if isinstance(p, Inequalities) and p.h.size]
         if not rows:

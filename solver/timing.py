@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from scipy.interpolate import CubicSpline, PchipInterpolator
+from scipy.interpolate import PchipInterpolator
 
 from .errors import NO_DEADLINE, Deadline
 from .topp import Parameterization, time_optimal
@@ -66,26 +66,100 @@ class Timed:
 
 
 class SplinePath:
-    """The joint path through the planner's points as a C2 cubic spline (not-a-knot ends), so
-    TOPP-RA sees smooth path accelerations; `path(s, order)` for order 0, 1, 2."""
+    """The joint path through the planner's points as a C2 cubic spline (not-a-knot ends, as
+    scipy's CubicSpline), so TOPP-RA sees smooth path accelerations; `path(s, order)` for
+    order 0, 1, 2. Held as piecewise cubics in scipy's PPoly layout (c: 4 x pieces x coords,
+    highest power first), built and evaluated by compiled kernels."""
 
     def __init__(self, s: np.ndarray, points: np.ndarray):
         self.knots, self.points = s, points
-        spline = self._interpolant(s, points)
-        self._splines = [spline, spline.derivative(1), spline.derivative(2)]
+        self.coefficients = self._interpolant(s, points)
 
     @staticmethod
-    def _interpolant(s: np.ndarray, points: np.ndarray):
-        return CubicSpline(s, points, bc_type="not-a-knot", axis=0)
+    def _interpolant(s: np.ndarray, points: np.ndarray) -> np.ndarray:
+        return _not_a_knot_spline(s, np.ascontiguousarray(points, dtype=np.float64))
 
     def __call__(self, path_positions, order: int = 0) -> np.ndarray:
-        return self._splines[order](path_positions)
+        return _evaluate_cubics(
+            self.coefficients, self.knots, np.asarray(path_positions, dtype=np.float64), order
+        )
 
     def within(self, lower: np.ndarray, upper: np.ndarray) -> bool:
         """Whether the first len(lower) coordinates stay within [lower, upper] all along the
         path, exactly (`_cubics_within`)."""
-        spline = self._splines[0]
-        return _cubics_within(np.ascontiguousarray(spline.c), np.diff(spline.x), lower, upper)
+        return _cubics_within(self.coefficients, np.diff(self.knots), lower, upper)
+
+
+@njit(cache=True)
+def _not_a_knot_spline(x, y):
+    """The C2 cubic spline through (x_i, y_i) with not-a-knot ends (two points: the line;
+    three: the parabola), as PPoly coefficients (4, n - 1, coords): the knot slopes m solve
+    the tridiagonal system of C2 continuity, eliminated in order (the pivots stay positive
+    for increasing x)."""
+    n, d = y.shape
+    dx = np.diff(x)
+    slope = np.empty((n - 1, d))
+    for i in range(n - 1):
+        slope[i] = (y[i + 1] - y[i]) / dx[i]
+    m = np.empty((n, d))
+    if n == 2:
+        m[0], m[1] = slope[0], slope[0]
+    elif n == 3:  # one parabola: its slopes at the three knots
+        curvature = (slope[1] - slope[0]) / (x[2] - x[0])
+        m[0] = slope[0] - curvature * dx[0]
+        m[1] = slope[0] + curvature * dx[0]
+        m[2] = slope[1] + curvature * dx[1]
+    else:
+        lower, diagonal, upper = np.empty(n), np.empty(n), np.empty(n)
+        rhs = np.empty((n, d))
+        span = x[2] - x[0]
+        diagonal[0], upper[0] = dx[1], span
+        rhs[0] = ((dx[0] + 2.0 * span) * dx[1] * slope[0] + dx[0] ** 2 * slope[1]) / span
+        for i in range(1, n - 1):
+            lower[i], diagonal[i], upper[i] = dx[i], 2.0 * (dx[i - 1] + dx[i]), dx[i - 1]
+            rhs[i] = 3.0 * (dx[i] * slope[i - 1] + dx[i - 1] * slope[i])
+        span = x[n - 1] - x[n - 3]
+        lower[n - 1], diagonal[n - 1] = span, dx[n - 3]
+        rhs[n - 1] = (
+            dx[n - 2] ** 2 * slope[n - 3] + (2.0 * span + dx[n - 2]) * dx[n - 3] * slope[n - 2]
+        ) / span
+        for i in range(1, n):  # forward elimination
+            factor = lower[i] / diagonal[i - 1]
+            diagonal[i] -= factor * upper[i - 1]
+            rhs[i] -= factor * rhs[i - 1]
+        m[n - 1] = rhs[n - 1] / diagonal[n - 1]
+        for i in range(n - 2, -1, -1):
+            m[i] = (rhs[i] - upper[i] * m[i + 1]) / diagonal[i]
+    c = np.empty((4, n - 1, d))
+    for i in range(n - 1):
+        h = dx[i]
+        for j in range(d):
+            t = (m[i, j] + m[i + 1, j] - 2.0 * slope[i, j]) / h
+            c[0, i, j] = t / h
+            c[1, i, j] = (slope[i, j] - m[i, j]) / h - t
+            c[2, i, j] = m[i, j]
+            c[3, i, j] = y[i, j]
+    return c
+
+
+@njit(cache=True)
+def _evaluate_cubics(c, knots, at, order):
+    """The piecewise cubics c (PPoly layout) or their first or second derivative at `at`
+    (the end pieces extend beyond the knots)."""
+    pieces, d = c.shape[1], c.shape[2]
+    out = np.empty((at.size, d))
+    for k in range(at.size):
+        i = min(max(np.searchsorted(knots, at[k], side="right") - 1, 0), pieces - 1)
+        x = at[k] - knots[i]
+        for j in range(d):
+            c0, c1, c2, c3 = c[0, i, j], c[1, i, j], c[2, i, j], c[3, i, j]
+            if order == 0:
+                out[k, j] = ((c0 * x + c1) * x + c2) * x + c3
+            elif order == 1:
+                out[k, j] = (3.0 * c0 * x + 2.0 * c1) * x + c2
+            else:
+                out[k, j] = 6.0 * c0 * x + 2.0 * c1
+    return out
 
 
 @njit(cache=True)
@@ -121,8 +195,8 @@ class MonotonePath(SplinePath):
     span (a cubic spline could overshoot a joint limit the points sit on)."""
 
     @staticmethod
-    def _interpolant(s: np.ndarray, points: np.ndarray):
-        return PchipInterpolator(s, points, axis=0)
+    def _interpolant(s: np.ndarray, points: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(PchipInterpolator(s, points, axis=0).c)
 
 
 class TooManyPoints(ValueError):

@@ -389,21 +389,19 @@ class Verifier:
         model, data = wc.model, wc.data
         f1, f2 = wc.tool_frame_ids
         count = len(Q)
-        R, p = np.empty((count, 3, 3)), np.empty((count, 3))
+        T_R = np.empty((count, 4, 4))
         obstacle, arm = np.full(count, np.inf), np.full(count, np.inf)
+        forward, placement = pin.forwardKinematics, pin.updateFramePlacement
         for k in range(count):
             if k % 256 == 0:
                 deadline.check()
-            pin.forwardKinematics(model, data, Q[k])
-            T = pin.updateFramePlacement(model, data, f1).actInv(
-                pin.updateFramePlacement(model, data, f2)
-            )
-            R[k], p[k] = T.rotation, T.translation
+            forward(model, data, Q[k])
+            T_R[k] = placement(model, data, f1).actInv(placement(model, data, f2)).homogeneous
             if with_clearance:
                 o, a = self.clearance.minimum_distances()
                 obstacle[k] = np.inf if o is None else o
                 arm[k] = a
-        return R, p, obstacle, arm
+        return T_R[:, :3, :3], T_R[:, :3, 3], obstacle, arm
 
     def check(
         self,

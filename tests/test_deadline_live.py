@@ -12,12 +12,12 @@ import httpx
 from live import LiveServer, peak_rss_kib
 from planning import example
 
-DEADLINE = 3.0
+DEADLINE = 1.5  # well under the long screw's ~3 s
 
 
 def test_a_40_turn_screw_is_a_504_within_a_second_of_the_deadline_and_frees_its_thread():
     long_screw = example("screw_nut_bolt")
-    long_screw["tasks"][1]["turns"] = 40.0  # ~250 s of thread: planning and timing take ~8 s here
+    long_screw["tasks"][1]["turns"] = 40.0  # ~250 s of thread: ~3 s to its collision here
     with LiveServer(TANDEM_DEADLINE=str(DEADLINE), TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="1") as server:
         with httpx.Client(base_url=server.url, timeout=DEADLINE + 20) as client:
             started = time.monotonic()

@@ -195,3 +195,51 @@ def test_closed_form_is_the_qp_optimum_when_no_bound_binds_and_steps_aside_when_
     assert qp.counts["QPs"] == 1 and np.all(np.isfinite(x))
     best_1 = lsq_linear(dependent[0].A, dependent[0].b, tol=1e-12).cost
     assert 0.5 * np.sum((dependent[0].A @ x - dependent[0].b) ** 2) <= best_1 + 1e-6
+
+
+def test_the_default_hierarchys_compiled_closed_form_is_the_qps_point_and_the_pseudo_inverses(rng):
+    # Eq. 9's primary and damping under joint bounds alone (a request with no secondary
+    # criterion): the fused kernel against the QPs on the same hierarchy (shortcut off) and
+    # against numpy's pseudo-inverse; where it leaves the bounds, the QPs answer.
+    import schemas
+    from solver.convert import workcell_from_schema
+    from solver.plan import hard_limits, planner_settings
+    from solver.resolve.hqp import Hierarchy, HQPResolver, _time_scale
+    from solver.step import StepState, Window
+    from solver.tasks import Damping, RelativePose
+
+    request = schemas.PlanRequest.model_validate({**example("square_two_ur5"), "mode": "hqp", "secondary": {}})
+    workcell = workcell_from_schema(request.workcell)
+    settings = planner_settings(request, 1000)
+    limits = hard_limits(request, workcell, settings)
+    dt = settings.step
+    start = np.array(request.start)
+    fast = slow = 0
+    for trial in range(40):
+        q = start + rng.normal(scale=0.2, size=N)
+        velocity = rng.normal(scale=0.005, size=N)
+        state = StepState(workcell, q, velocity)
+        # Every fourth step's feedback (never slowed by the time scale) asks more than the
+        # acceleration bounds allow.
+        feedforward = rng.normal(scale=0.1, size=6)
+        feedback = rng.normal(scale=1.0 if trial % 4 == 0 else 1e-4, size=6)
+        resolver = HQPResolver("daqp", dt)
+        step = resolver(state, [RelativePose(feedforward, feedback), Damping(N)], limits, Window(dt, 0.0, 1.0))
+        hard = Constraints.of([limit.constraint(state, dt) for limit in limits])
+        assert np.all(step.qdot <= hard.upper) and np.all(step.qdot >= hard.lower)
+        reference = RelativePose(feedforward, feedback)
+        reference.time_scale = _time_scale(state, reference, hard, dt)
+        assert step.time_scale == pytest.approx(reference.time_scale, abs=1e-12)
+        qps = HierarchicalQP("daqp", shortcut=False).solve(Hierarchy.of_tasks(state, [reference, Damping(N)]), hard)
+        if resolver.qp.counts["closed form"]:
+            fast += 1
+            J = state.relative_jacobian()
+            z = reference.time_scale * feedforward + feedback
+            assert np.abs(step.qdot - np.linalg.pinv(J) @ z).max() <= 1e-9 * (1 + np.abs(step.qdot).max())
+            assert np.abs(step.qdot - qps.x).max() <= 1e-6
+            assert step.report.residuals == [("relative", pytest.approx(np.linalg.norm(J @ step.qdot - z), abs=1e-12))]
+        else:  # the closed form left a bound: the general path's QPs decided
+            slow += 1
+            assert resolver.qp.counts["QPs"] == 1
+            assert np.abs(step.qdot - qps.x).max() <= 1e-6
+    assert fast >= 10 and slow >= 3, (fast, slow)

@@ -216,6 +216,26 @@ def test_every_segment_of_the_examples_times_as_toppra_does(name, monkeypatch):
 
 
 
+def test_the_compiled_spline_is_scipys_not_a_knot_cubic_spline(rng):
+    # SplinePath's own coefficients (the C2 system solved in compiled code) against scipy's
+    # CubicSpline: values, first and second derivatives, inside and just beyond the knots,
+    # for two knots (the line), three (the parabola) and up to forty, unevenly spaced.
+    from scipy.interpolate import CubicSpline
+
+    from solver.timing import SplinePath
+
+    for count in [2, 3, 4, 5] + [int(k) for k in rng.integers(6, 40, 40)]:
+        s = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0.001, 0.999, count - 2)]))
+        if count > 2 and np.diff(s).min() < 1e-4:  # MIN_SPACING keeps knots apart
+            continue
+        points = np.cumsum(rng.normal(size=(count, 5)), axis=0)
+        ours, theirs = SplinePath(s, points), CubicSpline(s, points, bc_type="not-a-knot", axis=0)
+        at = np.concatenate([s, rng.uniform(-0.01, 1.01, 60)])
+        for order in range(3):
+            expected = theirs(at, order)
+            assert np.abs(ours(at, order) - expected).max() <= 1e-9 * (1.0 + np.abs(expected).max())
+
+
 def test_the_exact_range_check_of_a_spline_finds_the_extremes_scipy_finds(rng):
     # SplinePath.within against each coordinate's extremes from scipy's own root finder on the
     # derivative (PPoly.roots), plus the ends: bounds a hair outside pass, a hair inside fail.

@@ -216,3 +216,40 @@ def equality_hierarchy(A, b, starts, damping, lower, upper, G, g, tolerance):
             if Gx[r] > g[r] + tolerance * (1.0 + abs(g[r])):
                 return x, False
     return x, True
+
+
+@njit(cache=True)
+def primary_closed_form(
+    J,
+    feedforward,
+    feedback,
+    tracking,
+    qdot,
+    velocity,
+    acceleration,
+    h,
+    lower,
+    upper,
+    tolerance,
+    active_tolerance,
+):
+    """A hierarchy of one equality primary, J x = s ff + fb, and the damping level, under
+    joint bounds alone: the time scale s (1 when not tracking), then the closed form (the
+    min-norm x, equality_hierarchy's answer for this shape) and `finish`, in one call.
+    Returns (s, ok, x, at_upper, at_lower, residual); ok False when the closed form leaves
+    the bounds or the rows are dependent (the general path decides)."""
+    no_rows, no_bounds = np.zeros((0, qdot.size)), np.zeros(0)
+    s = 1.0
+    if tracking:
+        s = time_scale(
+            J, feedforward, feedback, qdot, velocity, acceleration, h, no_rows, no_bounds
+        )
+    z = s * feedforward + feedback
+    starts = np.array([0, z.size])
+    x, ok = equality_hierarchy(
+        J, z, starts, np.zeros(1), lower, upper, no_rows, no_bounds, tolerance
+    )
+    if not ok:
+        return s, False, x, np.zeros(0, np.int64), np.zeros(0, np.int64), 0.0
+    clipped, at_upper, at_lower, residuals = finish(x, lower, upper, J, z, starts, active_tolerance)
+    return s, True, clipped, at_upper, at_lower, residuals[0]

@@ -34,7 +34,7 @@ from proxsuite import proxqp
 from ..errors import InfeasibleStep
 from ..limits import ActiveBound, Constraints, Limit
 from ..step import Step, StepState, Window
-from ..tasks import LEVEL_DAMPING, Priority, RelativePose, Task, level_name
+from ..tasks import LEVEL_DAMPING, Damping, Priority, RelativePose, Task, level_name
 from . import _qp_kernels as kernels
 
 FREEZE_RANK_TOLERANCE = 1e-9
@@ -425,10 +425,58 @@ class HQPResolver:
         dt = self.step
         hard = Constraints.of([limit.constraint(state, dt) for limit in limits])
         primary, time_scale = tasks[0], 1.0
+        if isinstance(primary, RelativePose) and _primary_and_damping(tasks):
+            step = self._primary_closed_form(state, primary, hard, window)
+            if step is not None:
+                return step
         if isinstance(primary, RelativePose) and primary.tracking:
             time_scale = primary.time_scale = _time_scale(state, primary, hard, dt)
         solution = self.qp.solve(Hierarchy.of_tasks(state, tasks), hard)
         return Step(solution.x, dt, min(time_scale * dt, window.to_break), time_scale, solution)
+
+    def _primary_closed_form(
+        self, state: StepState, primary: RelativePose, hard: Constraints, window: Window
+    ) -> Step | None:
+        """The default request's hierarchy (eq. 9's primary, then damping) under joint bounds
+        alone: time scale, closed form and finish in one compiled call; the same point as the
+        general path (kernels.primary_closed_form). None when the QPs must decide."""
+        joints = hard.joints
+        if joints is None or hard.h.size or not self.qp.shortcut:
+            return None
+        dt = self.step
+        try:
+            time_scale, ok, x, at_upper, at_lower, residual = kernels.primary_closed_form(
+                state.relative_jacobian(),
+                primary.feedforward,
+                primary.feedback,
+                primary.tracking,
+                state.velocity,
+                joints.velocity,
+                joints.acceleration,
+                dt,
+                hard.lower,
+                hard.upper,
+                self.qp.tolerance,
+                ACTIVE_TOLERANCE,
+            )
+        except np.linalg.LinAlgError:  # singular rows: the general path
+            return None
+        if primary.tracking:
+            primary.time_scale = time_scale
+        if not ok:
+            return None
+        self.qp.counts["closed form"] += 1
+        solution = Solution(
+            x,
+            [(primary.name, residual)],
+            hard.active(x, at_upper, at_lower, ACTIVE_TOLERANCE),
+        )
+        return Step(x, dt, min(time_scale * dt, window.to_break), time_scale, solution)
+
+
+def _primary_and_damping(tasks: Sequence[Task]) -> bool:
+    """The hierarchy is eq. 9's primary and the damping level, nothing between."""
+    return len(tasks) == 2 and type(tasks[1]) is Damping
 
 
 def _time_scale(state: StepState, primary: RelativePose, hard: Constraints, dt: float) -> float:
