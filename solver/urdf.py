@@ -231,6 +231,19 @@ def _check_depth(tree: _Tree, limits: URDFLimits) -> None:
 def chain_urdf(xml: str, base_link: str, tip_link: str, limits: URDFLimits = URDFLimits()) -> str:
     """The URDF reduced to the base_link..tip_link chain (base_link its root; materials kept),
     after every check above. Errors name the field: xml, base_link or tip_link."""
+    return tostring(reduced_urdf(xml, base_link, tip_link, limits), encoding="unicode")
+
+
+def reduced_urdf(
+    xml: str,
+    base_link: str,
+    tip_link: str,
+    limits: URDFLimits = URDFLimits(),
+    fixed_subtrees: bool = False,
+) -> Element:
+    """chain_urdf's document as an element tree; with `fixed_subtrees`, also the links fixed
+    to the chain's links (a UR5's ee_link, a Panda's hand), which carry collision geometry
+    but no joint of the chain."""
     root = _parse(xml, limits)
     tree = _tree(root, limits)
     for field, name in (("base_link", base_link), ("tip_link", tip_link)):
@@ -256,9 +269,33 @@ def chain_urdf(xml: str, base_link: str, tip_link: str, limits: URDFLimits = URD
     reduced = Element("robot", dict(root.attrib))
     reduced.extend(root.findall("material"))
     reduced.append(tree.links[base_link])
+    chain_links = [base_link]
     for joint in chain:
         child = joint.find("child")
         assert child is not None  # every joint was read with its child link
-        reduced.append(tree.links[child.get("link", "")])
+        chain_links.append(child.get("link", ""))
+        reduced.append(tree.links[chain_links[-1]])
         reduced.append(joint)
-    return tostring(reduced, encoding="unicode")
+    if fixed_subtrees:
+        for link, joint in _fixed_descendants(tree, chain_links):
+            reduced.append(tree.links[link])
+            reduced.append(joint)
+    return reduced
+
+
+def _fixed_descendants(tree: _Tree, chain_links: list[str]) -> list[tuple[str, Element]]:
+    """(link, its fixed joint) for every link reached from the chain's links through fixed
+    joints alone, off the chain, parents first."""
+    on_chain = set(chain_links)
+    children: dict[str, list[str]] = {}
+    for child, parent in tree.parent_link.items():
+        children.setdefault(parent, []).append(child)
+    found: list[tuple[str, Element]] = []
+    pending = list(chain_links)
+    while pending:
+        for child in children.get(pending.pop(), []):
+            joint = tree.parent_joint[child]
+            if child not in on_chain and joint.get("type") == "fixed":
+                found.append((child, joint))
+                pending.append(child)
+    return found

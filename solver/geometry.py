@@ -1,0 +1,135 @@
+"""An arm's own collision model, read from its URDF's <collision> elements by pinocchio.
+
+The document pinocchio reads is the checked chain (solver.urdf) with the links fixed to it
+(a UR5's ee_link, a Panda's hand) and no <visual>. Every mesh in it is one the caller
+handed over: a request's inline files (written to a private temporary folder, their
+names chosen here) or a catalog robot's vendored ones (solver/models/example-robot-data,
+found as `package://` URIs). A URI that is neither is refused, so a URDF can never make the
+service read a file of its choosing. Each geometry object is returned with the chain
+joint it moves with (None: fixed to the arm's base) and its placement in that joint's
+frame, the frames the workcell's joints share with the URDF's.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path, PurePosixPath
+from xml.etree.ElementTree import tostring
+
+import coal
+import pinocchio as pin
+
+from .errors import InvalidInput
+from .urdf import URDFLimits, reduced_urdf
+
+MESH_SUFFIXES = (".stl", ".obj", ".dae")
+CATALOG_MESHES = "models"  # solver/models holds example-robot-data/robots/... (package://)
+
+
+@dataclass(frozen=True)
+class GeometryLimits:
+    """What one arm's collision model may hold."""
+
+    max_triangles: int = 200_000  # over every mesh of the arm
+    max_shapes: int = 256  # <collision> elements
+
+
+@dataclass(frozen=True)
+class LinkGeometry:
+    """One <collision> element: its link, the chain joint it moves with (None: fixed to the
+    base link) and its shape (a coal primitive, or a BVH mesh) placed in that joint's frame
+    (or the base link's)."""
+
+    name: str  # pinocchio's: <link>_<index>
+    link: str
+    joint: str | None
+    shape: coal.CollisionGeometry
+    placement: pin.SE3
+
+
+def catalog_mesh_folder() -> Path:
+    return Path(str(resources.files("solver").joinpath(CATALOG_MESHES)))
+
+
+def collision_geometry(
+    xml: str,
+    base_link: str,
+    tip_link: str,
+    meshes: Mapping[str, bytes],
+    catalog: bool = False,
+    urdf_limits: URDFLimits = URDFLimits(),
+    limits: GeometryLimits = GeometryLimits(),
+) -> list[LinkGeometry]:
+    """The collision model of the base_link..tip_link chain and the links fixed to it.
+    `meshes`: the mesh files by their URI as written in the URDF; `catalog`: also the
+    vendored catalog meshes (package:// URIs). Errors (InvalidInput) name the field: xml,
+    or meshes with the URI."""
+    document = reduced_urdf(xml, base_link, tip_link, urdf_limits, fixed_subtrees=True)
+    for link in document.findall("link"):
+        for visual in link.findall("visual"):
+            link.remove(visual)
+    count = sum(len(link.findall("collision")) for link in document.findall("link"))
+    if count > limits.max_shapes:
+        raise InvalidInput(
+            ("xml",),
+            f"the chain has {count} <collision> elements; the limit is {limits.max_shapes}",
+        )
+    written: dict[str, str] = {}  # temporary file -> the URI it was sent under
+    with tempfile.TemporaryDirectory(prefix="tandem-meshes-") as folder:
+        for index, mesh in enumerate(document.iter("mesh")):
+            uri = mesh.get("filename", "")
+            if uri in meshes:
+                suffix = PurePosixPath(uri).suffix.lower()
+                if suffix not in MESH_SUFFIXES:
+                    raise InvalidInput(
+                        ("meshes", uri), f"mesh '{uri}': the formats read are STL, OBJ and DAE"
+                    )
+                path = Path(folder) / f"{index}{suffix}"
+                path.write_bytes(meshes[uri])
+                mesh.set("filename", str(path))
+                written[str(path)] = uri
+            elif not (
+                catalog
+                and uri.startswith("package://example-robot-data/")
+                and ".." not in PurePosixPath(uri).parts
+            ):
+                raise InvalidInput(
+                    ("meshes",),
+                    f"the URDF's mesh '{uri}' is not among the meshes sent with it "
+                    "(description.urdf.meshes, by that URI)",
+                )
+        text = tostring(document, encoding="unicode")
+        model = pin.buildModelFromXML(text)
+        try:
+            geometry = pin.buildGeomFromUrdfString(
+                model, text, pin.COLLISION, package_dirs=[str(catalog_mesh_folder())]
+            )
+        except ValueError as error:  # coal's mesh loader: a corrupt or empty file
+            message = str(error)
+            sent = next((u for path, u in written.items() if path in message), None)
+            reason = message.split("message:")[-1].split("Hint:")[0].strip().splitlines()
+            detail = " ".join(line.strip() for line in reason[1:3]) or "unreadable"
+            if sent is None:
+                raise InvalidInput(("meshes",), f"a mesh could not be read: {detail}") from None
+            raise InvalidInput(
+                ("meshes", sent), f"mesh '{sent}' could not be read: {detail}"
+            ) from None
+    triangles = sum(int(getattr(g.geometry, "num_tris", 0)) for g in geometry.geometryObjects)
+    if triangles > limits.max_triangles:
+        raise InvalidInput(
+            ("meshes",),
+            f"the meshes hold {triangles} triangles; the limit is {limits.max_triangles}",
+        )
+    return [
+        LinkGeometry(
+            g.name,
+            model.frames[g.parentFrame].name,
+            model.names[g.parentJoint] if g.parentJoint else None,
+            g.geometry,
+            g.placement.copy(),
+        )
+        for g in geometry.geometryObjects
+    ]
