@@ -77,30 +77,8 @@ def collision_geometry(
             ("xml",),
             f"the chain has {count} <collision> elements; the limit is {limits.max_shapes}",
         )
-    written: dict[str, str] = {}  # temporary file -> the URI it was sent under
     with tempfile.TemporaryDirectory(prefix="tandem-meshes-") as folder:
-        for index, mesh in enumerate(document.iter("mesh")):
-            uri = mesh.get("filename", "")
-            if uri in meshes:
-                suffix = PurePosixPath(uri).suffix.lower()
-                if suffix not in MESH_SUFFIXES:
-                    raise InvalidInput(
-                        ("meshes", uri), f"mesh '{uri}': the formats read are STL, OBJ and DAE"
-                    )
-                path = Path(folder) / f"{index}{suffix}"
-                path.write_bytes(meshes[uri])
-                mesh.set("filename", str(path))
-                written[str(path)] = uri
-            elif not (
-                catalog
-                and uri.startswith("package://example-robot-data/")
-                and ".." not in PurePosixPath(uri).parts
-            ):
-                raise InvalidInput(
-                    ("meshes",),
-                    f"the URDF's mesh '{uri}' is not among the meshes sent with it "
-                    "(description.urdf.meshes, by that URI)",
-                )
+        written = _place_meshes(document, meshes, catalog, Path(folder))
         text = tostring(document, encoding="unicode")
         model = pin.buildModelFromXML(text)
         try:
@@ -108,15 +86,7 @@ def collision_geometry(
                 model, text, pin.COLLISION, package_dirs=[str(catalog_mesh_folder())]
             )
         except ValueError as error:  # coal's mesh loader: a corrupt or empty file
-            message = str(error)
-            sent = next((u for path, u in written.items() if path in message), None)
-            reason = message.split("message:")[-1].split("Hint:")[0].strip().splitlines()
-            detail = " ".join(line.strip() for line in reason[1:3]) or "unreadable"
-            if sent is None:
-                raise InvalidInput(("meshes",), f"a mesh could not be read: {detail}") from None
-            raise InvalidInput(
-                ("meshes", sent), f"mesh '{sent}' could not be read: {detail}"
-            ) from None
+            raise _unreadable(str(error), written) from None
     triangles = sum(int(getattr(g.geometry, "num_tris", 0)) for g in geometry.geometryObjects)
     if triangles > limits.max_triangles:
         raise InvalidInput(
@@ -133,3 +103,43 @@ def collision_geometry(
         )
         for g in geometry.geometryObjects
     ]
+
+
+def _place_meshes(document, meshes: Mapping[str, bytes], catalog: bool, folder: Path):
+    """Point every <mesh> of the document at a file handed over: an inline one, written
+    into `folder` under a name chosen here, or (catalog) a vendored package:// one. Returns
+    {written file: the URI it was sent under}."""
+    written: dict[str, str] = {}
+    for index, mesh in enumerate(document.iter("mesh")):
+        uri = mesh.get("filename", "")
+        if uri in meshes:
+            suffix = PurePosixPath(uri).suffix.lower()
+            if suffix not in MESH_SUFFIXES:
+                raise InvalidInput(
+                    ("meshes", uri), f"mesh '{uri}': the formats read are STL, OBJ and DAE"
+                )
+            path = folder / f"{index}{suffix}"
+            path.write_bytes(meshes[uri])
+            mesh.set("filename", str(path))
+            written[str(path)] = uri
+        elif not (
+            catalog
+            and uri.startswith("package://example-robot-data/")
+            and ".." not in PurePosixPath(uri).parts
+        ):
+            raise InvalidInput(
+                ("meshes",),
+                f"the URDF's mesh '{uri}' is not among the meshes sent with it "
+                "(description.urdf.meshes, by that URI)",
+            )
+    return written
+
+
+def _unreadable(message: str, written: dict[str, str]) -> InvalidInput:
+    """coal's loader message as InvalidInput naming the mesh's URI."""
+    sent = next((uri for path, uri in written.items() if path in message), None)
+    reason = message.split("message:")[-1].split("Hint:")[0].strip().splitlines()
+    detail = " ".join(line.strip() for line in reason[1:3]) or "unreadable"
+    if sent is None:
+        return InvalidInput(("meshes",), f"a mesh could not be read: {detail}")
+    return InvalidInput(("meshes", sent), f"mesh '{sent}' could not be read: {detail}")
