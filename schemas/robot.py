@@ -18,6 +18,8 @@ from .bounds import (
 )
 from .geometry import Coordinate, Point, Pose, Strict, Vector3
 
+MAX_MESH_BASE64 = 8_000_000  # characters of one inline mesh (6 MB of file); the body cap is lower
+
 CatalogName = Literal["ur5", "panda", "puma560"]  # solver.catalog.CATALOG's keys (a test checks)
 CATALOG_NAMES = get_args(CatalogName)
 
@@ -72,6 +74,15 @@ class URDFChain(Strict):
         default=None,
         description="Acceleration limit(s), which URDF cannot express: one value for every "
         "joint or one per chain joint. Default 10 rad/s^2 (m/s^2).",
+    )
+    meshes: dict[
+        Annotated[str, Field(max_length=1000)],
+        Annotated[str, Field(max_length=MAX_MESH_BASE64)],
+    ] = Field(
+        default_factory=dict,
+        max_length=64,
+        description="The collision meshes (STL, OBJ, DAE) by their URI as written in the URDF, "
+        "each the base64 of the file. A mesh the URDF names is read from here only.",
     )
 
 
@@ -129,6 +140,12 @@ class Robot(Strict):
     )
     link_radius: Length | list[Length] = Field(
         default=0.05, description="Capsule radius of every link, or one per link."
+    )
+    collision: Literal["auto", "urdf", "capsules"] = Field(
+        default="auto",
+        description="The collision model: 'urdf', the URDF's <collision> elements (catalog "
+        "URDF robots carry their meshes); 'capsules', a link_radius capsule per link; "
+        "'auto', the URDF's where it has them, else the capsules (DH arms).",
     )
 
 

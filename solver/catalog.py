@@ -15,6 +15,7 @@ from functools import cache
 from importlib import resources
 
 from .chain import Chain, DHRow, chain_from_dh, chain_from_urdf
+from .geometry import LinkGeometry, collision_geometry
 
 
 @dataclass(frozen=True)
@@ -22,6 +23,7 @@ class CatalogModel:
     name: str
     description: str
     build: Callable[[], Chain]
+    urdf: tuple[str, str, str] | None = None  # (file in solver/models, base_link, tip_link)
 
 
 def model_urdf(filename: str) -> str:
@@ -60,6 +62,7 @@ CATALOG: dict[str, CatalogModel] = {
             "ur5",
             "Universal Robots UR5 (example-robot-data ur5_robot.urdf, base_link to tool0)",
             lambda: chain_from_urdf(model_urdf("ur5_robot.urdf"), "base_link", "tool0"),
+            ("ur5_robot.urdf", "base_link", "tool0"),
         ),
         CatalogModel(
             "panda",
@@ -68,6 +71,7 @@ CATALOG: dict[str, CatalogModel] = {
             lambda: chain_from_urdf(
                 model_urdf("panda.urdf"), "panda_link0", "panda_link8", PANDA_ACCELERATION
             ),
+            ("panda.urdf", "panda_link0", "panda_link8"),
         ),
         CatalogModel(
             "puma560",
@@ -82,3 +86,14 @@ CATALOG: dict[str, CatalogModel] = {
 def catalog_chain(name: str) -> Chain:
     """The chain of a catalog model (built once; Chain is immutable)."""
     return CATALOG[name].build()
+
+
+@cache
+def catalog_geometry(name: str) -> tuple[LinkGeometry, ...]:
+    """A catalog model's collision model from its URDF and vendored meshes (read once;
+    the shapes are only read after); () for a DH model (capsules)."""
+    source = CATALOG[name].urdf
+    if source is None:
+        return ()
+    filename, base_link, tip_link = source
+    return tuple(collision_geometry(model_urdf(filename), base_link, tip_link, {}, catalog=True))

@@ -57,15 +57,45 @@ def _rotation_z_to(direction: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Body:
-    """A coal shape rigidly attached to a pinocchio joint (0 for the world)."""
+    """A coal shape rigidly attached to a pinocchio joint (0 for the world). A mesh body's
+    `shape` is its convex hull (the planner's: cheap, and its distances are lower bounds of
+    the mesh's) and `exact` the mesh itself (the verifier's and the metrics'). The body
+    lies within half_length + radius of `center` (shape frame)."""
 
     arm: int  # 0, 1, or -1 for an obstacle
     joint_id: int
-    shape: coal.ShapeBase
+    shape: coal.CollisionGeometry
     local: pin.SE3  # shape frame in the joint frame (or world)
     half_length: float
     radius: float
     hand: bool = False  # moves with the arm's last joint, rigidly with the held part
+    center: np.ndarray | None = None  # None: the shape frame's origin
+    exact: coal.CollisionGeometry | None = None  # None: `shape` is exact
+
+
+def _geometry_bodies(workcell: Workcell, arm_index: int, last_joint: int) -> list[Body]:
+    """The bodies of an arm's URDF collision model (the workcell's joints are the URDF's,
+    named <arm>/<joint>; shapes fixed to the base link sit in the world at the arm's base)."""
+    arm = workcell.arms[arm_index]
+    bodies = []
+    for g in arm.geometry:
+        joint_id = workcell.model.getJointId(f"{arm.name}/{g.joint}") if g.joint else 0
+        local = g.placement if g.joint else arm.base * g.placement
+        exact = None if g.hull is g.shape else g.shape
+        bodies.append(
+            Body(
+                arm_index,
+                joint_id,
+                g.hull,
+                local,
+                0.0,
+                g.radius,
+                joint_id == last_joint,
+                g.center,
+                exact,
+            )
+        )
+    return bodies
 
 
 @dataclass(frozen=True)
@@ -133,10 +163,16 @@ class Clearance:
     def __init__(self, workcell: Workcell, obstacles: list[Body]):
         self.workcell = workcell
         last_joints = [ids[-1] for ids in workcell.arm_joint_ids]
-        self.links: list[Body] = [
-            _capsule_body(c.arm, c.joint_id, c.a, c.b, c.radius, hand=c.joint_id in last_joints)
-            for c in workcell.capsules
-        ]
+        self.links: list[Body] = []
+        for arm_index, arm in enumerate(workcell.arms):
+            if arm.geometry:
+                self.links += _geometry_bodies(workcell, arm_index, last_joints[arm_index])
+            else:
+                self.links += [
+                    _capsule_body(c.arm, c.joint_id, c.a, c.b, c.radius, c.joint_id in last_joints)
+                    for c in workcell.capsules
+                    if c.arm == arm_index
+                ]
         for arm_index, arm in enumerate(workcell.arms):
             flange, tool = arm.chain.tip, arm.chain.tip * arm.tool
             self.links.append(
@@ -168,6 +204,9 @@ class Clearance:
         self._obstacle_centers = np.array([o.local.translation for o in obstacles]).reshape(-1, 3)
         self._obstacle_extent = np.array([o.half_length + o.radius for o in obstacles])
         self._link_extent = np.array([b.half_length + b.radius for b in self.links])
+        self._off_center = [i for i, b in enumerate(self.links) if b.center is not None]
+        self.has_meshes = any(b.exact is not None for b in self.links)
+        self._collide_request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, 1)
         # Two index arrays (empty when every pair is hand against hand, e.g. one-link arms).
         self._lever = self._levers()
         self._split = self.workcell.arm_slices[0].stop  # the first joint of the second arm
@@ -179,9 +218,14 @@ class Clearance:
         link_index, obstacle_index = np.indices((len(self.links), len(obstacles)), dtype=np.int64)
         self._link_obstacle_index = (link_index.ravel(), obstacle_index.ravel())
 
-    def _placements(self) -> list[pin.SE3]:
+    def _placements(self) -> tuple[list[pin.SE3], np.ndarray]:
+        """Each body's shape frame in the world, and its bounding sphere's centre."""
         oMi = self.workcell.data.oMi
-        return [oMi[b.joint_id] * b.local for b in self.links]
+        placements = [oMi[b.joint_id] * b.local for b in self.links]
+        centers = np.array([M.translation for M in placements])
+        for i in self._off_center:
+            centers[i] = placements[i].act(self.links[i].center)
+        return placements, centers
 
     def _distance(
         self, body_a: Body, tf_a: coal.Transform3s, body_b: Body, tf_b: coal.Transform3s
@@ -256,10 +300,19 @@ class Clearance:
         joint (link offsets, the prismatic joints' strokes, tip, tool)."""
         wc = self.workcell
         levers = np.empty(wc.dof)
-        for arm, part in zip(wc.arms, wc.arm_slices):
+        for arm_index, (arm, part) in enumerate(zip(wc.arms, wc.arm_slices)):
             length = sum(float(np.linalg.norm(j.placement.translation)) for j in arm.chain.joints)
             length += float(np.linalg.norm(arm.chain.tip.translation))
             length += float(np.linalg.norm((arm.chain.tip * arm.tool).translation))
+            # A body's centre can sit off its joint's origin (a mesh's bounding box).
+            length += max(
+                (
+                    float(np.linalg.norm(b.local.act(b.center)))
+                    for b in self.links
+                    if b.arm == arm_index and b.joint_id and b.center is not None
+                ),
+                default=0.0,
+            )
             kinds = [j.kind for j in arm.chain.joints]
             strokes = np.maximum(np.abs(wc.lower[part]), np.abs(wc.upper[part]))
             length += float(sum(x for x, k in zip(strokes, kinds) if k == "prismatic"))
@@ -277,8 +330,7 @@ class Clearance:
     ) -> tuple[list[Proximity], list[Proximity], tuple[float, float]]:
         """evaluate's proximities, and how far beyond `within` the nearest obstacle pair and
         the nearest arm pair surely are (their bounding-sphere bounds, for `nearby`)."""
-        placements = self._placements()
-        centers = np.array([M.translation for M in placements])
+        placements, centers = self._placements()
         obstacle_bound, arm_bound = self._bounds(centers)
         margins = (
             float(obstacle_bound.min(initial=np.inf)) - within,
@@ -303,11 +355,20 @@ class Clearance:
                 arm_hits.append(Proximity(i, j, d, pa, pb, normal))
         return obstacle_hits, arm_hits, margins
 
-    def minimum_distances(self) -> tuple[float | None, float]:
+    def collision_distances(self) -> tuple[float | None, float]:
+        """minimum_distances' lower bounds (the hulls'), made exact when one is negative:
+        negative exactly when bodies collide, cheap where they are apart."""
+        obstacle, arm = self.minimum_distances(exact=False)
+        if self.has_meshes and (arm < 0.0 or (obstacle is not None and obstacle < 0.0)):
+            return self.minimum_distances()
+        return obstacle, arm
+
+    def minimum_distances(self, exact: bool = True) -> tuple[float | None, float]:
         """(min link-to-obstacle distance or None without obstacles, min arm-to-arm distance),
-        asking coal only for pairs whose bound is below the best distance found so far."""
-        placements = self._placements()
-        centers = np.array([M.translation for M in placements])
+        asking coal only for pairs whose bound is below the best distance found so far; the
+        meshes' own distances, or (exact False) their hulls', lower bounds of them."""
+        distance = self._exact_below if exact else self._hull_below
+        placements, centers = self._placements()
         obstacle_bound, arm_bound = self._bounds(centers)
         transform = _lazy_transforms(placements)
 
@@ -319,11 +380,12 @@ class Clearance:
                 if flat[index] >= best:
                     break
                 i, k = divmod(int(index), len(self.obstacles))
-                best = min(
+                best = self._exact_below(
                     best,
-                    self._distance(
-                        self.links[i], transform(i), self.obstacles[k], self._obstacle_transforms[k]
-                    )[0],
+                    self.links[i],
+                    transform(i),
+                    self.obstacles[k],
+                    self._obstacle_transforms[k],
                 )
             min_obstacle = float(best)
         best = np.inf
@@ -331,7 +393,33 @@ class Clearance:
             if arm_bound[pair] >= best:
                 break
             i, j = self.arm_pairs[pair]
-            best = min(
-                best, self._distance(self.links[i], transform(i), self.links[j], transform(j))[0]
-            )
+            best = distance(best, self.links[i], transform(i), self.links[j], transform(j))
         return min_obstacle, float(best)
+
+    def _hull_below(
+        self, best: float, a: Body, tf_a: coal.Transform3s, b: Body, tf_b: coal.Transform3s
+    ) -> float:
+        result = self._result
+        result.clear()
+        return min(best, coal.distance(a.shape, tf_a, b.shape, tf_b, self._request, result))
+
+    def _exact_below(
+        self, best: float, a: Body, tf_a: coal.Transform3s, b: Body, tf_b: coal.Transform3s
+    ) -> float:
+        """min(best, the exact distance of a and b): the hulls' distance first, a lower bound
+        of the meshes', and the meshes only when it is below best. Overlapping meshes have no
+        signed distance in coal (it reports 0): their contact's penetration depth stands in."""
+        result = self._result
+        result.clear()
+        distance = coal.distance(a.shape, tf_a, b.shape, tf_b, self._request, result)
+        if distance >= best or (a.exact is None and b.exact is None):
+            return min(best, distance)
+        result.clear()
+        shape_a, shape_b = a.exact or a.shape, b.exact or b.shape
+        distance = coal.distance(shape_a, tf_a, shape_b, tf_b, self._request, result)
+        if distance <= 0.0:
+            contact = coal.CollisionResult()
+            if coal.collide(shape_a, tf_a, shape_b, tf_b, self._collide_request, contact):
+                depth = abs(contact.getContact(0).penetration_depth)
+                distance = -max(depth, 1e-9)
+        return min(best, distance)

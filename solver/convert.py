@@ -3,14 +3,18 @@ Nothing below this module sees pydantic."""
 
 from __future__ import annotations
 
+import base64
+import binascii
+
 import numpy as np
 import pinocchio as pin
 
 import schemas
 
-from .catalog import CATALOG, catalog_chain
+from .catalog import CATALOG, catalog_chain, catalog_geometry
 from .chain import Chain, DHRow, chain_from_dh, chain_from_urdf
 from .errors import InvalidInput
+from .geometry import LinkGeometry, MissingMesh, collision_geometry
 from .urdf import URDFLimits
 from .workcell import Arm, Workcell, link_radii
 
@@ -63,13 +67,59 @@ def arm_from_robot(robot: schemas.Robot, index: int, urdf_limits: URDFLimits = U
         chain = chain_from_description(robot.description, urdf_limits)
     except InvalidInput as error:
         raise error.under("description") from None
+    geometry, warning = geometry_from_robot(robot, urdf_limits)
     return Arm(
         name=robot.name or f"robot{index + 1}",
         chain=chain,
         base=se3_from_pose(robot.base),
         tool=se3_from_pose(robot.tool),
         link_radius=link_radii(robot.link_radius, chain.dof),
+        geometry=geometry,
+        geometry_warning=warning,
     )
+
+
+def geometry_from_robot(
+    robot: schemas.Robot, urdf_limits: URDFLimits = URDFLimits()
+) -> tuple[tuple[LinkGeometry, ...], str | None]:
+    """The arm's collision model as `collision` asks: the URDF's (a catalog robot's from its
+    vendored meshes, a request's from its inline ones), or () for the capsules; and, for
+    'auto' on a URDF whose meshes were not all sent, why the capsules stand in."""
+    description = robot.description
+    geometry: tuple[LinkGeometry, ...] = ()
+    if robot.collision == "capsules":
+        return geometry, None
+    if isinstance(description, schemas.CatalogDescription) and description.catalog in CATALOG:
+        geometry = catalog_geometry(description.catalog)
+    elif isinstance(description, schemas.URDFDescription):
+        urdf = description.urdf
+        meshes = {}
+        for uri, text in urdf.meshes.items():
+            try:
+                meshes[uri] = base64.b64decode(text, validate=True)
+            except binascii.Error:
+                raise InvalidInput(
+                    ("description", "urdf", "meshes", uri), "not valid base64"
+                ) from None
+        try:
+            geometry = tuple(
+                collision_geometry(
+                    urdf.xml, urdf.base_link, urdf.tip_link, meshes, False, urdf_limits
+                )
+            )
+        except MissingMesh as missing:
+            if robot.collision == "urdf":
+                raise missing.under("description", "urdf") from None
+            return (), f"{missing.msg}: link capsules (link_radius) stand in for its geometry"
+        except InvalidInput as error:
+            raise error.under("description", "urdf") from None
+    if robot.collision == "urdf" and not geometry:
+        raise InvalidInput(
+            ("collision",),
+            "'urdf' needs a URDF with <collision> elements on the chain; this description has "
+            "none (use 'auto' or 'capsules')",
+        )
+    return geometry, None
 
 
 def workcell_from_schema(

@@ -83,7 +83,7 @@ def _on_path_prefix(
         if k % 256 == 0:
             deadline.check()
         T1, T2 = workcell.tool_poses(q)
-        obstacle, arm = clearance.minimum_distances()  # the link placements just computed
+        obstacle, arm = clearance.collision_distances()  # the link placements just computed
         if arm < 0.0 or (obstacle is not None and obstacle < 0.0):
             count = k
             collided = (

@@ -20,6 +20,7 @@ from pathlib import Path, PurePosixPath
 from xml.etree.ElementTree import tostring
 
 import coal
+import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInput
@@ -27,6 +28,10 @@ from .urdf import URDFLimits, reduced_urdf
 
 MESH_SUFFIXES = (".stl", ".obj", ".dae")
 CATALOG_MESHES = "models"  # solver/models holds example-robot-data/robots/... (package://)
+
+
+class MissingMesh(InvalidInput):
+    """The URDF names a mesh that was not sent with it."""
 
 
 @dataclass(frozen=True)
@@ -41,13 +46,37 @@ class GeometryLimits:
 class LinkGeometry:
     """One <collision> element: its link, the chain joint it moves with (None: fixed to the
     base link) and its shape (a coal primitive, or a BVH mesh) placed in that joint's frame
-    (or the base link's)."""
+    (or the base link's). `hull`: the shape itself, or a mesh's convex hull (it contains the
+    mesh, so its distances are lower bounds of the mesh's); `center`, `radius`: a sphere
+    about the hull's bounding-box centre (shape frame) that contains it."""
 
     name: str  # pinocchio's: <link>_<index>
     link: str
     joint: str | None
     shape: coal.CollisionGeometry
     placement: pin.SE3
+    hull: coal.CollisionGeometry
+    center: np.ndarray
+    radius: float
+
+
+def _link_geometry(model: pin.Model, g: pin.GeometryObject) -> LinkGeometry:
+    shape = g.geometry
+    hull = shape
+    if isinstance(shape, coal.BVHModelBase):
+        shape.buildConvexHull(True, "Qt")
+        hull = shape.convex
+    hull.computeLocalAABB()
+    return LinkGeometry(
+        g.name,
+        model.frames[g.parentFrame].name,
+        model.names[g.parentJoint] if g.parentJoint else None,
+        shape,
+        g.placement.copy(),
+        hull,
+        np.array(hull.aabb_center),
+        float(hull.aabb_radius),
+    )
 
 
 def catalog_mesh_folder() -> Path:
@@ -67,6 +96,9 @@ def collision_geometry(
     `meshes`: the mesh files by their URI as written in the URDF; `catalog`: also the
     vendored catalog meshes (package:// URIs). Errors (InvalidInput) name the field: xml,
     or meshes with the URI."""
+    for uri in meshes:
+        if f'"{uri}"' not in xml and f"'{uri}'" not in xml:
+            raise InvalidInput(("meshes", uri), f"the URDF names no mesh '{uri}'")
     document = reduced_urdf(xml, base_link, tip_link, urdf_limits, fixed_subtrees=True)
     for link in document.findall("link"):
         for visual in link.findall("visual"):
@@ -93,16 +125,7 @@ def collision_geometry(
             ("meshes",),
             f"the meshes hold {triangles} triangles; the limit is {limits.max_triangles}",
         )
-    return [
-        LinkGeometry(
-            g.name,
-            model.frames[g.parentFrame].name,
-            model.names[g.parentJoint] if g.parentJoint else None,
-            g.geometry,
-            g.placement.copy(),
-        )
-        for g in geometry.geometryObjects
-    ]
+    return [_link_geometry(model, g) for g in geometry.geometryObjects]
 
 
 def _place_meshes(document, meshes: Mapping[str, bytes], catalog: bool, folder: Path):
@@ -127,7 +150,7 @@ def _place_meshes(document, meshes: Mapping[str, bytes], catalog: bool, folder: 
             and uri.startswith("package://example-robot-data/")
             and ".." not in PurePosixPath(uri).parts
         ):
-            raise InvalidInput(
+            raise MissingMesh(
                 ("meshes",),
                 f"the URDF's mesh '{uri}' is not among the meshes sent with it "
                 "(description.urdf.meshes, by that URI)",

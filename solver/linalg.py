@@ -68,8 +68,8 @@ def damped_pseudo_inverse(
     basis is wanted, which proves s_min >= eps on most steps (J^+ is then the exact one);
     the SVD otherwise."""
     m, n = J.shape
-    if m == 0:
-        return PseudoInverse(np.zeros((n, 0)), np.zeros((0, n)), 0, np.eye(n))
+    if m == 0 or n == 0:  # no rows, or no freedom (a self-motion with no null space)
+        return PseudoInverse(np.zeros((n, m)), np.zeros((0, n)), 0, np.eye(n))
     J = np.ascontiguousarray(J, dtype=np.float64)
     wanted = null_space and m < n
     try:

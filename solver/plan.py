@@ -330,7 +330,9 @@ def plan(
     metrics = trajectory_metrics(
         delivered.timed, delivered.verdict, delivered.segments, compute_started=started
     )
-    warnings = list(delivered.warnings)
+    warnings = [
+        f"{arm.name}: {arm.geometry_warning}" for arm in workcell.arms if arm.geometry_warning
+    ] + list(delivered.warnings)
     if request.mode == "pinv" and metrics.max_joint_limit_violation > LIMIT_ROUNDING:
         warnings.append(
             f"joint limits exceeded by up to {metrics.max_joint_limit_violation:.3g} (pinv mode "

@@ -366,8 +366,11 @@ class Verifier:
             joint_id: c for c, joint_id in enumerate(j for ids in wc.arm_joint_ids for j in ids)
         }
         for b, body in enumerate(self.clearance.links):
+            if body.joint_id == 0:  # fixed to the world (a base link's shape)
+                continue
             ids = wc.arm_joint_ids[body.arm]
-            extent = float(np.linalg.norm(body.local.translation)) + body.half_length + body.radius
+            center = body.local.translation if body.center is None else body.local.act(body.center)
+            extent = float(np.linalg.norm(center)) + body.half_length + body.radius
             position = ids.index(body.joint_id)
             for i in range(position, -1, -1):
                 joint_id = ids[i]
@@ -398,7 +401,7 @@ class Verifier:
             forward(model, data, Q[k])
             T_R[k] = placement(model, data, f1).actInv(placement(model, data, f2)).homogeneous
             if with_clearance:
-                o, a = self.clearance.minimum_distances()
+                o, a = self.clearance.collision_distances()
                 obstacle[k] = np.inf if o is None else o
                 arm[k] = a
         return T_R[:, :3, :3], T_R[:, :3, 3], obstacle, arm
@@ -505,6 +508,9 @@ class _Reading:
         self.worst_limit = 0.0
         self.min_obstacle: float | None = math.inf if self.has_obstacles else None
         self.min_arm = math.inf
+        # (obstacle, arm, q) rows whose distances went into the minima: lower bounds where the
+        # bodies are meshes (their hulls'), made exact in `verdict`.
+        self.measured: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     def segment(self, index: int, segment: CheckedSegment) -> list[Violation]:
         """Every promise the segment breaks, up to its first collision at a sample."""
@@ -530,6 +536,7 @@ class _Reading:
         if self.min_obstacle is not None:
             self.min_obstacle = min(self.min_obstacle, float(self.obstacle[span].min()))
         self.min_arm = min(self.min_arm, float(self.arm[span].min()))
+        self.measured.append((self.obstacle[span], self.arm[span], self.q[span]))
         return violations
 
     def _read_samples(self, segment: CheckedSegment) -> int:
@@ -600,6 +607,7 @@ class _Reading:
                 violations += self._probe_collisions(
                     index, t[points], obstacle[in_clear], arm[in_clear]
                 )
+                self.measured.append((obstacle[in_clear], arm[in_clear], Q[points]))
         if path_checked:
             checked = on_sample | np.isin(np.arange(len(t)), need)
             violations += self._path(index, commanded, t[checked], R[checked], p[checked])
@@ -660,4 +668,32 @@ class _Reading:
         if self.worst_position is not None and self.worst_orientation is not None:
             path = (self.worst_position, self.worst_orientation)
         min_arm = float(self.min_arm) if done.any() else math.inf
-        return Verdict(violation, path, self.worst_limit, self.min_obstacle, min_arm, relative)
+        min_obstacle = self.min_obstacle
+        if self.verifier.clearance.has_meshes and self.measured:
+            min_obstacle, min_arm = self._exact_minima(min_obstacle, min_arm)
+        return Verdict(violation, path, self.worst_limit, min_obstacle, min_arm, relative)
+
+    def _exact_minima(
+        self, min_obstacle: float | None, min_arm: float
+    ) -> tuple[float | None, float]:
+        """The least distances on the meshes themselves: the measured rows in the order of
+        their lower bounds, each made exact, until the next bound is no lower than the best
+        exact distance found (branch and bound: few rows are evaluated)."""
+        wc, clearance = self.verifier.workcell, self.verifier.clearance
+        obstacle = np.concatenate([m[0] for m in self.measured])
+        arm = np.concatenate([m[1] for m in self.measured])
+        Q = np.concatenate([m[2] for m in self.measured])
+        best = [math.inf, math.inf]
+        for which, bounds in ((0, obstacle), (1, arm)):
+            if which == 0 and min_obstacle is None:
+                continue
+            for count, k in enumerate(np.argsort(bounds)):
+                if bounds[k] >= best[which]:
+                    break
+                if count % 64 == 0:
+                    self.deadline.check()
+                pin.forwardKinematics(wc.model, wc.data, Q[k])
+                exact = clearance.minimum_distances()
+                value = exact[which]
+                best[which] = min(best[which], math.inf if value is None else value)
+        return (None if min_obstacle is None else float(best[0])), float(best[1])

@@ -15,6 +15,7 @@ import pinocchio as pin
 
 from .chain import Chain
 from .errors import InvalidInput
+from .geometry import LinkGeometry
 
 
 @dataclass(frozen=True)
@@ -24,6 +25,8 @@ class Arm:
     base: pin.SE3  # B: arm base in the world
     tool: pin.SE3  # Tl: held part's frame in the arm's last frame
     link_radius: tuple[float, ...]  # one capsule radius per link
+    geometry: tuple[LinkGeometry, ...] = ()  # the URDF's collision model; () = the capsules
+    geometry_warning: str | None = None  # why the capsules stand in for a URDF's geometry
 
 
 @dataclass(frozen=True)

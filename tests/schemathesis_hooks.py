@@ -9,7 +9,9 @@ cross-field rules the schema cannot state
 - `start` / `positions`: when given, exactly N values (N from the chosen descriptions);
 - a DH row: upper - lower at least 1e-3;
 - a URDF description: its `xml` is a small real 6-joint arm (a URDF's validity is not JSON
-  Schema), `base_link` / `tip_link` its links, a per-joint `acceleration` list 6 long;
+  Schema), `base_link` / `tip_link` its links, a per-joint `acceleration` list 6 long, no
+  `meshes` (it names none); `collision: "urdf"` only on a catalog URDF robot (the others
+  have no <collision> elements);
 - `link_radius` as a list: one per link; the two robot names differ;
 - `timing.limits[].joint` and `secondary.absolute[].robot` name joints / robots that exist;
 
@@ -73,11 +75,16 @@ def _fix_robot(robot: dict) -> None:
     if "urdf" in description:
         urdf = description["urdf"]
         urdf.update(xml=ARM_URDF, base_link="base_link", tip_link="tip")
+        urdf.pop("meshes", None)  # the sample arm names no mesh
         acceleration = urdf.get("acceleration")
         if isinstance(acceleration, list):
             urdf["acceleration"] = [max(a, 1.0) for a in (acceleration * 6)[:6]] or None
         elif acceleration is not None:
             urdf["acceleration"] = max(acceleration, 1.0)
+    if robot.get("collision") == "urdf" and "urdf" not in description and description.get("catalog") not in ("ur5", "panda"):
+        robot["collision"] = "auto"  # 'urdf' needs <collision> elements (the sample arm has none)
+    if robot.get("collision") == "urdf" and "urdf" in description:
+        robot["collision"] = "auto"
     radius = robot.get("link_radius")
     if isinstance(radius, list):
         dof = len(_joint_names(robot))

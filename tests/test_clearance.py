@@ -22,7 +22,10 @@ WITHIN = (0.0, 0.05, 0.2, math.inf)
 
 @pytest.fixture(scope="module")
 def workcell():
-    return build(two_ur5_workcell_dict())
+    cell = two_ur5_workcell_dict()
+    for robot in cell["robots"]:
+        robot["collision"] = "capsules"  # these tests hold the capsule model to closed forms
+    return build(cell)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -137,7 +137,149 @@ def test_inline_meshes_replace_files_and_bad_ones_are_refused_naming_the_uri():
         collision_geometry(xml, "base_link", "tool0", meshes, limits=GeometryLimits(max_triangles=1000))
     assert large.value.loc == ("meshes",) and "triangles" in large.value.msg
     # A path on this machine is a URI like any other: not sent, refused.
-    local = xml.replace(prefix + "robots/ur_description/meshes/ur5/collision/base.stl", str(Path("/etc/passwd")))
+    base = prefix + "robots/ur_description/meshes/ur5/collision/base.stl"
+    local = xml.replace(base, str(Path("/etc/passwd")))
     with pytest.raises(InvalidInput) as absolute:
-        collision_geometry(local, "base_link", "tool0", meshes)
+        collision_geometry(local, "base_link", "tool0", {k: v for k, v in meshes.items() if k != base})
     assert absolute.value.loc == ("meshes",) and "/etc/passwd" in absolute.value.msg
+    # A mesh sent under a URI the URDF does not name (a typo) is refused, naming it.
+    with pytest.raises(InvalidInput) as unknown:
+        collision_geometry(xml, "base_link", "tool0", {**meshes, prefix + "robots/typo.stl": b"x"})
+    assert unknown.value.loc == ("meshes", prefix + "robots/typo.stl")
+
+
+def _reference_arm_distances(body: dict, q_samples: np.ndarray) -> np.ndarray:
+    """Per sample, the least distance between the two arms by pinocchio alone: each arm's
+    model and collision GeometryModel from example-robot-data's full UR5 URDF and meshes,
+    placed by its base, plus the flange-to-held-part capsule Tandem adds per arm; one
+    GeometryModel holds both arms' objects and pin.computeDistance measures every pair of
+    one arm's object against the other's, except the two hands (the objects on each arm's
+    last joint: the parts meet by design)."""
+    model, arm_geometry = reference_geometry(UR5_URDF)
+    data, arm_data = model.createData(), pin.GeometryData(arm_geometry)
+    robots = body["workcell"]["robots"]
+    bases = [build(body["workcell"]).arms[k].base for k in range(2)]
+    both = pin.GeometryModel()
+    objects = []  # (arm, reference object index or None for the capsule, hand)
+    for arm in range(2):
+        for index, g in enumerate(arm_geometry.geometryObjects):
+            both.addGeometryObject(pin.GeometryObject(f"{arm}/{g.name}", 0, pin.SE3.Identity(), g.geometry))
+            objects.append((arm, index, model.names[g.parentJoint] == "wrist_3_joint"))
+        radius = robots[arm].get("link_radius", 0.05)
+        length = robots[arm]["tool"]["position"]["z"]
+        both.addGeometryObject(pin.GeometryObject(f"{arm}/tool", 0, pin.SE3.Identity(), coal.Capsule(radius, length)))
+        objects.append((arm, None, True))
+    pairs = [(i, j) for i, (a, _, hand_a) in enumerate(objects) for j, (b, _, hand_b) in enumerate(objects)
+             if a == 0 and b == 1 and not (hand_a and hand_b)]
+    for i, j in pairs:
+        both.addCollisionPair(pin.CollisionPair(i, j))
+    both_data = pin.GeometryData(both)
+    tool0 = model.getFrameId("tool0")
+    minima = []
+    for q in q_samples:
+        for arm in range(2):
+            reference_q = pin.neutral(model)
+            for k in range(6):
+                reference_q[model.joints[k + 1].idx_q] = q[6 * arm + k]
+            pin.framesForwardKinematics(model, data, reference_q)
+            pin.updateGeometryPlacements(model, data, arm_geometry, arm_data)
+            root = bases[arm] * data.oMf[model.getFrameId("base_link")].inverse()
+            for k, (owner, index, _) in enumerate(objects):
+                if owner != arm:
+                    continue
+                if index is None:  # the capsule along the tool's z from the flange, centred
+                    length = robots[arm]["tool"]["position"]["z"]
+                    both_data.oMg[k] = root * data.oMf[tool0] * pin.SE3(np.eye(3), np.array([0.0, 0.0, length / 2]))
+                else:
+                    both_data.oMg[k] = root * arm_data.oMg[index]
+        distances = [pin.computeDistance(both, both_data, p).min_distance for p in range(len(pairs))]
+        minima.append(min(distances))
+    return np.array(minima)
+
+
+@pytest.mark.parametrize("mode", ["pinv", "hqp"])
+def test_the_reported_arm_distance_is_pinocchios_on_the_returned_samples(mode):
+    # The reversal example (two catalog UR5s, arm clearance 2 cm): its min_arm_distance,
+    # measured on the real meshes, against pinocchio's computeDistance on every returned sample.
+    from planning import example, positions, run
+
+    body = {**example("reversal_then_mate"), "mode": mode}
+    trajectory = run(body)
+    assert trajectory.status == "succeeded"
+    reference = _reference_arm_distances(body, positions(trajectory))
+    assert trajectory.metrics.min_arm_distance == pytest.approx(reference.min(), abs=1e-3)
+    assert reference.min() >= 0.02 - 1e-3  # the requested clearance holds on the real geometry
+
+
+def _inline_ur5_request() -> dict:
+    """The square with its right UR5 as a URDF of its own, every collision mesh sent inline."""
+    import base64
+
+    from planning import example
+
+    folder = catalog_mesh_folder() / "example-robot-data"
+    meshes = {"package://example-robot-data/" + str(p.relative_to(folder)): base64.b64encode(p.read_bytes()).decode()
+              for p in (folder / "robots" / "ur_description" / "meshes" / "ur5" / "collision").glob("*.stl")}
+    request = example("square_two_ur5")
+    request["workcell"]["robots"][1]["description"] = {
+        "urdf": {"xml": erd_urdf(UR5_URDF), "base_link": "base_link", "tip_link": "tool0", "meshes": meshes}}
+    return request
+
+
+FOREARM = "package://example-robot-data/robots/ur_description/meshes/ur5/collision/forearm.stl"
+MESHES = ["body", "workcell", "robots", 1, "description", "urdf", "meshes"]
+
+
+@pytest.mark.parametrize(
+    ("change", "loc", "words"),
+    [
+        (lambda m: m.update({"package://example-robot-data/robots/typo.stl": "AAAA"}), MESHES + ["package://example-robot-data/robots/typo.stl"], "names no mesh"),
+        (lambda m: m.update({FOREARM: "AAAA"}), MESHES + [FOREARM], "could not be read"),
+        (lambda m: m.update({FOREARM: "not base64!"}), MESHES + [FOREARM], "not valid base64"),
+    ],
+)
+def test_bad_meshes_are_422_naming_the_mesh(change, loc, words):
+    from fastapi.testclient import TestClient
+
+    from service.app import app
+
+    request = _inline_ur5_request()
+    change(request["workcell"]["robots"][1]["description"]["urdf"]["meshes"])
+    with TestClient(app) as client:
+        response = client.post("/v1/plan", json=request)
+    assert response.status_code == 422 and response.headers["content-type"] == "application/problem+json", response.text
+    errors = response.json()["errors"]
+    assert any(e["loc"] == loc and words in e["msg"] for e in errors), errors
+
+
+def test_inline_meshes_plan_like_the_catalogs_and_a_missing_one_falls_back_to_capsules_with_a_warning():
+    from planning import example, run
+
+    request = _inline_ur5_request()
+    request["secondary"] = {"arm_clearance": True}
+    inline, catalog = run(request), run({**example("square_two_ur5"), "secondary": {"arm_clearance": True}})
+    assert inline.status == catalog.status == "succeeded" and not inline.warnings
+    assert inline.metrics.min_arm_distance == pytest.approx(catalog.metrics.min_arm_distance, abs=1e-9)
+    # 'auto' with a mesh missing: the arm's capsules, said so; 'urdf': refused, naming meshes.
+    del request["workcell"]["robots"][1]["description"]["urdf"]["meshes"][FOREARM]
+    fallback = run(request)
+    assert fallback.status == "succeeded"
+    assert any(w.startswith("right: ") and "forearm.stl" in w and "capsules" in w for w in fallback.warnings), fallback.warnings
+    request["workcell"]["robots"][1]["collision"] = "urdf"
+    with pytest.raises(InvalidInput) as strict:
+        run(request)
+    assert strict.value.loc[-1] == "meshes" and "forearm.stl" in strict.value.msg
+
+
+def test_too_many_triangles_is_refused_before_planning():
+    from solver.convert import workcell_from_schema
+    import schemas
+
+    request = _inline_ur5_request()
+    limits = GeometryLimits(max_triangles=1000)
+    with pytest.raises(InvalidInput) as large:
+        collision_geometry(request["workcell"]["robots"][1]["description"]["urdf"]["xml"], "base_link", "tool0",
+                           {k: __import__("base64").b64decode(v) for k, v in request["workcell"]["robots"][1]["description"]["urdf"]["meshes"].items()},
+                           limits=limits)
+    assert "triangles" in large.value.msg
+    assert workcell_from_schema(schemas.Workcell.model_validate(request["workcell"])).arms[1].geometry

@@ -169,7 +169,8 @@ def test_all_backends_give_the_same_trajectory_with_active_limits():
 
 def test_velocity_dampers_keep_the_obstacle_distance():
     body = example("square_two_ur5")
-    body["workcell"]["obstacles"] = [{"type": "sphere", "center": {"x": -0.05, "y": 0.25, "z": 0.45}, "radius": 0.05}]
+    # 8 mm from the left UR5's real upper arm (its mesh) at the closest, without avoidance.
+    body["workcell"]["obstacles"] = [{"type": "sphere", "center": {"x": -0.05, "y": 0.36, "z": 0.45}, "radius": 0.05}]
     body.update(mode="hqp", secondary={"obstacle_avoidance": True})
     trajectory = run(body)
     assert trajectory.status == "succeeded" and trajectory.metrics.max_position_error <= 1e-3

@@ -37,7 +37,10 @@ WITHIN = 0.5  # m: nearby pairs well beyond the dampers' range
 
 @pytest.fixture(scope="module")
 def workcell():
-    return build(two_ur5_workcell_dict())
+    cell = two_ur5_workcell_dict()
+    for robot in cell["robots"]:
+        robot["collision"] = "capsules"  # these tests hold rows to the capsule model's distances
+    return build(cell)
 
 
 def workcell_speed_bounds(workcell) -> JointSpeedBounds:

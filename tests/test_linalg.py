@@ -136,3 +136,13 @@ def test_a_rank_deficient_matrix_falls_back_to_the_svd():
         check_projector(J, result.projector, 5)
         assert np.abs(J @ result.null_space).max() <= 1e-10
         assert result.null_space.shape == (12, 7)
+
+
+def test_no_rows_or_no_columns_give_numpys_empty_pseudo_inverse():
+    # A self-motion composite through an empty null space (a 5-joint cell under J_R's six
+    # rows) is J_C N with no columns: nothing to invert, nothing to move.
+    for shape in [(0, 4), (3, 0), (0, 0)]:
+        J = np.zeros(shape)
+        result = damped_pseudo_inverse(J, null_space=True)
+        assert result.pinv.shape == np.linalg.pinv(J).shape and result.rank == 0
+        assert result.null_space.shape == (shape[1], shape[1])

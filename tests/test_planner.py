@@ -106,7 +106,8 @@ def test_approach_then_mate_converges_with_the_arms_apart():
 
 def test_obstacle_beside_the_path_is_kept_farther():
     body = example("square_two_ur5")
-    body["workcell"]["obstacles"] = [{"type": "sphere", "center": {"x": -0.05, "y": 0.25, "z": 0.45}, "radius": 0.05}]
+    # 8 mm from the left UR5's real upper arm (its mesh) at the closest, without avoidance.
+    body["workcell"]["obstacles"] = [{"type": "sphere", "center": {"x": -0.05, "y": 0.36, "z": 0.45}, "radius": 0.05}]
     results = {}
     for avoid in (False, True):
         body["secondary"] = {"obstacle_avoidance": avoid}

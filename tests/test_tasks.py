@@ -45,7 +45,10 @@ CONFIGURATIONS = 4
 
 @pytest.fixture(scope="module")
 def workcell():
-    return build(two_ur5_workcell_dict())
+    cell = two_ur5_workcell_dict()
+    for robot in cell["robots"]:
+        robot["collision"] = "capsules"  # these tests hold rows to the capsule model's distances
+    return build(cell)
 
 
 # --- the harness --------------------------------------------------------------------------
