@@ -9,6 +9,7 @@ farther apart than the distance of interest before coal is asked.
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 
@@ -364,62 +365,72 @@ class Clearance:
         return obstacle, arm
 
     def minimum_distances(self, exact: bool = True) -> tuple[float | None, float]:
-        """(min link-to-obstacle distance or None without obstacles, min arm-to-arm distance),
-        asking coal only for pairs whose bound is below the best distance found so far; the
-        meshes' own distances, or (exact False) their hulls', lower bounds of them."""
-        distance = self._exact_below if exact else self._hull_below
+        """(min link-to-obstacle distance or None without obstacles, min arm-to-arm distance):
+        the meshes' own distances, or (exact False) their hulls', lower bounds of them. Best
+        first: each pair waits under its best lower bound (bounding spheres, then its hulls'
+        distance), and coal measures the next finer one only while that bound is below the
+        least distance found so far."""
         placements, centers = self._placements()
         obstacle_bound, arm_bound = self._bounds(centers)
         transform = _lazy_transforms(placements)
-
         min_obstacle = None
         if self.obstacles:
-            best = np.inf
-            flat = obstacle_bound.ravel()
-            for index in np.argsort(flat):
-                if flat[index] >= best:
-                    break
-                i, k = divmod(int(index), len(self.obstacles))
-                best = self._exact_below(
-                    best,
-                    self.links[i],
-                    transform(i),
-                    self.obstacles[k],
-                    self._obstacle_transforms[k],
-                )
-            min_obstacle = float(best)
-        best = np.inf
-        for pair in np.argsort(arm_bound):
-            if arm_bound[pair] >= best:
-                break
-            i, j = self.arm_pairs[pair]
-            best = distance(best, self.links[i], transform(i), self.links[j], transform(j))
-        return min_obstacle, float(best)
+            count = len(self.obstacles)
+            min_obstacle = self._least(
+                obstacle_bound.ravel(),
+                lambda index: (
+                    self.links[index // count],
+                    transform(index // count),
+                    self.obstacles[index % count],
+                    self._obstacle_transforms[index % count],
+                ),
+                exact,
+            )
+        pairs = self.arm_pairs
+        min_arm = self._least(
+            arm_bound,
+            lambda index: (
+                self.links[pairs[index][0]],
+                transform(pairs[index][0]),
+                self.links[pairs[index][1]],
+                transform(pairs[index][1]),
+            ),
+            exact,
+        )
+        return min_obstacle, min_arm
 
-    def _hull_below(
-        self, best: float, a: Body, tf_a: coal.Transform3s, b: Body, tf_b: coal.Transform3s
-    ) -> float:
-        result = self._result
-        result.clear()
-        return min(best, coal.distance(a.shape, tf_a, b.shape, tf_b, self._request, result))
+    def _least(self, bounds: np.ndarray, pair, exact: bool) -> float:
+        """The least distance over pairs 0..len(bounds)-1 (bounds: lower bounds of each;
+        pair(index): its two bodies and transforms), branch and bound, best first."""
+        waiting = [(float(b), 0, index) for index, b in enumerate(bounds)]  # (bound, level, pair)
+        heapq.heapify(waiting)
+        best = math.inf
+        while waiting and waiting[0][0] < best:
+            bound, level, index = heapq.heappop(waiting)
+            a, tf_a, b, tf_b = pair(index)
+            if level == 0:  # the shapes the planner uses (a mesh's hull)
+                result = self._result
+                result.clear()
+                distance = coal.distance(a.shape, tf_a, b.shape, tf_b, self._request, result)
+                if exact and (a.exact is not None or b.exact is not None):
+                    heapq.heappush(waiting, (distance, 1, index))
+                else:
+                    best = min(best, distance)
+            else:
+                best = min(best, self._mesh_distance(a, tf_a, b, tf_b))
+        return best
 
-    def _exact_below(
-        self, best: float, a: Body, tf_a: coal.Transform3s, b: Body, tf_b: coal.Transform3s
+    def _mesh_distance(
+        self, a: Body, tf_a: coal.Transform3s, b: Body, tf_b: coal.Transform3s
     ) -> float:
-        """min(best, the exact distance of a and b): the hulls' distance first, a lower bound
-        of the meshes', and the meshes only when it is below best. Overlapping meshes have no
-        signed distance in coal (it reports 0): their contact's penetration depth stands in."""
+        """The distance of a and b on their exact shapes. Overlapping meshes have no signed
+        distance in coal (it reports 0): their contact's penetration depth stands in."""
         result = self._result
-        result.clear()
-        distance = coal.distance(a.shape, tf_a, b.shape, tf_b, self._request, result)
-        if distance >= best or (a.exact is None and b.exact is None):
-            return min(best, distance)
         result.clear()
         shape_a, shape_b = a.exact or a.shape, b.exact or b.shape
         distance = coal.distance(shape_a, tf_a, shape_b, tf_b, self._request, result)
         if distance <= 0.0:
             contact = coal.CollisionResult()
             if coal.collide(shape_a, tf_a, shape_b, tf_b, self._collide_request, contact):
-                depth = abs(contact.getContact(0).penetration_depth)
-                distance = -max(depth, 1e-9)
-        return min(best, distance)
+                distance = -max(abs(contact.getContact(0).penetration_depth), 1e-9)
+        return distance

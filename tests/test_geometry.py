@@ -148,19 +148,20 @@ def test_inline_meshes_replace_files_and_bad_ones_are_refused_naming_the_uri():
     assert unknown.value.loc == ("meshes", prefix + "robots/typo.stl")
 
 
-def _reference_arm_distances(body: dict, q_samples: np.ndarray) -> np.ndarray:
-    """Per sample, the least distance between the two arms by pinocchio alone: each arm's
-    model and collision GeometryModel from example-robot-data's full UR5 URDF and meshes,
-    placed by its base, plus the flange-to-held-part capsule Tandem adds per arm; one
-    GeometryModel holds both arms' objects and pin.computeDistance measures every pair of
-    one arm's object against the other's, except the two hands (the objects on each arm's
-    last joint: the parts meet by design)."""
+def _reference_distances(body: dict, q_samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample, the least obstacle distance and the least distance between the two arms,
+    by pinocchio alone: each arm's model and collision GeometryModel from example-robot-data's
+    full UR5 URDF and meshes, placed by its base, plus the flange-to-held-part capsule Tandem
+    adds per arm and the request's spheres; one GeometryModel holds them all and
+    pin.computeDistance measures every arm object against every sphere, and every pair of one
+    arm's object and the other's except the two hands (the objects on each arm's last joint:
+    the parts meet by design). Obstacle minima are inf without obstacles."""
     model, arm_geometry = reference_geometry(UR5_URDF)
     data, arm_data = model.createData(), pin.GeometryData(arm_geometry)
     robots = body["workcell"]["robots"]
     bases = [build(body["workcell"]).arms[k].base for k in range(2)]
     both = pin.GeometryModel()
-    objects = []  # (arm, reference object index or None for the capsule, hand)
+    objects = []  # (arm or -1 for a sphere, reference object index or None for the capsule, hand)
     for arm in range(2):
         for index, g in enumerate(arm_geometry.geometryObjects):
             both.addGeometryObject(pin.GeometryObject(f"{arm}/{g.name}", 0, pin.SE3.Identity(), g.geometry))
@@ -169,13 +170,23 @@ def _reference_arm_distances(body: dict, q_samples: np.ndarray) -> np.ndarray:
         length = robots[arm]["tool"]["position"]["z"]
         both.addGeometryObject(pin.GeometryObject(f"{arm}/tool", 0, pin.SE3.Identity(), coal.Capsule(radius, length)))
         objects.append((arm, None, True))
-    pairs = [(i, j) for i, (a, _, hand_a) in enumerate(objects) for j, (b, _, hand_b) in enumerate(objects)
-             if a == 0 and b == 1 and not (hand_a and hand_b)]
-    for i, j in pairs:
+    spheres = [o for o in body["workcell"].get("obstacles", []) if o["type"] == "sphere"]
+    assert len(spheres) == len(body["workcell"].get("obstacles", []))
+    for k, sphere in enumerate(spheres):
+        center = np.array([sphere["center"].get(axis, 0.0) for axis in "xyz"])
+        both.addGeometryObject(pin.GeometryObject(f"sphere{k}", 0, pin.SE3(np.eye(3), center), coal.Sphere(sphere["radius"])))
+        objects.append((-1, None, False))
+    arm_pairs = [(i, j) for i, (a, _, hand_a) in enumerate(objects) for j, (b, _, hand_b) in enumerate(objects)
+                 if a == 0 and b == 1 and not (hand_a and hand_b)]
+    obstacle_pairs = [(i, j) for i, (a, _, _) in enumerate(objects) for j, (b, _, _) in enumerate(objects) if a >= 0 and b == -1]
+    for i, j in arm_pairs + obstacle_pairs:
         both.addCollisionPair(pin.CollisionPair(i, j))
     both_data = pin.GeometryData(both)
+    for k, (owner, _, _) in enumerate(objects):
+        if owner == -1:  # the spheres stay where the model put them
+            both_data.oMg[k] = both.geometryObjects[k].placement
     tool0 = model.getFrameId("tool0")
-    minima = []
+    arm_minima, obstacle_minima = [], []
     for q in q_samples:
         for arm in range(2):
             reference_q = pin.neutral(model)
@@ -192,9 +203,10 @@ def _reference_arm_distances(body: dict, q_samples: np.ndarray) -> np.ndarray:
                     both_data.oMg[k] = root * data.oMf[tool0] * pin.SE3(np.eye(3), np.array([0.0, 0.0, length / 2]))
                 else:
                     both_data.oMg[k] = root * arm_data.oMg[index]
-        distances = [pin.computeDistance(both, both_data, p).min_distance for p in range(len(pairs))]
-        minima.append(min(distances))
-    return np.array(minima)
+        distances = [pin.computeDistance(both, both_data, p).min_distance for p in range(len(arm_pairs) + len(obstacle_pairs))]
+        arm_minima.append(min(distances[: len(arm_pairs)]))
+        obstacle_minima.append(min(distances[len(arm_pairs):], default=np.inf))
+    return np.array(obstacle_minima), np.array(arm_minima)
 
 
 @pytest.mark.parametrize("mode", ["pinv", "hqp"])
@@ -206,7 +218,7 @@ def test_the_reported_arm_distance_is_pinocchios_on_the_returned_samples(mode):
     body = {**example("reversal_then_mate"), "mode": mode}
     trajectory = run(body)
     assert trajectory.status == "succeeded"
-    reference = _reference_arm_distances(body, positions(trajectory))
+    reference = _reference_distances(body, positions(trajectory))[1]
     assert trajectory.metrics.min_arm_distance == pytest.approx(reference.min(), abs=1e-3)
     assert reference.min() >= 0.02 - 1e-3  # the requested clearance holds on the real geometry
 
@@ -283,3 +295,27 @@ def test_too_many_triangles_is_refused_before_planning():
                            limits=limits)
     assert "triangles" in large.value.msg
     assert workcell_from_schema(schemas.Workcell.model_validate(request["workcell"])).arms[1].geometry
+
+
+def test_the_fixture_the_capsules_miss_is_kept_clear_of_the_real_upper_arm():
+    # examples/fixture_two_ur5.json: a 2 cm peg 8 mm from the left UR5's upper arm, which sits
+    # 0.136 m off the line between its joints. Without obstacle avoidance, the capsule model
+    # passes the square as 13 cm clear, while its samples drive the real upper arm into the
+    # peg; the real model refuses that path (a collision), and with avoidance keeps the peg
+    # clear in both modes. Distances by pinocchio's computeDistance on the returned samples.
+    from planning import example, positions, run
+
+    body = example("fixture_two_ur5")
+    unaware = {**body, "secondary": {**body["secondary"], "obstacle_avoidance": False}}
+    capsules = {**unaware, "workcell": {**body["workcell"], "robots": [{**r, "collision": "capsules"} for r in body["workcell"]["robots"]]}}
+    blind = run(capsules)
+    assert blind.status == "succeeded" and blind.metrics.min_obstacle_distance > 0.1
+    assert _reference_distances(body, positions(blind))[0].min() < -0.005  # the real arm would hit it
+    refused = run(unaware)
+    assert refused.status == "failed" and refused.failure.kind == "collision"
+    for mode in ("pinv", "hqp"):
+        trajectory = run({**body, "mode": mode})
+        assert trajectory.status == "succeeded"
+        obstacle = _reference_distances(body, positions(trajectory))[0]
+        assert obstacle.min() > 0.0
+        assert trajectory.metrics.min_obstacle_distance == pytest.approx(obstacle.min(), abs=1e-3)
