@@ -288,12 +288,16 @@ class Clearance:
         least its bound at q' less both arms' moves."""
         last = self._last
         if last is not None and last[0] == within:
-            first, second = _arm_moves(q, last[1], self._lever, self._split)
+            first, second = self.moved(q, last[1])
             if last[2] > max(first, second) and last[3] > first + second:
                 return [], []
         obstacle_hits, arm_hits, (obstacle_margin, arm_margin) = self._evaluate(within)
         self._last = (within, q.copy(), obstacle_margin, arm_margin)
         return obstacle_hits, arm_hits
+
+    def moved(self, q: np.ndarray, q_last: np.ndarray) -> tuple[float, float]:
+        """How far each arm's body centres can have moved from q_last to q, at most (m)."""
+        return _arm_moves(q, q_last, self._lever, self._split)
 
     def _levers(self) -> np.ndarray:
         """Per joint, a bound on how fast a body centre downstream moves per unit of joint
@@ -357,19 +361,21 @@ class Clearance:
         return obstacle_hits, arm_hits, margins
 
     def collision_distances(self) -> tuple[float | None, float]:
-        """minimum_distances' lower bounds (the hulls'), made exact when one is negative:
-        negative exactly when bodies collide, cheap where they are apart."""
-        obstacle, arm = self.minimum_distances(exact=False)
-        if self.has_meshes and (arm < 0.0 or (obstacle is not None and obstacle < 0.0)):
-            return self.minimum_distances()
-        return obstacle, arm
+        """Lower bounds of minimum_distances, negative exactly when bodies collide: a mesh
+        pair is measured on its meshes only where its hulls overlap."""
+        return self.minimum_distances(refine_below=0.0)
 
-    def minimum_distances(self, exact: bool = True) -> tuple[float | None, float]:
+    def minimum_distances(
+        self, exact: bool = True, refine_below: float | None = None
+    ) -> tuple[float | None, float]:
         """(min link-to-obstacle distance or None without obstacles, min arm-to-arm distance):
-        the meshes' own distances, or (exact False) their hulls', lower bounds of them. Best
+        the meshes' own distances, or (exact False) their hulls', lower bounds of them; with
+        `refine_below`, the meshes' only for pairs whose hulls are closer than that. Best
         first: each pair waits under its best lower bound (bounding spheres, then its hulls'
         distance), and coal measures the next finer one only while that bound is below the
         least distance found so far."""
+        if refine_below is None:
+            refine_below = math.inf if exact else -math.inf
         placements, centers = self._placements()
         obstacle_bound, arm_bound = self._bounds(centers)
         transform = _lazy_transforms(placements)
@@ -384,7 +390,7 @@ class Clearance:
                     self.obstacles[index % count],
                     self._obstacle_transforms[index % count],
                 ),
-                exact,
+                refine_below,
             )
         pairs = self.arm_pairs
         min_arm = self._least(
@@ -395,30 +401,36 @@ class Clearance:
                 self.links[pairs[index][1]],
                 transform(pairs[index][1]),
             ),
-            exact,
+            refine_below,
         )
         return min_obstacle, min_arm
 
-    def _least(self, bounds: np.ndarray, pair, exact: bool) -> float:
+    def _least(self, bounds: np.ndarray, pair, refine_below: float) -> float:
         """The least distance over pairs 0..len(bounds)-1 (bounds: lower bounds of each;
-        pair(index): its two bodies and transforms), branch and bound, best first."""
-        waiting = [(float(b), 0, index) for index, b in enumerate(bounds)]  # (bound, level, pair)
-        heapq.heapify(waiting)
-        best = math.inf
-        while waiting and waiting[0][0] < best:
-            bound, level, index = heapq.heappop(waiting)
-            a, tf_a, b, tf_b = pair(index)
-            if level == 0:  # the shapes the planner uses (a mesh's hull)
+        pair(index): its two bodies and transforms), branch and bound, best first; a mesh
+        pair's hull distance is refined on the meshes when below `refine_below`."""
+        order = np.argsort(bounds)
+        refined: list[tuple[float, int]] = []  # (hull distance, pair) waiting for the meshes
+        best, next_pair = math.inf, 0
+        while True:
+            sphere = bounds[order[next_pair]] if next_pair < order.size else math.inf
+            hull = refined[0][0] if refined else math.inf
+            if min(sphere, hull) >= best:
+                return best
+            if sphere <= hull:  # the pair's shapes as the planner has them (a mesh's hull)
+                index = int(order[next_pair])
+                next_pair += 1
+                a, tf_a, b, tf_b = pair(index)
                 result = self._result
                 result.clear()
                 distance = coal.distance(a.shape, tf_a, b.shape, tf_b, self._request, result)
-                if exact and (a.exact is not None or b.exact is not None):
-                    heapq.heappush(waiting, (distance, 1, index))
+                if distance < refine_below and (a.exact is not None or b.exact is not None):
+                    heapq.heappush(refined, (distance, index))
                 else:
                     best = min(best, distance)
             else:
-                best = min(best, self._mesh_distance(a, tf_a, b, tf_b))
-        return best
+                _, index = heapq.heappop(refined)
+                best = min(best, self._mesh_distance(*pair(index)))
 
     def _mesh_distance(
         self, a: Body, tf_a: coal.Transform3s, b: Body, tf_b: coal.Transform3s

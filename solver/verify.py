@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from .clearance import Clearance
 from .errors import NO_DEADLINE, Deadline
@@ -337,6 +338,21 @@ class Verdict:
     sample_relative_poses: list[pin.SE3] = field(default_factory=list)
 
 
+@njit(cache=True)
+def _arm_moves(travel, reach, arm_of_body):
+    """(arm 1, arm 2): the most any body of each arm can have moved for joint travels
+    |dq| (travel @ reach, per body, the largest of each arm's)."""
+    moved = [0.0, 0.0]
+    for b in range(reach.shape[1]):
+        total = 0.0
+        for j in range(travel.size):
+            total += travel[j] * reach[j, b]
+        arm = arm_of_body[b]
+        if total > moved[arm]:
+            moved[arm] = total
+    return moved[0], moved[1]
+
+
 class Verifier:
     def __init__(
         self,
@@ -355,6 +371,7 @@ class Verifier:
         self.hard_position_limits = hard_position_limits
         self.velocity_limit, self.acceleration_limit = velocity_limit, acceleration_limit
         self._reach = self._body_reach()
+        self._arm_of_body = np.array([body.arm for body in clearance.links], dtype=np.int64)
 
     def _body_reach(self) -> np.ndarray:
         """(N, bodies): how far a point of each body can be from each joint's axis, bounded
@@ -387,24 +404,37 @@ class Verifier:
 
     def _relative(self, Q: np.ndarray, with_clearance: bool, deadline: Deadline):
         """T_R at each row of Q (rotations, positions), and (min obstacle, min arm) distances
-        when asked."""
-        wc = self.workcell
+        when asked: lower bounds, negative exactly at a collision (collision_distances). A
+        row is measured unless the last measured row, less how far the bodies can have
+        moved since (Clearance.moved), already bounds it above zero and above the least
+        distance measured (it can be neither a collision nor the minimum); such rows are
+        marked False in the fourth array returned."""
+        wc, clearance = self.workcell, self.clearance
         model, data = wc.model, wc.data
         f1, f2 = wc.tool_frame_ids
         count = len(Q)
         T_R = np.empty((count, 4, 4))
         obstacle, arm = np.full(count, np.inf), np.full(count, np.inf)
+        measured = np.zeros(count, dtype=bool)
         forward, placement = pin.forwardKinematics, pin.updateFramePlacement
+        last, least_obstacle, least_arm = -1, math.inf, math.inf
         for k in range(count):
             if k % 256 == 0:
                 deadline.check()
             forward(model, data, Q[k])
             T_R[k] = placement(model, data, f1).actInv(placement(model, data, f2)).homogeneous
-            if with_clearance:
-                o, a = self.clearance.collision_distances()
-                obstacle[k] = np.inf if o is None else o
-                arm[k] = a
-        return T_R[:, :3, :3], T_R[:, :3, 3], obstacle, arm
+            if not with_clearance:
+                continue
+            if last >= 0:
+                first, second = _arm_moves(np.abs(Q[k] - Q[last]), self._reach, self._arm_of_body)
+                obstacle[k] = obstacle[last] - max(first, second)
+                arm[k] = arm[last] - (first + second)
+                if obstacle[k] > max(least_obstacle, 0.0) and arm[k] > max(least_arm, 0.0):
+                    continue
+            o, a = clearance.collision_distances()
+            obstacle[k], arm[k], measured[k], last = np.inf if o is None else o, a, True, k
+            least_obstacle, least_arm = min(least_obstacle, obstacle[k]), min(least_arm, a)
+        return T_R[:, :3, :3], T_R[:, :3, 3], obstacle, arm, measured
 
     def check(
         self,
@@ -547,7 +577,7 @@ class _Reading:
             todo = np.arange(chunk, end)
             todo = todo[~self.done[todo]]
             if todo.size:
-                self.R[todo], self.p[todo], self.obstacle[todo], self.arm[todo] = (
+                self.R[todo], self.p[todo], self.obstacle[todo], self.arm[todo], _ = (
                     self.verifier._relative(self.q[todo], True, self.deadline)
                 )
                 self.done[todo] = True
@@ -598,7 +628,7 @@ class _Reading:
         R[on_sample], p[on_sample] = self.R[interval[on_sample]], self.p[interval[on_sample]]
         violations = []
         if need.size:
-            R[need], p[need], obstacle, arm = self.verifier._relative(
+            R[need], p[need], obstacle, arm, _ = self.verifier._relative(
                 Q[need], bool(clear.size), self.deadline
             )
             if clear.size:
