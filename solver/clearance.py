@@ -144,14 +144,14 @@ def obstacle_body(kind: str, params: dict) -> Body:
     return Body(-1, 0, coal.Box(*size), params["pose"], 0.0, float(np.linalg.norm(size)) / 2)
 
 
-def _lazy_transforms(placements: list[pin.SE3]):
-    """i -> coal's transform of placements[i], built on first ask (most pairs are ruled out
-    by their bounds before coal sees them)."""
+def _lazy_transforms(placements: np.ndarray):
+    """i -> coal's transform of placements[i] (4 x 4), built on first ask (most pairs are
+    ruled out by their bounds before coal sees them)."""
     transforms: dict[int, coal.Transform3s] = {}
 
     def transform(i: int) -> coal.Transform3s:
         if i not in transforms:
-            transforms[i] = coal.Transform3s(placements[i].rotation, placements[i].translation)
+            transforms[i] = coal.Transform3s(placements[i, :3, :3], placements[i, :3, 3])
         return transforms[i]
 
     return transform
@@ -205,7 +205,11 @@ class Clearance:
         self._obstacle_centers = np.array([o.local.translation for o in obstacles]).reshape(-1, 3)
         self._obstacle_extent = np.array([o.half_length + o.radius for o in obstacles])
         self._link_extent = np.array([b.half_length + b.radius for b in self.links])
-        self._off_center = [i for i, b in enumerate(self.links) if b.center is not None]
+        self._body_joints = [b.joint_id for b in self.links]
+        self._locals = np.array([b.local.homogeneous for b in self.links])
+        self._centers = np.array(
+            [np.zeros(3) if b.center is None else b.center for b in self.links]
+        )
         self.has_meshes = any(b.exact is not None for b in self.links)
         self._collide_request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, 1)
         # Two index arrays (empty when every pair is hand against hand, e.g. one-link arms).
@@ -219,13 +223,14 @@ class Clearance:
         link_index, obstacle_index = np.indices((len(self.links), len(obstacles)), dtype=np.int64)
         self._link_obstacle_index = (link_index.ravel(), obstacle_index.ravel())
 
-    def _placements(self) -> tuple[list[pin.SE3], np.ndarray]:
-        """Each body's shape frame in the world, and its bounding sphere's centre."""
+    def _placements(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each body's shape frame in the world (B x 4 x 4), and its bounding sphere's
+        centre (B x 3)."""
         oMi = self.workcell.data.oMi
-        placements = [oMi[b.joint_id] * b.local for b in self.links]
-        centers = np.array([M.translation for M in placements])
-        for i in self._off_center:
-            centers[i] = placements[i].act(self.links[i].center)
+        placements = np.array([oMi[j].homogeneous for j in self._body_joints]) @ self._locals
+        centers = placements[:, :3, 3] + np.einsum(
+            "bij,bj->bi", placements[:, :3, :3], self._centers
+        )
         return placements, centers
 
     def _distance(
