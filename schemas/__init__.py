@@ -52,6 +52,7 @@ from .robot import (
     RobotDescription,
     Size,
     Sphere,
+    Tool,
     URDFChain,
     URDFDescription,
     Workcell,

@@ -126,6 +126,63 @@ RobotDescription = Annotated[
 ]
 
 
+class Size(Vector3):
+    """Extents along x, y and z, each positive."""
+
+    x: Length
+    y: Length
+    z: Length
+
+
+class PartSphere(Strict):
+    type: Literal["sphere"]
+    center: Point = Field(default_factory=Point)
+    radius: Length
+
+
+class PartBox(Strict):
+    type: Literal["box"]
+    pose: Pose = Field(default_factory=Pose)
+    size: Size
+
+
+class PartCylinder(Strict):
+    type: Literal["cylinder"]
+    pose: Pose = Field(default_factory=Pose, description="The axis is the pose's z.")
+    radius: Length
+    length: Length
+
+
+class PartCapsule(Strict):
+    type: Literal["capsule"]
+    a: Point
+    b: Point
+    radius: Length
+
+
+class PartMesh(Strict):
+    type: Literal["mesh"]
+    pose: Pose = Field(default_factory=Pose)
+    data: str = Field(max_length=MAX_MESH_BASE64, description="The file, base64.")
+    format: Literal["stl", "obj", "dae"] = "stl"
+
+
+PartShape = Annotated[
+    PartSphere | PartBox | PartCylinder | PartCapsule | PartMesh, Field(discriminator="type")
+]
+
+
+class Tool(Pose):
+    """The held part's frame in the arm's last frame, and the part's shapes in that frame."""
+
+    geometry: list[PartShape] = Field(
+        default_factory=list,
+        max_length=16,
+        description="The held part as shapes in the tool frame: it takes part in obstacle and "
+        "arm clearance (the two parts may meet: the tasks bring them together).",
+    )
+
+
 class Robot(Strict):
     name: str | None = Field(
         default=None,
@@ -135,8 +192,8 @@ class Robot(Strict):
     )
     description: RobotDescription
     base: Pose = Field(default_factory=Pose, description="Base pose in the world (B1, B2).")
-    tool: Pose = Field(
-        default_factory=Pose, description="Held part's frame in the arm's last frame (Tl1, Tl2)."
+    tool: Tool = Field(
+        default_factory=Tool, description="Held part's frame in the arm's last frame (Tl1, Tl2)."
     )
     link_radius: Length | list[Length] = Field(
         default=0.05, description="Capsule radius of every link, or one per link."
@@ -160,14 +217,6 @@ class Capsule(Strict):
     a: Point
     b: Point
     radius: Length
-
-
-class Size(Vector3):
-    """Extents along x, y and z, each positive."""
-
-    x: Length
-    y: Length
-    z: Length
 
 
 class Box(Strict):

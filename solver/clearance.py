@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from .geometry import LinkGeometry
 from .workcell import Workcell
 
 
@@ -74,12 +75,15 @@ class Body:
     exact: coal.CollisionGeometry | None = None  # None: `shape` is exact
 
 
-def _geometry_bodies(workcell: Workcell, arm_index: int, last_joint: int) -> list[Body]:
-    """The bodies of an arm's URDF collision model (the workcell's joints are the URDF's,
-    named <arm>/<joint>; shapes fixed to the base link sit in the world at the arm's base)."""
+def _geometry_bodies(
+    workcell: Workcell, arm_index: int, last_joint: int, shapes: tuple[LinkGeometry, ...]
+) -> list[Body]:
+    """The bodies of an arm's URDF collision model or held part (the workcell's joints are
+    the URDF's, named <arm>/<joint>; shapes fixed to the base link sit in the world at the
+    arm's base)."""
     arm = workcell.arms[arm_index]
     bodies = []
-    for g in arm.geometry:
+    for g in shapes:
         joint_id = workcell.model.getJointId(f"{arm.name}/{g.joint}") if g.joint else 0
         local = g.placement if g.joint else arm.base * g.placement
         exact = None if g.hull is g.shape else g.shape
@@ -157,35 +161,44 @@ def _lazy_transforms(placements: np.ndarray):
     return transform
 
 
+def _arm_bodies(workcell: Workcell) -> list[Body]:
+    """Both arms' bodies: each arm's URDF shapes or link capsules, then its held part's
+    shapes (tool.geometry) and, from the flange to the part's frame, a capsule of the last
+    link's radius (the gripper). The last joint's bodies form the arm's hand."""
+    last_joints = [ids[-1] for ids in workcell.arm_joint_ids]
+    bodies: list[Body] = []
+    for arm_index, arm in enumerate(workcell.arms):
+        if arm.geometry:
+            bodies += _geometry_bodies(workcell, arm_index, last_joints[arm_index], arm.geometry)
+        else:
+            bodies += [
+                _capsule_body(c.arm, c.joint_id, c.a, c.b, c.radius, c.joint_id in last_joints)
+                for c in workcell.capsules
+                if c.arm == arm_index
+            ]
+    for arm_index, arm in enumerate(workcell.arms):
+        bodies += _geometry_bodies(workcell, arm_index, last_joints[arm_index], arm.parts)
+        flange, tool = arm.chain.tip, arm.chain.tip * arm.tool
+        bodies.append(
+            _capsule_body(
+                arm_index,
+                last_joints[arm_index],
+                flange.translation,
+                tool.translation,
+                arm.link_radius[-1],
+                hand=True,
+            )
+        )
+    return bodies
+
+
 class Clearance:
     """The bodies of a workcell and its obstacles, and their distances at a configuration
     (after pinocchio's forward kinematics has filled data.oMi)."""
 
     def __init__(self, workcell: Workcell, obstacles: list[Body]):
         self.workcell = workcell
-        last_joints = [ids[-1] for ids in workcell.arm_joint_ids]
-        self.links: list[Body] = []
-        for arm_index, arm in enumerate(workcell.arms):
-            if arm.geometry:
-                self.links += _geometry_bodies(workcell, arm_index, last_joints[arm_index])
-            else:
-                self.links += [
-                    _capsule_body(c.arm, c.joint_id, c.a, c.b, c.radius, c.joint_id in last_joints)
-                    for c in workcell.capsules
-                    if c.arm == arm_index
-                ]
-        for arm_index, arm in enumerate(workcell.arms):
-            flange, tool = arm.chain.tip, arm.chain.tip * arm.tool
-            self.links.append(
-                _capsule_body(
-                    arm_index,
-                    last_joints[arm_index],
-                    flange.translation,
-                    tool.translation,
-                    arm.link_radius[-1],
-                    hand=True,
-                )
-            )
+        self.links: list[Body] = _arm_bodies(workcell)
         self.obstacles = obstacles
         self._request = coal.DistanceRequest()
         self._result = coal.DistanceResult()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import binascii
 
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -14,7 +15,7 @@ import schemas
 from .catalog import CATALOG, catalog_chain, catalog_geometry
 from .chain import Chain, DHRow, chain_from_dh, chain_from_urdf
 from .errors import InvalidInput
-from .geometry import LinkGeometry, MissingMesh, collision_geometry
+from .geometry import LinkGeometry, MissingMesh, collision_geometry, mesh_from_file, shaped
 from .urdf import URDFLimits
 from .workcell import Arm, Workcell, link_radii
 
@@ -68,6 +69,10 @@ def arm_from_robot(robot: schemas.Robot, index: int, urdf_limits: URDFLimits = U
     except InvalidInput as error:
         raise error.under("description") from None
     geometry, warning = geometry_from_robot(robot, urdf_limits)
+    try:
+        parts = parts_from_tool(robot.tool, chain)
+    except InvalidInput as error:
+        raise error.under("tool") from None
     return Arm(
         name=robot.name or f"robot{index + 1}",
         chain=chain,
@@ -76,7 +81,49 @@ def arm_from_robot(robot: schemas.Robot, index: int, urdf_limits: URDFLimits = U
         link_radius=link_radii(robot.link_radius, chain.dof),
         geometry=geometry,
         geometry_warning=warning,
+        parts=parts,
     )
+
+
+def parts_from_tool(tool: schemas.Tool, chain: Chain) -> tuple[LinkGeometry, ...]:
+    """The held part's shapes (tool.geometry) as shapes on the arm's last joint."""
+    in_joint = chain.tip * se3_from_pose(tool)
+    joint = chain.joints[-1].name
+    parts = []
+    for k, part in enumerate(tool.geometry):
+        shape: coal.CollisionGeometry
+        if part.type == "sphere":
+            shape, pose = (
+                coal.Sphere(part.radius),
+                pin.SE3(np.eye(3), vector_from_schema(part.center)),
+            )
+        elif part.type == "capsule":
+            a, b = vector_from_schema(part.a), vector_from_schema(part.b)
+            length = float(np.linalg.norm(b - a))
+            rotation = (
+                pin.Quaternion.FromTwoVectors(
+                    np.array([0.0, 0.0, 1.0]), (b - a) / length
+                ).toRotationMatrix()
+                if length > 1e-9
+                else np.eye(3)
+            )
+            shape, pose = coal.Capsule(part.radius, length), pin.SE3(rotation, (a + b) / 2)
+        elif part.type == "box":
+            shape, pose = coal.Box(*vector_from_schema(part.size)), se3_from_pose(part.pose)
+        elif part.type == "cylinder":
+            shape, pose = coal.Cylinder(part.radius, part.length), se3_from_pose(part.pose)
+        else:
+            try:
+                data = base64.b64decode(part.data, validate=True)
+            except binascii.Error:
+                raise InvalidInput(("geometry", k, "data"), "not valid base64") from None
+            try:
+                shape = mesh_from_file(data, f".{part.format}")
+            except InvalidInput as error:
+                raise error.under("geometry", k) from None
+            pose = se3_from_pose(part.pose)
+        parts.append(shaped(f"part{k}", "tool", joint, shape, in_joint * pose))
+    return tuple(parts)
 
 
 def geometry_from_robot(

@@ -60,23 +60,50 @@ class LinkGeometry:
     radius: float
 
 
-def _link_geometry(model: pin.Model, g: pin.GeometryObject) -> LinkGeometry:
-    shape = g.geometry
+def shaped(
+    name: str, link: str, joint: str | None, shape: coal.CollisionGeometry, placement: pin.SE3
+) -> LinkGeometry:
+    """A shape with its hull (a mesh's convex hull, or the shape) and bounding sphere."""
     hull = shape
     if isinstance(shape, coal.BVHModelBase):
         shape.buildConvexHull(True, "Qt")
         hull = shape.convex
     hull.computeLocalAABB()
     return LinkGeometry(
-        g.name,
-        model.frames[g.parentFrame].name,
-        model.names[g.parentJoint] if g.parentJoint else None,
+        name,
+        link,
+        joint,
         shape,
-        g.placement.copy(),
+        placement,
         hull,
         np.array(hull.aabb_center),
         float(hull.aabb_radius),
     )
+
+
+def _link_geometry(model: pin.Model, g: pin.GeometryObject) -> LinkGeometry:
+    joint = model.names[g.parentJoint] if g.parentJoint else None
+    return shaped(g.name, model.frames[g.parentFrame].name, joint, g.geometry, g.placement.copy())
+
+
+def mesh_from_file(data: bytes, suffix: str, limits: GeometryLimits = GeometryLimits()):
+    """A mesh (BVH) from a file's bytes (STL, OBJ or DAE by `suffix`), read by coal from a
+    private temporary file. Errors (InvalidInput) name the field: data."""
+    with tempfile.TemporaryDirectory(prefix="tandem-meshes-") as folder:
+        path = Path(folder) / f"part{suffix}"
+        path.write_bytes(data)
+        try:
+            mesh = coal.MeshLoader().load(str(path))
+        except ValueError as error:
+            raise InvalidInput(
+                ("data",), f"the mesh could not be read: {_loader_reason(str(error))}"
+            ) from None
+    if mesh.num_tris > limits.max_triangles:
+        raise InvalidInput(
+            ("data",),
+            f"the mesh holds {mesh.num_tris} triangles; the limit is {limits.max_triangles}",
+        )
+    return mesh
 
 
 def catalog_mesh_folder() -> Path:
@@ -158,11 +185,16 @@ def _place_meshes(document, meshes: Mapping[str, bytes], catalog: bool, folder: 
     return written
 
 
+def _loader_reason(message: str) -> str:
+    """What coal's mesh loader says is wrong, without its source location and hint."""
+    reason = message.split("message:")[-1].split("Hint:")[0].strip().splitlines()
+    return " ".join(line.strip() for line in reason[1:3]) or "unreadable"
+
+
 def _unreadable(message: str, written: dict[str, str]) -> InvalidInput:
     """coal's loader message as InvalidInput naming the mesh's URI."""
     sent = next((uri for path, uri in written.items() if path in message), None)
-    reason = message.split("message:")[-1].split("Hint:")[0].strip().splitlines()
-    detail = " ".join(line.strip() for line in reason[1:3]) or "unreadable"
+    detail = _loader_reason(message)
     if sent is None:
         return InvalidInput(("meshes",), f"a mesh could not be read: {detail}")
     return InvalidInput(("meshes", sent), f"mesh '{sent}' could not be read: {detail}")

@@ -27,6 +27,7 @@ class Arm:
     link_radius: tuple[float, ...]  # one capsule radius per link
     geometry: tuple[LinkGeometry, ...] = ()  # the URDF's collision model; () = the capsules
     geometry_warning: str | None = None  # why the capsules stand in for a URDF's geometry
+    parts: tuple[LinkGeometry, ...] = ()  # the held part's shapes, on the last joint
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ cross-field rules the schema cannot state
 - a URDF description: its `xml` is a small real 6-joint arm (a URDF's validity is not JSON
   Schema), `base_link` / `tip_link` its links, a per-joint `acceleration` list 6 long, no
   `meshes` (it names none); `collision: "urdf"` only on a catalog URDF robot (the others
-  have no <collision> elements);
+  have no <collision> elements); a held part's mesh is a real (tetrahedron) STL;
 - `link_radius` as a list: one per link; the two robot names differ;
 - `timing.limits[].joint` and `secondary.absolute[].robot` name joints / robots that exist;
 
@@ -47,6 +47,22 @@ CATALOG_JOINTS = {"ur5": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_jo
                   "panda": [f"panda_joint{i}" for i in range(1, 8)],
                   "puma560": [f"joint{i}" for i in range(1, 7)]}
 ARM_URDF = arm_urdf()
+
+
+def _tetrahedron_stl() -> str:
+    """A 1 cm tetrahedron as a binary STL, base64."""
+    import base64
+    import struct
+
+    v = [(0, 0, 0), (0.01, 0, 0), (0, 0.01, 0), (0, 0, 0.01)]
+    faces = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    data = b"\0" * 80 + struct.pack("<I", len(faces))
+    for face in faces:
+        data += struct.pack("<3f", 0, 0, 0) + b"".join(struct.pack("<3f", *v[i]) for i in face) + b"\0\0"
+    return base64.b64encode(data).decode()
+
+
+TETRAHEDRON_STL = _tetrahedron_stl()
 ARM_JOINTS = [f"j{i}" for i in range(6)]
 BODY_OPERATIONS = {"/v1/plan", "/v1/compare", "/v1/kinematics"}
 COUNTS: Counter = Counter()
@@ -85,6 +101,11 @@ def _fix_robot(robot: dict) -> None:
         robot["collision"] = "auto"  # 'urdf' needs <collision> elements (the sample arm has none)
     if robot.get("collision") == "urdf" and "urdf" in description:
         robot["collision"] = "auto"
+    tool = robot.get("tool") or {}
+    if tool.get("geometry"):  # a part's mesh must be a real file: a small STL stands in
+        for part in tool["geometry"]:
+            if part.get("type") == "mesh":
+                part.update(data=TETRAHEDRON_STL, format="stl")
     radius = robot.get("link_radius")
     if isinstance(radius, list):
         dof = len(_joint_names(robot))
