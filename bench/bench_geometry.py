@@ -7,14 +7,13 @@ the whole plan. Run: make bench (or python bench/bench_geometry.py)."""
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 
 import schemas
 import solver.deliver as deliver_module
 from bench_hqp import interleaved, pink_step_replay
-from common import EXAMPLES
+from common import EXAMPLES, plan_share
 from solver.clearance import Clearance
 from solver.convert import workcell_from_schema
 from solver.plan import _obstacles, build_planner, plan, task_specs
@@ -43,27 +42,7 @@ def planner_step(request: schemas.PlanRequest):
 
 def verifier_share(request: schemas.PlanRequest) -> tuple[float, float]:
     """(whole plan s, of which the verifier s), best of 5."""
-    spent = [0.0]
-    original = deliver_module.Verifier.check
-
-    def timed(self, *args, **kwargs):
-        started = time.perf_counter()
-        try:
-            return original(self, *args, **kwargs)
-        finally:
-            spent[0] += time.perf_counter() - started
-
-    deliver_module.Verifier.check = timed
-    try:
-        runs = []
-        for _ in range(5):
-            spent[0] = 0.0
-            started = time.perf_counter()
-            plan(request)
-            runs.append((time.perf_counter() - started, spent[0]))
-        return min(runs)
-    finally:
-        deliver_module.Verifier.check = original
+    return plan_share(lambda: plan(request), [(deliver_module.Verifier, "check")])
 
 
 def main() -> None:

@@ -9,7 +9,6 @@ toppra (the bench and test extras). Run: make bench (or python bench/bench_whole
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pink
@@ -20,11 +19,10 @@ from pink.tasks import RelativeFrameTask
 
 import schemas
 import solver.deliver as deliver_module
-from common import SQUARE, best
+from common import SQUARE, best, plan_share
 from solver.clearance import Clearance
 from solver.convert import workcell_from_schema
 from solver.plan import build_planner, plan, task_specs
-from solver.timing import sample, time_segment
 
 DT = 0.01
 
@@ -73,29 +71,9 @@ def pink_and_toppra(request: schemas.PlanRequest, reference, steps: int) -> floa
 
 def timing_share(request: schemas.PlanRequest) -> tuple[float, float]:
     """(whole plan s, of which timing s): deliver's time_segment and sample, timed inside."""
-    spent = [0.0]
-
-    def timed(function):
-        def wrapper(*args, **kwargs):
-            started = time.perf_counter()
-            try:
-                return function(*args, **kwargs)
-            finally:
-                spent[0] += time.perf_counter() - started
-
-        return wrapper
-
-    deliver_module.time_segment, deliver_module.sample = timed(time_segment), timed(sample)
-    try:
-        runs = []
-        for _ in range(5):
-            spent[0] = 0.0
-            started = time.perf_counter()
-            plan(request)
-            runs.append((time.perf_counter() - started, spent[0]))
-        return min(runs)
-    finally:
-        deliver_module.time_segment, deliver_module.sample = time_segment, sample
+    return plan_share(
+        lambda: plan(request), [(deliver_module, "time_segment"), (deliver_module, "sample")]
+    )
 
 
 def main() -> None:
