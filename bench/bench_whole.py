@@ -76,26 +76,34 @@ def timing_share(request: schemas.PlanRequest) -> tuple[float, float]:
     )
 
 
+ROUNDS = 4  # rounds taken in turn, each row's best of 3 per round: drift hits every row alike
+
+
 def main() -> None:
     body = json.loads(SQUARE.read_text())
     print(f"{'square (examples/square_two_ur5.json)':50s} {'ms':>8s} {'x pink+toppra':>14s}")
     reference, steps = reference_of(schemas.PlanRequest.model_validate(body))
     peer_request = schemas.PlanRequest.model_validate(body)
-    pink_and_toppra(peer_request, reference, steps)  # warm
-    peer = best(lambda: pink_and_toppra(peer_request, reference, steps), 5)
-    rows = [(f"pink ({steps} steps, daqp) + toppra", peer)]
-    shares = {}
+    runs = {f"pink ({steps} steps, daqp) + toppra": lambda: pink_and_toppra(peer_request, reference, steps)}
+    requests = {}
     for mode in ("pinv", "hqp"):
         for label, secondary in (("the example", body["secondary"]), ("relative task only", {})):
             request = schemas.PlanRequest.model_validate(
                 {**body, "mode": mode, "secondary": secondary}
             )
-            plan(request)  # warm
-            rows.append((f"tandem whole plan, {mode}, {label}", best(lambda: plan(request), 5)))
-            shares[f"{mode}, {label}"] = timing_share(request)
-    for name, seconds in rows:
+            requests[f"{mode}, {label}"] = request
+            runs[f"tandem whole plan, {mode}, {label}"] = lambda request=request: plan(request)
+    for run in runs.values():
+        run()  # warm
+    times = dict.fromkeys(runs, float("inf"))
+    for _ in range(ROUNDS):
+        for name, run in runs.items():
+            times[name] = min(times[name], best(run, 3))
+    peer = next(iter(times.values()))
+    for name, seconds in times.items():
         print(f"{name:50s} {seconds * 1e3:8.1f} {seconds / peer:14.2f}")
-    for name, (total, timed) in shares.items():
+    for name, request in requests.items():
+        total, timed = timing_share(request)
         print(f"timing share of tandem's plan ({name}): {timed * 1e3:.1f} of {total * 1e3:.1f} ms "
               f"({timed / total:.0%})")
 
