@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .geometry import LinkGeometry
+from .geometry import LinkGeometry, rotation_z_to
 from .workcell import Workcell
 
 
@@ -47,14 +47,6 @@ def _sphere_gaps(centers_a, extent_a, centers_b, extent_b, first, second):
         dz = centers_a[i, 2] - centers_b[j, 2]
         gaps[k] = math.sqrt(dx * dx + dy * dy + dz * dz) - extent_a[i] - extent_b[j]
     return gaps
-
-
-_Z = np.array([0.0, 0.0, 1.0])
-
-
-def _rotation_z_to(direction: np.ndarray) -> np.ndarray:
-    """A rotation taking z onto the unit vector `direction`."""
-    return pin.Quaternion.FromTwoVectors(_Z, direction).toRotationMatrix()
 
 
 @dataclass
@@ -126,7 +118,7 @@ def _capsule_body(
         return Body(
             arm, joint_id, coal.Sphere(radius), pin.SE3(np.eye(3), center), 0.0, radius, hand
         )
-    local = pin.SE3(_rotation_z_to(axis / length), center)
+    local = pin.SE3(rotation_z_to(axis / length), center)
     return Body(arm, joint_id, coal.Capsule(radius, length), local, length / 2, radius, hand)
 
 
@@ -225,10 +217,10 @@ class Clearance:
         )
         self.has_meshes = any(b.exact is not None for b in self.links)
         self._collide_request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, 1)
-        # Two index arrays (empty when every pair is hand against hand, e.g. one-link arms).
         self._lever = self._levers()
         self._split = self.workcell.arm_slices[0].stop  # the first joint of the second arm
         self._last: tuple[float, np.ndarray, float, float] | None = None
+        # Two index arrays (empty when every pair is hand against hand, e.g. one-link arms).
         self._arm_pair_index = (
             np.array([i for i, _ in self.arm_pairs], dtype=np.int64),
             np.array([j for _, j in self.arm_pairs], dtype=np.int64),
@@ -306,16 +298,12 @@ class Clearance:
         least its bound at q' less both arms' moves."""
         last = self._last
         if last is not None and last[0] == within:
-            first, second = self.moved(q, last[1])
+            first, second = _arm_moves(q, last[1], self._lever, self._split)
             if last[2] > max(first, second) and last[3] > first + second:
                 return [], []
         obstacle_hits, arm_hits, (obstacle_margin, arm_margin) = self._evaluate(within)
         self._last = (within, q.copy(), obstacle_margin, arm_margin)
         return obstacle_hits, arm_hits
-
-    def moved(self, q: np.ndarray, q_last: np.ndarray) -> tuple[float, float]:
-        """How far each arm's body centres can have moved from q_last to q, at most (m)."""
-        return _arm_moves(q, q_last, self._lever, self._split)
 
     def _levers(self) -> np.ndarray:
         """Per joint, a bound on how fast a body centre downstream moves per unit of joint
@@ -383,17 +371,12 @@ class Clearance:
         pair is measured on its meshes only where its hulls overlap."""
         return self.minimum_distances(refine_below=0.0)
 
-    def minimum_distances(
-        self, exact: bool = True, refine_below: float | None = None
-    ) -> tuple[float | None, float]:
-        """(min link-to-obstacle distance or None without obstacles, min arm-to-arm distance):
-        the meshes' own distances, or (exact False) their hulls', lower bounds of them; with
-        `refine_below`, the meshes' only for pairs whose hulls are closer than that. Best
-        first: each pair waits under its best lower bound (bounding spheres, then its hulls'
-        distance), and coal measures the next finer one only while that bound is below the
-        least distance found so far."""
-        if refine_below is None:
-            refine_below = math.inf if exact else -math.inf
+    def minimum_distances(self, refine_below: float = math.inf) -> tuple[float | None, float]:
+        """(min link-to-obstacle distance or None without obstacles, min arm-to-arm distance)
+        on the meshes themselves, or with `refine_below`, on a mesh pair's hulls (a lower
+        bound of its meshes') unless they are closer than that. Best first: each pair waits
+        under its best lower bound (bounding spheres, then its hulls' distance), and coal
+        measures the next finer one only while that bound is below the least found so far."""
         placements, centers = self._placements()
         obstacle_bound, arm_bound = self._bounds(centers)
         transform = _lazy_transforms(placements)

@@ -15,7 +15,14 @@ import schemas
 from .catalog import CATALOG, catalog_chain, catalog_geometry
 from .chain import Chain, DHRow, chain_from_dh, chain_from_urdf
 from .errors import InvalidInput
-from .geometry import LinkGeometry, MissingMesh, collision_geometry, mesh_from_file, shaped
+from .geometry import (
+    LinkGeometry,
+    MissingMesh,
+    collision_geometry,
+    mesh_from_file,
+    rotation_z_to,
+    shaped,
+)
 from .urdf import URDFLimits
 from .workcell import Arm, Workcell, link_radii
 
@@ -85,6 +92,14 @@ def arm_from_robot(robot: schemas.Robot, index: int, urdf_limits: URDFLimits = U
     )
 
 
+def _decoded(text: str, loc: tuple[str | int, ...]) -> bytes:
+    """A file sent as base64; InvalidInput at `loc` when it is not base64."""
+    try:
+        return base64.b64decode(text, validate=True)
+    except binascii.Error:
+        raise InvalidInput(loc, "not valid base64") from None
+
+
 def parts_from_tool(tool: schemas.Tool, chain: Chain) -> tuple[LinkGeometry, ...]:
     """The held part's shapes (tool.geometry) as shapes on the arm's last joint."""
     in_joint = chain.tip * se3_from_pose(tool)
@@ -100,23 +115,14 @@ def parts_from_tool(tool: schemas.Tool, chain: Chain) -> tuple[LinkGeometry, ...
         elif part.type == "capsule":
             a, b = vector_from_schema(part.a), vector_from_schema(part.b)
             length = float(np.linalg.norm(b - a))
-            rotation = (
-                pin.Quaternion.FromTwoVectors(
-                    np.array([0.0, 0.0, 1.0]), (b - a) / length
-                ).toRotationMatrix()
-                if length > 1e-9
-                else np.eye(3)
-            )
+            rotation = rotation_z_to((b - a) / length) if length > 1e-9 else np.eye(3)
             shape, pose = coal.Capsule(part.radius, length), pin.SE3(rotation, (a + b) / 2)
         elif part.type == "box":
             shape, pose = coal.Box(*vector_from_schema(part.size)), se3_from_pose(part.pose)
         elif part.type == "cylinder":
             shape, pose = coal.Cylinder(part.radius, part.length), se3_from_pose(part.pose)
         else:
-            try:
-                data = base64.b64decode(part.data, validate=True)
-            except binascii.Error:
-                raise InvalidInput(("geometry", k, "data"), "not valid base64") from None
+            data = _decoded(part.data, ("geometry", k, "data"))
             try:
                 shape = mesh_from_file(data, f".{part.format}")
             except InvalidInput as error:
@@ -140,14 +146,10 @@ def geometry_from_robot(
         geometry = catalog_geometry(description.catalog)
     elif isinstance(description, schemas.URDFDescription):
         urdf = description.urdf
-        meshes = {}
-        for uri, text in urdf.meshes.items():
-            try:
-                meshes[uri] = base64.b64decode(text, validate=True)
-            except binascii.Error:
-                raise InvalidInput(
-                    ("description", "urdf", "meshes", uri), "not valid base64"
-                ) from None
+        meshes = {
+            uri: _decoded(text, ("description", "urdf", "meshes", uri))
+            for uri, text in urdf.meshes.items()
+        }
         try:
             geometry = tuple(
                 collision_geometry(

@@ -30,6 +30,14 @@ MESH_SUFFIXES = (".stl", ".obj", ".dae")
 CATALOG_MESHES = "models"  # solver/models holds example-robot-data/robots/... (package://)
 
 
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+def rotation_z_to(direction: np.ndarray) -> np.ndarray:
+    """A rotation taking z onto the unit vector `direction` (a capsule's or cylinder's axis)."""
+    return pin.Quaternion.FromTwoVectors(_Z, direction).toRotationMatrix()
+
+
 class MissingMesh(InvalidInput):
     """The URDF names a mesh that was not sent with it."""
 

@@ -339,7 +339,7 @@ class Verdict:
 
 
 @njit(cache=True)
-def _arm_moves(travel, reach, arm_of_body):
+def _reach_moves(travel, reach, arm_of_body):
     """(arm 1, arm 2): the most any body of each arm can have moved for joint travels
     |dq| (travel @ reach, per body, the largest of each arm's)."""
     moved = [0.0, 0.0]
@@ -406,16 +406,15 @@ class Verifier:
         """T_R at each row of Q (rotations, positions), and (min obstacle, min arm) distances
         when asked: lower bounds, negative exactly at a collision (collision_distances). A
         row is measured unless the last measured row, less how far the bodies can have
-        moved since (Clearance.moved), already bounds it above zero and above the least
-        distance measured (it can be neither a collision nor the minimum); such rows are
-        marked False in the fourth array returned."""
+        moved since (the joints' travel times each body's reach), already bounds it above
+        zero and above the least distance measured: it can be neither a collision nor the
+        minimum."""
         wc, clearance = self.workcell, self.clearance
         model, data = wc.model, wc.data
         f1, f2 = wc.tool_frame_ids
         count = len(Q)
         T_R = np.empty((count, 4, 4))
         obstacle, arm = np.full(count, np.inf), np.full(count, np.inf)
-        measured = np.zeros(count, dtype=bool)
         forward, placement = pin.forwardKinematics, pin.updateFramePlacement
         last, least_obstacle, least_arm = -1, math.inf, math.inf
         for k in range(count):
@@ -426,15 +425,15 @@ class Verifier:
             if not with_clearance:
                 continue
             if last >= 0:
-                first, second = _arm_moves(np.abs(Q[k] - Q[last]), self._reach, self._arm_of_body)
+                first, second = _reach_moves(np.abs(Q[k] - Q[last]), self._reach, self._arm_of_body)
                 obstacle[k] = obstacle[last] - max(first, second)
                 arm[k] = arm[last] - (first + second)
                 if obstacle[k] > max(least_obstacle, 0.0) and arm[k] > max(least_arm, 0.0):
                     continue
             o, a = clearance.collision_distances()
-            obstacle[k], arm[k], measured[k], last = np.inf if o is None else o, a, True, k
+            obstacle[k], arm[k], last = np.inf if o is None else o, a, k
             least_obstacle, least_arm = min(least_obstacle, obstacle[k]), min(least_arm, a)
-        return T_R[:, :3, :3], T_R[:, :3, 3], obstacle, arm, measured
+        return T_R[:, :3, :3], T_R[:, :3, 3], obstacle, arm
 
     def check(
         self,
@@ -538,8 +537,8 @@ class _Reading:
         self.worst_limit = 0.0
         self.min_obstacle: float | None = math.inf if self.has_obstacles else None
         self.min_arm = math.inf
-        # (obstacle, arm, q) rows whose distances went into the minima: lower bounds where the
-        # bodies are meshes (their hulls'), made exact in `verdict`.
+        # (obstacle, arm, q) rows whose distances went into the minima: lower bounds (a
+        # mesh's hull's, or a bound from the last row measured), made exact in `verdict`.
         self.measured: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     def segment(self, index: int, segment: CheckedSegment) -> list[Violation]:
@@ -577,7 +576,7 @@ class _Reading:
             todo = np.arange(chunk, end)
             todo = todo[~self.done[todo]]
             if todo.size:
-                self.R[todo], self.p[todo], self.obstacle[todo], self.arm[todo], _ = (
+                self.R[todo], self.p[todo], self.obstacle[todo], self.arm[todo] = (
                     self.verifier._relative(self.q[todo], True, self.deadline)
                 )
                 self.done[todo] = True
@@ -628,7 +627,7 @@ class _Reading:
         R[on_sample], p[on_sample] = self.R[interval[on_sample]], self.p[interval[on_sample]]
         violations = []
         if need.size:
-            R[need], p[need], obstacle, arm, _ = self.verifier._relative(
+            R[need], p[need], obstacle, arm = self.verifier._relative(
                 Q[need], bool(clear.size), self.deadline
             )
             if clear.size:
@@ -714,16 +713,18 @@ class _Reading:
         arm = np.concatenate([m[1] for m in self.measured])
         Q = np.concatenate([m[2] for m in self.measured])
         best = [math.inf, math.inf]
+        exact: dict[int, tuple[float | None, float]] = {}  # rows made exact, for both kinds
         for which, bounds in ((0, obstacle), (1, arm)):
             if which == 0 and min_obstacle is None:
                 continue
-            for count, k in enumerate(np.argsort(bounds)):
+            for k in np.argsort(bounds):
                 if bounds[k] >= best[which]:
                     break
-                if count % 64 == 0:
-                    self.deadline.check()
-                pin.forwardKinematics(wc.model, wc.data, Q[k])
-                exact = clearance.minimum_distances()
-                value = exact[which]
+                if k not in exact:
+                    if len(exact) % 64 == 0:
+                        self.deadline.check()
+                    pin.forwardKinematics(wc.model, wc.data, Q[k])
+                    exact[k] = clearance.minimum_distances()
+                value = exact[k][which]
                 best[which] = min(best[which], math.inf if value is None else value)
         return (None if min_obstacle is None else float(best[0])), float(best[1])
