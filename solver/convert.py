@@ -16,6 +16,7 @@ from .catalog import CATALOG, catalog_chain, catalog_geometry
 from .chain import Chain, DHRow, chain_from_dh, chain_from_urdf
 from .errors import InvalidInput
 from .geometry import (
+    FlatMesh,
     LinkGeometry,
     MissingMesh,
     collision_geometry,
@@ -128,7 +129,10 @@ def parts_from_tool(tool: schemas.Tool, chain: Chain) -> tuple[LinkGeometry, ...
             except InvalidInput as error:
                 raise error.under("geometry", k) from None
             pose = se3_from_pose(part.pose)
-        parts.append(shaped(f"part{k}", "tool", joint, shape, in_joint * pose))
+        try:
+            parts.append(shaped(f"part{k}", "tool", joint, shape, in_joint * pose))
+        except FlatMesh as flat:
+            raise InvalidInput(("geometry", k, "data"), f"the mesh: {flat}") from None
     return tuple(parts)
 
 

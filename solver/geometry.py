@@ -74,6 +74,7 @@ def shaped(
     """A shape with its hull (a mesh's convex hull, or the shape) and bounding sphere."""
     hull = shape
     if isinstance(shape, coal.BVHModelBase):
+        _check_solid(shape)
         shape.buildConvexHull(True, "Qt")
         hull = shape.convex
     hull.computeLocalAABB()
@@ -87,6 +88,23 @@ def shaped(
         np.array(hull.aabb_center),
         float(hull.aabb_radius),
     )
+
+
+class FlatMesh(ValueError):
+    """A mesh whose points span no volume (a plate, a line): it has no convex hull."""
+
+
+def _check_solid(mesh: coal.BVHModelBase) -> None:
+    """Refuse a mesh whose points lie in a plane (qhull, which builds the hull, would fail on
+    it, and on a plate can bring the process down): the spread of its points across their
+    flattest direction must be a millionth of their extent at least."""
+    points = np.asarray(mesh.vertices(), dtype=np.float64)
+    if len(points) < 4:
+        raise FlatMesh(f"{len(points)} points span no volume")
+    centered = points - points.mean(axis=0)
+    spread = np.linalg.svd(centered, compute_uv=False)
+    if not spread[-1] > 1e-6 * spread[0]:
+        raise FlatMesh("its points lie in a plane (a collision mesh must enclose a volume)")
 
 
 def _link_geometry(model: pin.Model, g: pin.GeometryObject) -> LinkGeometry:
@@ -160,7 +178,15 @@ def collision_geometry(
             ("meshes",),
             f"the meshes hold {triangles} triangles; the limit is {limits.max_triangles}",
         )
-    return [_link_geometry(model, g) for g in geometry.geometryObjects]
+    shapes = []
+    for g in geometry.geometryObjects:
+        try:
+            shapes.append(_link_geometry(model, g))
+        except FlatMesh as flat:
+            sent = written.get(g.meshPath)
+            loc = ("meshes", sent) if sent else ("meshes",)
+            raise InvalidInput(loc, f"mesh '{sent or g.meshPath}': {flat}") from None
+    return shapes
 
 
 def _place_meshes(document, meshes: Mapping[str, bytes], catalog: bool, folder: Path):

@@ -133,6 +133,11 @@ def test_inline_meshes_replace_files_and_bad_ones_are_refused_naming_the_uri():
         with pytest.raises(InvalidInput) as bad:
             collision_geometry(xml, "base_link", "tool0", {**meshes, forearm: corrupt})
         assert bad.value.loc == ("meshes", forearm)
+    from test_parts import FLAT_STL
+
+    with pytest.raises(InvalidInput) as flat:  # a plate has no hull
+        collision_geometry(xml, "base_link", "tool0", {**meshes, forearm: FLAT_STL})
+    assert flat.value.loc == ("meshes", forearm) and "plane" in flat.value.msg
     with pytest.raises(InvalidInput) as large:
         collision_geometry(xml, "base_link", "tool0", meshes, limits=GeometryLimits(max_triangles=1000))
     assert large.value.loc == ("meshes",) and "triangles" in large.value.msg

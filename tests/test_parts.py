@@ -4,6 +4,7 @@ parts may meet, and bad shapes are refused naming the field."""
 from __future__ import annotations
 
 import base64
+import struct
 
 import numpy as np
 import pinocchio as pin
@@ -13,6 +14,17 @@ import schemas
 from planning import example, positions, run
 from solver.convert import workcell_from_schema
 from solver.errors import InvalidInput
+
+
+def _stl(triangles) -> bytes:
+    """A binary STL of the given triangles (three xyz points each)."""
+    data = b"\0" * 80 + struct.pack("<I", len(triangles))
+    for triangle in triangles:
+        data += struct.pack("<3f", 0, 0, 0) + b"".join(struct.pack("<3f", *p) for p in triangle) + b"\0\0"
+    return data
+
+
+FLAT_STL = _stl([((0, 0, 0), (0.1, 0, 0), (0, 0.1, 0)), ((0.1, 0, 0), (0.1, 0.1, 0), (0, 0.1, 0))])
 
 
 def _part_tip(body: dict, offset: float, q: np.ndarray) -> np.ndarray:
@@ -56,6 +68,8 @@ def test_the_bolt_and_nut_meet_by_design_and_the_screw_succeeds():
         ({"type": "mesh", "data": base64.b64encode(b"not a mesh").decode()}, ["tool", "geometry", 0, "data"], "could not be read"),
         ({"type": "mesh", "data": "%%%"}, ["tool", "geometry", 0, "data"], "base64"),
         ({"type": "sphere", "radius": -1.0}, ["tool", "geometry", 0, "sphere", "radius"], ""),
+        # A plate: qhull, which builds the hull, cannot take it (and once brought a worker down).
+        ({"type": "mesh", "data": base64.b64encode(FLAT_STL).decode()}, ["tool", "geometry", 0, "data"], "plane"),
     ],
 )
 def test_bad_part_shapes_are_refused_naming_the_field(part, loc, words):
