@@ -1,7 +1,7 @@
 """Hostile input against a live `make run PORT=8130` (loopback, bounded): oversize, deep and
-huge-array bodies, 20 parallel 4 MB bodies, a half-sent body, a big compare; then memory and a
-plan. Run from the repository root: .venv/bin/python scripts/hostile_live.py"""
-import json, socket, subprocess, sys, time, concurrent.futures as cf
+huge-array bodies, 20 parallel 4 MB bodies, a half-sent body, a big compare, a flat and a
+600k-face part mesh; then memory and a plan. Run from the repository root: .venv/bin/python scripts/hostile_live.py"""
+import base64, json, socket, struct, subprocess, sys, time, concurrent.futures as cf
 import httpx
 sys.path.insert(0, "tests")
 from live import descendants, rss_kib
@@ -35,6 +35,19 @@ long = dict(sq, timing={"sample_period": 0.001, "velocity_scale": 0.01, "acceler
 t = time.monotonic(); r = post(long, path="/v1/compare", timeout=120)
 print("compare at 1 ms, scales 0.01:", r.status_code, "%.1f MB" % (len(r.content)/1e6), "in %.1f s" % (time.monotonic() - t),
       r.json().get("pinv", {}).get("status") if r.status_code == 200 else r.json().get("detail"))
+def stl(triangles):  # a binary STL, base64
+    data = b"\0" * 80 + struct.pack("<I", len(triangles))
+    for tri in triangles:
+        data += struct.pack("<3f", 0, 0, 0) + b"".join(struct.pack("<3f", *p) for p in tri) + b"\0\0"
+    return base64.b64encode(data).decode()
+def with_part(part):
+    body = json.loads(json.dumps(sq)); body["workcell"]["robots"][0]["tool"]["geometry"] = [part]
+    return body
+r = post(with_part({"type": "mesh", "data": stl([((0, 0, 0), (.1, 0, 0), (0, .1, 0)), ((.1, 0, 0), (.1, .1, 0), (0, .1, 0))])}))
+print("flat part mesh (a plate):", r.status_code, r.json()["errors"][0]["loc"][-2:])
+dense = "v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nv 0 0 0.01\n" + "f 1 2 3\n" * 600_000
+t = time.monotonic(); r = post(with_part({"type": "mesh", "format": "obj", "data": base64.b64encode(dense.encode()).decode()}))
+print("600k-face OBJ part: %d in %.1f s" % (r.status_code, time.monotonic() - t), r.json()["errors"][0]["msg"])
 own = rss_kib(pid); total = own + sum(rss_kib(c) for c in descendants(pid))
 print("peak RSS: server %d MiB, with workers %d MiB; alive:" % (own / 1024, total / 1024), httpx.get(URL + "/healthz").status_code)
 print("a plan afterwards:", post(sq).json()["status"])
