@@ -141,6 +141,12 @@ class Secondary(Strict):
     arm_clearance: bool | Annotated[NonNegativeFloat, Field(le=MAX_DISTANCE)] = Field(
         default=False, description="Keep the arms apart: true, or the clearance to keep in metres."
     )
+    self_clearance: bool | Annotated[NonNegativeFloat, Field(le=MAX_DISTANCE)] = Field(
+        default=False,
+        description="Keep each arm's own links apart (adjacent links, pairs that never meet and "
+        "workcell.allowed_collisions excepted): true, or the clearance to keep in metres. "
+        "Off: self pairs are neither avoided nor checked, and min_self_distance is null.",
+    )
     absolute: list[AbsoluteConstraint] = Field(default_factory=list, max_length=8)
     posture: bool = Field(
         default=False, description="Return towards the start configuration (closed paths)."
@@ -294,6 +300,11 @@ class Metrics(BaseModel):
     min_arm_distance: float | None = Field(
         description="Min distance between the arms' bodies (links and grippers), except hand "
         "against hand (the bodies moving with the held parts, which meet by design), m."
+    )
+    min_self_distance: float | None = Field(
+        default=None,
+        description="Min distance between two bodies of one arm over the pairs "
+        "self_clearance checks, m; null when self_clearance is off.",
     )
     max_joint_limit_violation: float
     compute_time: float

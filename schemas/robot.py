@@ -228,9 +228,19 @@ class Box(Strict):
 Obstacle = Annotated[Sphere | Capsule | Box, Field(discriminator="type")]
 
 
+BodyName = Annotated[str, Field(min_length=3, max_length=256)]
+
+
 class Workcell(Strict):
     robots: list[Robot] = Field(min_length=2, max_length=2)
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=256)
+    allowed_collisions: list[tuple[BodyName, BodyName]] = Field(
+        default_factory=list,
+        max_length=1024,
+        description="Pairs of one arm's bodies self_clearance leaves alone, as "
+        "'<robot>/<link>' ('<robot>/gripper' and '<robot>/part' for the tool and the held "
+        "part).",
+    )
 
 
 class JointLimits(Strict):

@@ -35,6 +35,7 @@ class ChainJoint:
     upper: float
     velocity: float
     acceleration: float
+    link: str = ""  # the link the joint moves (its child), as collision reports name it
 
 
 @dataclass(frozen=True)
@@ -99,6 +100,7 @@ def chain_from_dh(rows: Sequence[DHRow], convention: Literal["standard", "modifi
                 upper=row.upper,
                 velocity=row.velocity,
                 acceleration=row.acceleration,
+                link=f"link{i + 1}",
             )
         )
     tip = carried if convention == "standard" else pin.SE3.Identity()
@@ -199,4 +201,7 @@ def _chain_joint(model, data, joint_id: int, placement: pin.SE3, acceleration: f
             f"joint '{name}' has velocity limit {velocity:g}; it must be within "
             f"[{MIN_JOINT_VELOCITY:g}, {MAX_JOINT_VELOCITY:g}]",
         )
-    return ChainJoint(name, kind, axis, placement, lower, upper, velocity, acceleration)
+    child = next(
+        (f.name for f in model.frames if f.type == pin.BODY and f.parentJoint == joint_id), name
+    )
+    return ChainJoint(name, kind, axis, placement, lower, upper, velocity, acceleration, child)

@@ -1,10 +1,13 @@
 """Distances between link capsules, obstacles and the other arm, with coal.
 
-Every link is a capsule (segment + radius) moving with its joint; each arm adds a gripper
-capsule from its flange to the held part's frame. The bodies on an arm's last joint form
-its hand, which moves rigidly with the held part. Obstacles are coal spheres, capsules and
-boxes fixed in the world. A cheap bounding-sphere test skips pairs that are certainly
-farther apart than the distance of interest before coal is asked.
+Every link is its URDF collision shapes or a capsule (segment + radius) moving with its
+joint; each arm adds its held part and a gripper capsule from its flange to the part's
+frame. The bodies on an arm's last joint form its hand, which moves rigidly with the held
+part. Obstacles are coal spheres, capsules and boxes fixed in the world. Three kinds of
+pairs are measured: link-obstacle, arm-arm (one body of each arm) and, with a self check,
+self pairs (two bodies of one arm, chosen by solver.self_pairs). A cheap bounding-sphere
+test skips pairs that are certainly farther apart than the distance of interest before
+coal is asked.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import coal
 import numpy as np
@@ -19,6 +23,8 @@ import pinocchio as pin
 from numba import njit
 
 from .geometry import LinkGeometry, rotation_z_to
+from .self_pairs import choose_self_pairs
+from .spheres import pair_index, sphere_gaps
 from .workcell import Workcell
 
 
@@ -33,20 +39,6 @@ def _arm_moves(q, q_last, lever, split):
         else:
             second += move
     return first, second
-
-
-@njit(cache=True)
-def _sphere_gaps(centers_a, extent_a, centers_b, extent_b, first, second):
-    """|c_a[first[k]] - c_b[second[k]]| - e_a[first[k]] - e_b[second[k]] for each pair k:
-    a lower bound of the pair's distance (bounding spheres)."""
-    gaps = np.empty(first.size)
-    for k in range(first.size):
-        i, j = first[k], second[k]
-        dx = centers_a[i, 0] - centers_b[j, 0]
-        dy = centers_a[i, 1] - centers_b[j, 1]
-        dz = centers_a[i, 2] - centers_b[j, 2]
-        gaps[k] = math.sqrt(dx * dx + dy * dy + dz * dz) - extent_a[i] - extent_b[j]
-    return gaps
 
 
 @dataclass
@@ -65,6 +57,8 @@ class Body:
     hand: bool = False  # moves with the arm's last joint, rigidly with the held part
     center: np.ndarray | None = None  # None: the shape frame's origin
     exact: coal.CollisionGeometry | None = None  # None: `shape` is exact
+    name: str = ""  # '<arm>/<link>', '<arm>/gripper', '<arm>/part': how reports name it
+    link: int = 0  # its link's place along the arm: 0 the base, k the k-th joint's link
 
 
 def _geometry_bodies(
@@ -90,9 +84,16 @@ def _geometry_bodies(
                 joint_id == last_joint,
                 g.center,
                 exact,
+                f"{arm.name}/{'part' if g.link == 'tool' else g.link}",
+                _link_place(workcell, arm_index, joint_id),
             )
         )
     return bodies
+
+
+def _link_place(workcell: Workcell, arm_index: int, joint_id: int) -> int:
+    """0 for the base (the world), k for the k-th joint of the arm."""
+    return workcell.arm_joint_ids[arm_index].index(joint_id) + 1 if joint_id else 0
 
 
 @dataclass(frozen=True)
@@ -106,20 +107,30 @@ class Proximity:
     point_a: np.ndarray
     point_b: np.ndarray
     normal: np.ndarray
+    ceiling: float = math.inf  # the most clearance the pair can be asked: a self pair's start
 
 
 def _capsule_body(
-    arm: int, joint_id: int, a: np.ndarray, b: np.ndarray, radius: float, hand: bool = False
+    arm: int,
+    joint_id: int,
+    a: np.ndarray,
+    b: np.ndarray,
+    radius: float,
+    hand: bool = False,
+    name: str = "",
+    link: int = 0,
 ) -> Body:
     axis = b - a
     length = float(np.linalg.norm(axis))
     center = (a + b) / 2
     if length < 1e-9:
+        local = pin.SE3(np.eye(3), center)
         return Body(
-            arm, joint_id, coal.Sphere(radius), pin.SE3(np.eye(3), center), 0.0, radius, hand
+            arm, joint_id, coal.Sphere(radius), local, 0.0, radius, hand, name=name, link=link
         )
     local = pin.SE3(rotation_z_to(axis / length), center)
-    return Body(arm, joint_id, coal.Capsule(radius, length), local, length / 2, radius, hand)
+    shape = coal.Capsule(radius, length)
+    return Body(arm, joint_id, shape, local, length / 2, radius, hand, name=name, link=link)
 
 
 def obstacle_body(kind: str, params: dict) -> Body:
@@ -164,7 +175,16 @@ def _arm_bodies(workcell: Workcell) -> list[Body]:
             bodies += _geometry_bodies(workcell, arm_index, last_joints[arm_index], arm.geometry)
         else:
             bodies += [
-                _capsule_body(c.arm, c.joint_id, c.a, c.b, c.radius, c.joint_id in last_joints)
+                _capsule_body(
+                    c.arm,
+                    c.joint_id,
+                    c.a,
+                    c.b,
+                    c.radius,
+                    c.joint_id in last_joints,
+                    f"{arm.name}/{arm.chain.joints[c.link].link or c.link + 1}",
+                    c.link + 1,
+                )
                 for c in workcell.capsules
                 if c.arm == arm_index
             ]
@@ -179,16 +199,52 @@ def _arm_bodies(workcell: Workcell) -> list[Body]:
                 tool.translation,
                 arm.link_radius[-1],
                 hand=True,
+                name=f"{arm.name}/gripper",
+                link=arm.chain.dof,
             )
         )
     return bodies
+
+
+class Nearby(NamedTuple):
+    """Proximities by kind: links against obstacles (a: a link, b: an obstacle), bodies of
+    one arm against the other's, and self pairs (two bodies of one arm); a and b index
+    Clearance.links (or .obstacles)."""
+
+    obstacles: list[Proximity]
+    arms: list[Proximity]
+    selves: list[Proximity]
+
+
+class Minima(NamedTuple):
+    """Least distances by kind (None: no obstacles / no self check)."""
+
+    obstacle: float | None
+    arm: float
+    selves: float | None
+
+
+@dataclass(frozen=True)
+class SelfCheck:
+    """Self pairs to measure: each arm's bodies against each other, except adjacent links,
+    pairs that never come within `clearance` + a margin (sampled), pairs touching at home,
+    and `allowed` ('<arm>/<link>' names)."""
+
+    clearance: float = 0.0
+    allowed: tuple[tuple[str, str], ...] = ()
+    start: np.ndarray | None = None  # the plan's start: a pair closer there keeps that much
+
+
+KINDS = ("obstacle", "arm", "self")
 
 
 class Clearance:
     """The bodies of a workcell and its obstacles, and their distances at a configuration
     (after pinocchio's forward kinematics has filled data.oMi)."""
 
-    def __init__(self, workcell: Workcell, obstacles: list[Body]):
+    def __init__(
+        self, workcell: Workcell, obstacles: list[Body], self_check: SelfCheck | None = None
+    ):
         self.workcell = workcell
         self.links: list[Body] = _arm_bodies(workcell)
         self.obstacles = obstacles
@@ -199,7 +255,7 @@ class Clearance:
         # Arm pairs: every body of arm 1 against every body of arm 2, except hand against hand:
         # their distance is fixed by T_R alone (the parts meet by design).
         self.arm_pairs = [
-            (i, j)
+            (int(i), int(j))
             for i in np.flatnonzero(arms == 0)
             for j in np.flatnonzero(arms == 1)
             if not (hands[i] and hands[j])
@@ -217,16 +273,29 @@ class Clearance:
         )
         self.has_meshes = any(b.exact is not None for b in self.links)
         self._collide_request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, 1)
+        self._contact_request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, 1)
         self._lever = self._levers()
         self._split = self.workcell.arm_slices[0].stop  # the first joint of the second arm
-        self._last: tuple[float, np.ndarray, float, float] | None = None
-        # Two index arrays (empty when every pair is hand against hand, e.g. one-link arms).
-        self._arm_pair_index = (
-            np.array([i for i, _ in self.arm_pairs], dtype=np.int64),
-            np.array([j for _, j in self.arm_pairs], dtype=np.int64),
-        )
+        self._last: tuple[float, np.ndarray, tuple[float, float, float]] | None = None
         link_index, obstacle_index = np.indices((len(self.links), len(obstacles)), dtype=np.int64)
         self._link_obstacle_index = (link_index.ravel(), obstacle_index.ravel())
+        self.checks_self = self_check is not None
+        self.self_pairs: list[tuple[int, int]] = []
+        self.self_exemptions: dict[str, int] = {}  # why candidate self pairs were left out
+        self._pair_index = pair_index(self.arm_pairs)
+        if self_check is not None:
+            self.self_pairs, self.self_exemptions = choose_self_pairs(self, self_check)
+        self._pair_index = pair_index(self.arm_pairs + self.self_pairs)
+        self._self_ceilings = np.full(len(self.self_pairs), math.inf)
+        if self_check is not None and self_check.start is not None:
+            pin.forwardKinematics(workcell.model, workcell.data, self_check.start)
+            self._self_ceilings = np.array(
+                [max(0.0, d) for d in self._pair_distances(self.self_pairs)]
+            )
+
+    def pairs(self, kind: int) -> list[tuple[int, int]]:
+        """The body pairs of a kind (1: arm, 2: self)."""
+        return self.arm_pairs if kind == 1 else self.self_pairs
 
     def _placements(self) -> tuple[np.ndarray, np.ndarray]:
         """Each body's shape frame in the world (B x 4 x 4), and its bounding sphere's
@@ -275,10 +344,11 @@ class Clearance:
             norm = math.sqrt(gap @ gap)
         return gap / norm if norm > 1e-12 else np.array([1.0, 0.0, 0.0])
 
-    def _bounds(self, centers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Lower bounds of every link-obstacle and arm pair distance (bounding spheres)."""
+    def _bounds(self, centers: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Lower bounds of every link-obstacle, arm and self pair distance (bounding
+        spheres)."""
         links, obstacles = self._link_obstacle_index
-        obstacle = _sphere_gaps(
+        obstacle = sphere_gaps(
             centers,
             self._link_extent,
             self._obstacle_centers,
@@ -286,24 +356,28 @@ class Clearance:
             links,
             obstacles,
         ).reshape(len(self.links), len(self.obstacles))
-        i, j = self._arm_pair_index
-        arm = _sphere_gaps(centers, self._link_extent, centers, self._link_extent, i, j)
-        return obstacle, arm
+        i, j = self._pair_index
+        pairs = sphere_gaps(centers, self._link_extent, centers, self._link_extent, i, j)
+        split = len(self.arm_pairs)
+        return obstacle, pairs[:split], pairs[split:]
 
-    def nearby(self, q: np.ndarray, within: float) -> tuple[list[Proximity], list[Proximity]]:
+    def nearby(self, q: np.ndarray, within: float) -> Nearby:
         """evaluate(within) at q, or nothing, without looking, while the last evaluation's
         bounding-sphere bounds, less how far the bodies can have moved since, stay beyond
         `within`: a body's centre moves at most sum_j lever_j |q_j - q_j'| (lever: the arm's
         length for a revolute joint, 1 for a prismatic one), so a pair's distance at q is at
-        least its bound at q' less both arms' moves."""
+        least its bound at q' less both bodies' moves (a self pair: the distal body's move, the
+        only one relative to the other)."""
         last = self._last
         if last is not None and last[0] == within:
             first, second = _arm_moves(q, last[1], self._lever, self._split)
-            if last[2] > max(first, second) and last[3] > first + second:
-                return [], []
-        obstacle_hits, arm_hits, (obstacle_margin, arm_margin) = self._evaluate(within)
-        self._last = (within, q.copy(), obstacle_margin, arm_margin)
-        return obstacle_hits, arm_hits
+            obstacle, arm, own = last[2]
+            one = max(first, second)
+            if obstacle > one and arm > first + second and own > one:
+                return Nearby([], [], [])
+        nearby, margins = self._evaluate(within)
+        self._last = (within, q.copy(), margins)
+        return nearby
 
     def _levers(self) -> np.ndarray:
         """Per joint, a bound on how fast a body centre downstream moves per unit of joint
@@ -330,25 +404,22 @@ class Clearance:
             levers[part] = [1.0 if k == "prismatic" else length for k in kinds]
         return levers
 
-    def evaluate(self, within: float = np.inf) -> tuple[list[Proximity], list[Proximity]]:
-        """(link-to-obstacle, arm-to-arm) proximities of pairs closer than `within`;
-        pairs certainly farther are skipped. Indices: links for a, obstacles or links for b."""
-        obstacle_hits, arm_hits, _ = self._evaluate(within)
-        return obstacle_hits, arm_hits
+    def evaluate(self, within: float = np.inf) -> Nearby:
+        """The proximities of pairs closer than `within`; pairs certainly farther are
+        skipped."""
+        return self._evaluate(within)[0]
 
-    def _evaluate(
-        self, within: float
-    ) -> tuple[list[Proximity], list[Proximity], tuple[float, float]]:
-        """evaluate's proximities, and how far beyond `within` the nearest obstacle pair and
-        the nearest arm pair surely are (their bounding-sphere bounds, for `nearby`)."""
+    def _evaluate(self, within: float) -> tuple[Nearby, tuple[float, float, float]]:
+        """evaluate's proximities, and how far beyond `within` the nearest pair of each kind
+        surely is (its bounding-sphere bound, for `nearby`)."""
         placements, centers = self._placements()
-        obstacle_bound, arm_bound = self._bounds(centers)
+        obstacle_bound, arm_bound, self_bound = self._bounds(centers)
         margins = (
             float(obstacle_bound.min(initial=np.inf)) - within,
             float(arm_bound.min(initial=np.inf)) - within,
+            float(self_bound.min(initial=np.inf)) - within,
         )
         transform = _lazy_transforms(placements)
-
         obstacle_hits: list[Proximity] = []
         for i, k in zip(*np.nonzero(obstacle_bound < within)):
             d, pa, pb, n = self._distance(
@@ -357,67 +428,126 @@ class Clearance:
             if d < within:
                 normal = self._normal(d, pa, pb, n, centers[i], self._obstacle_centers[k])
                 obstacle_hits.append(Proximity(int(i), int(k), d, pa, pb, normal))
-        arm_hits: list[Proximity] = []
-        for pair in np.flatnonzero(arm_bound < within):
-            i, j = (int(index) for index in self.arm_pairs[pair])
-            d, pa, pb, n = self._distance(self.links[i], transform(i), self.links[j], transform(j))
+        arm_hits = self._pair_hits(self.arm_pairs, arm_bound, within, transform, centers)
+        self_hits = self._pair_hits(
+            self.self_pairs, self_bound, within, transform, centers, self._self_ceilings
+        )
+        return Nearby(obstacle_hits, arm_hits, self_hits), margins
+
+    def _pair_hits(
+        self, pairs, bound, within, transform, centers, ceilings=None
+    ) -> list[Proximity]:
+        """Proximities of the pairs closer than `within`. Self pairs (given `ceilings`) are
+        measured on the meshes themselves when their hulls are that close: an arm's links
+        nest in each other's concavities, where their hulls overlap."""
+        exact = ceilings is not None
+        hits = []
+        for pair in np.flatnonzero(bound < within):
+            i, j = pairs[pair]
+            a, b = self.links[i], self.links[j]
+            d, pa, pb, n = self._distance(a, transform(i), b, transform(j))
+            if exact and d < within and (a.exact is not None or b.exact is not None):
+                d, pa, pb, n = self._exact(a, transform(i), b, transform(j))
             if d < within:
                 normal = self._normal(d, pa, pb, n, centers[i], centers[j])
-                arm_hits.append(Proximity(i, j, d, pa, pb, normal))
-        return obstacle_hits, arm_hits, margins
+                ceiling = math.inf if ceilings is None else float(ceilings[pair])
+                hits.append(Proximity(i, j, d, pa, pb, normal, ceiling))
+        return hits
 
-    def collision_distances(self) -> tuple[float | None, float]:
+    def _pair_distances(self, pairs: list[tuple[int, int]], exact: bool = True) -> list[float]:
+        """The distance of each pair at the current placements, on the exact shapes or on
+        the planner's (a mesh's hull)."""
+        placements, _ = self._placements()
+        transform = _lazy_transforms(placements)
+        measure = self._mesh_distance if exact else lambda *pair: self._distance(*pair)[0]
+        return [measure(self.links[i], transform(i), self.links[j], transform(j)) for i, j in pairs]
+
+    def collision_distances(self) -> Minima:
         """Lower bounds of minimum_distances, negative exactly when bodies collide: a mesh
         pair is measured on its meshes only where its hulls overlap."""
         return self.minimum_distances(refine_below=0.0)
 
-    def minimum_distances(self, refine_below: float = math.inf) -> tuple[float | None, float]:
-        """(min link-to-obstacle distance or None without obstacles, min arm-to-arm distance)
-        on the meshes themselves, or with `refine_below`, on a mesh pair's hulls (a lower
-        bound of its meshes') unless they are closer than that. Best first: each pair waits
-        under its best lower bound (bounding spheres, then its hulls' distance), and coal
-        measures the next finer one only while that bound is below the least found so far."""
+    def minimum_distances(self, refine_below: float = math.inf) -> Minima:
+        """The least distance of each kind on the meshes themselves, or with
+        `refine_below`, on a mesh pair's hulls (a lower bound of its meshes') unless they are
+        closer than that."""
+        least = self._least_pairs(refine_below)
+        return Minima(*(None if pair is None else pair[0] for pair in least))
+
+    def closest_pairs(self) -> list[tuple[float, str, str] | None]:
+        """Per kind, (distance, body, body) of its closest pair on the exact shapes (None:
+        no such kind): what a collision report names."""
+        out: list[tuple[float, str, str] | None] = []
+        for kind, least in enumerate(self._least_pairs(math.inf)):
+            if least is None or least[1] < 0:
+                out.append(None)
+                continue
+            distance, index = least
+            if kind == 0:
+                count = len(self.obstacles)
+                a, b = self.links[index // count].name, f"obstacle {index % count}"
+            else:
+                i, j = self.pairs(kind)[index]
+                a, b = self.links[i].name, self.links[j].name
+            out.append((distance, a, b))
+        return out
+
+    def _least_pairs(self, refine_below: float) -> list[tuple[float, int] | None]:
+        """Per kind, (least distance, its pair's index), best first: each pair waits under
+        its best lower bound (bounding spheres, then its hulls' distance), and coal measures
+        the next finer one only while that bound is below the least found so far."""
         placements, centers = self._placements()
-        obstacle_bound, arm_bound = self._bounds(centers)
+        obstacle_bound, arm_bound, self_bound = self._bounds(centers)
         transform = _lazy_transforms(placements)
-        min_obstacle = None
+        out: list[tuple[float, int] | None] = []
         if self.obstacles:
             count = len(self.obstacles)
-            min_obstacle = self._least(
-                obstacle_bound.ravel(),
-                lambda index: (
-                    self.links[index // count],
-                    transform(index // count),
-                    self.obstacles[index % count],
-                    self._obstacle_transforms[index % count],
-                ),
-                refine_below,
+            out.append(
+                self._least(
+                    obstacle_bound.ravel(),
+                    lambda index: (
+                        self.links[index // count],
+                        transform(index // count),
+                        self.obstacles[index % count],
+                        self._obstacle_transforms[index % count],
+                    ),
+                    refine_below,
+                )
             )
-        pairs = self.arm_pairs
-        min_arm = self._least(
-            arm_bound,
-            lambda index: (
-                self.links[pairs[index][0]],
-                transform(pairs[index][0]),
-                self.links[pairs[index][1]],
-                transform(pairs[index][1]),
-            ),
-            refine_below,
-        )
-        return min_obstacle, min_arm
+        else:
+            out.append(None)
+        for kind, bound in ((1, arm_bound), (2, self_bound)):
+            if kind == 2 and not self.checks_self:
+                out.append(None)
+                continue
+            pairs = self.pairs(kind)
+            out.append(
+                self._least(
+                    bound,
+                    lambda index, pairs=pairs: (
+                        self.links[pairs[index][0]],
+                        transform(pairs[index][0]),
+                        self.links[pairs[index][1]],
+                        transform(pairs[index][1]),
+                    ),
+                    refine_below,
+                )
+            )
+        return out
 
-    def _least(self, bounds: np.ndarray, pair, refine_below: float) -> float:
-        """The least distance over pairs 0..len(bounds)-1 (bounds: lower bounds of each;
-        pair(index): its two bodies and transforms), branch and bound, best first; a mesh
-        pair's hull distance is refined on the meshes when below `refine_below`."""
+    def _least(self, bounds: np.ndarray, pair, refine_below: float) -> tuple[float, int]:
+        """The least distance over pairs 0..len(bounds)-1 and its pair (-1: none) (bounds:
+        lower bounds of each; pair(index): its two bodies and transforms), branch and bound,
+        best first; a mesh pair's hull distance is refined on the meshes when below
+        `refine_below`."""
         order = np.argsort(bounds)
         refined: list[tuple[float, int]] = []  # (hull distance, pair) waiting for the meshes
-        best, next_pair = math.inf, 0
+        best, best_pair, next_pair = math.inf, -1, 0
         while True:
             sphere = bounds[order[next_pair]] if next_pair < order.size else math.inf
             hull = refined[0][0] if refined else math.inf
             if min(sphere, hull) >= best:
-                return best
+                return best, best_pair
             if sphere <= hull:  # the pair's shapes as the planner has them (a mesh's hull)
                 index = int(order[next_pair])
                 next_pair += 1
@@ -427,23 +557,51 @@ class Clearance:
                 distance = coal.distance(a.shape, tf_a, b.shape, tf_b, self._request, result)
                 if distance < refine_below and (a.exact is not None or b.exact is not None):
                     heapq.heappush(refined, (distance, index))
-                else:
-                    best = min(best, distance)
+                elif distance < best:
+                    best, best_pair = distance, index
             else:
                 _, index = heapq.heappop(refined)
-                best = min(best, self._mesh_distance(*pair(index)))
+                if refine_below == 0.0:  # collisions only: a contact test is 10x cheaper
+                    distance = min(self.penetration(*pair(index)), 0.0)
+                else:
+                    distance = self._mesh_distance(*pair(index))
+                if distance < best:
+                    best, best_pair = distance, index
+
+    def penetration(
+        self, a: Body, tf_a: coal.Transform3s, b: Body, tf_b: coal.Transform3s, margin: float = 0.0
+    ) -> float:
+        """Minus the penetration depth of a and b's exact shapes if they are closer than
+        `margin`, else 0.0 (coal's contact test, with its security margin)."""
+        self._contact_request.security_margin = margin
+        contact = coal.CollisionResult()
+        shape_a, shape_b = a.exact or a.shape, b.exact or b.shape
+        if not coal.collide(shape_a, tf_a, shape_b, tf_b, self._contact_request, contact):
+            return 0.0
+        return -max(abs(contact.getContact(0).penetration_depth), 1e-9)
 
     def _mesh_distance(
         self, a: Body, tf_a: coal.Transform3s, b: Body, tf_b: coal.Transform3s
     ) -> float:
-        """The distance of a and b on their exact shapes. Overlapping meshes have no signed
-        distance in coal (it reports 0): their contact's penetration depth stands in."""
+        """The distance of a and b on their exact shapes (negative: overlapping)."""
+        return self._exact(a, tf_a, b, tf_b)[0]
+
+    def _exact(
+        self, a: Body, tf_a: coal.Transform3s, b: Body, tf_b: coal.Transform3s
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """_distance on the exact shapes. Overlapping meshes have no signed distance in coal
+        (it reports 0): their contact stands in, its penetration depth, point and normal."""
         result = self._result
         result.clear()
         shape_a, shape_b = a.exact or a.shape, b.exact or b.shape
         distance = coal.distance(shape_a, tf_a, shape_b, tf_b, self._request, result)
+        point_a, point_b = result.getNearestPoint1(), result.getNearestPoint2()
+        normal = np.array(result.normal)
         if distance <= 0.0:
             contact = coal.CollisionResult()
             if coal.collide(shape_a, tf_a, shape_b, tf_b, self._collide_request, contact):
-                distance = -max(abs(contact.getContact(0).penetration_depth), 1e-9)
-        return distance
+                touch = contact.getContact(0)
+                distance = -max(abs(touch.penetration_depth), 1e-9)
+                point_a = point_b = np.array(touch.pos)
+                normal = np.array(touch.normal)
+        return distance, point_a, point_b, normal

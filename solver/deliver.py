@@ -17,7 +17,7 @@ import pinocchio as pin
 
 import schemas
 
-from .clearance import Clearance
+from .clearance import KINDS, Clearance
 from .errors import NO_DEADLINE, Deadline, Failure, InvalidInput
 from .jacobians import KinematicState
 from .planner import ApproachSpec, MoveSpec, PathOutcome, SegmentOutcome, TaskSpec
@@ -83,12 +83,11 @@ def _on_path_prefix(
         if k % 256 == 0:
             deadline.check()
         T1, T2 = workcell.tool_poses(q)
-        obstacle, arm = clearance.collision_distances()  # the link placements just computed
-        if arm < 0.0 or (obstacle is not None and obstacle < 0.0):
+        minima = clearance.collision_distances()  # the link placements just computed
+        kind = next((i for i, d in enumerate(minima) if d is not None and d < 0.0), None)
+        if kind is not None:
             count = k
-            collided = (
-                f"arm distance {arm:.3g} m" if arm < 0.0 else f"obstacle distance {obstacle:.3g} m"
-            )
+            collided = f"{KINDS[kind]} distance {minima[kind]:.3g} m"
             break
         T = T1.actInv(T2)
         R[k], p[k] = T.rotation, T.translation

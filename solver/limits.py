@@ -205,7 +205,7 @@ def velocity_bounds(q, qdot, lower, upper, velocity, acceleration, h):
 
 @dataclass(frozen=True)
 class DistanceDampers:
-    """Velocity dampers on obstacle and arm distances: d_dot >= -xi (d - d_s) / (d_i - d_s)
+    """Velocity dampers on obstacle, arm and self distances: d_dot >= -xi (d - d_s) / (d_i - d_s)
     for each pair within d_s + d_i, as the row -d_dot <= xi gap / d_i of G qdot <= h."""
 
     obstacles: bool = False
@@ -214,15 +214,26 @@ class DistanceDampers:
     obstacle_safety: float = 0.005  # d_s for obstacles (m)
     influence: float = 0.1  # d_i - d_s (m)
     speed: float = 0.2  # xi (m/s)
+    selves: bool = False
+    self_safety: float = 0.0  # d_s for an arm's own links: the requested clearance (m)
+    self_influence: float = 0.05  # d_i - d_s for them (m): they sit closer than other pairs
+
+    @property
+    def any(self) -> bool:
+        return self.obstacles or self.arms or self.selves
 
     @property
     def proximity_range(self) -> float:
-        ranges = [self.obstacle_safety] * self.obstacles + [self.arm_safety] * self.arms
-        return max(ranges, default=-self.influence) + self.influence
+        ranges = (
+            [self.obstacle_safety + self.influence] * self.obstacles
+            + [self.arm_safety + self.influence] * self.arms
+            + [self.self_safety + self.self_influence] * self.selves
+        )
+        return max(ranges, default=0.0)
 
     def constraint(self, state: StepState, dt: float) -> Inequalities | None:
         nearby = state.nearby
-        if not (nearby.obstacles or nearby.arms):
+        if not (nearby.obstacles or nearby.arms or nearby.selves):
             return None
         rows, bounds, sources = [], [], []
         if self.obstacles:
@@ -232,15 +243,20 @@ class DistanceDampers:
                     rows.append(hit.normal @ state.link_point_jacobian(hit.a, hit.point_a))
                     bounds.append(self.speed * gap / self.influence)
                     sources.append(ActiveBound(f"obstacle {hit.b} / link {hit.a}", "distance"))
-        if self.arms:
-            for hit in nearby.arms:
-                gap = hit.distance - self.arm_safety
-                if gap < self.influence:
+        for kind, on, safety, influence, hits in (
+            ("arms", self.arms, self.arm_safety, self.influence, nearby.arms),
+            ("self", self.selves, self.self_safety, self.self_influence, nearby.selves),
+        ):
+            if not on:
+                continue
+            for hit in hits:
+                gap = hit.distance - min(safety, hit.ceiling)
+                if gap < influence:
                     J_a = state.link_point_jacobian(hit.a, hit.point_a)
                     J_b = state.link_point_jacobian(hit.b, hit.point_b)
                     rows.append(-hit.normal @ (J_b - J_a))
-                    bounds.append(self.speed * gap / self.influence)
-                    sources.append(ActiveBound(f"arms {hit.a} / {hit.b}", "distance"))
+                    bounds.append(self.speed * gap / influence)
+                    sources.append(ActiveBound(f"{kind} {hit.a} / {hit.b}", "distance"))
         if not rows:
             return None
         return Inequalities(np.vstack(rows), np.array(bounds), sources)

@@ -59,6 +59,9 @@ def trajectory_metrics(
         if verdict.min_obstacle_distance in (None, float("inf"))
         else verdict.min_obstacle_distance,
         min_arm_distance=verdict.min_arm_distance,
+        min_self_distance=None
+        if verdict.min_self_distance in (None, float("inf"))
+        else verdict.min_self_distance,
         max_joint_limit_violation=verdict.max_joint_limit_violation,
         compute_time=time.perf_counter() - compute_started,
         max_path_deviation=None

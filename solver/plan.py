@@ -10,7 +10,7 @@ import pinocchio as pin
 import schemas
 
 from .admission import PlanLimits, prepare
-from .clearance import Clearance, obstacle_body
+from .clearance import Clearance, SelfCheck, obstacle_body
 from .convert import se3_from_pose, vector_from_schema
 from .deliver import deliver
 from .errors import NO_DEADLINE, Deadline, InvalidInput
@@ -28,6 +28,7 @@ from .planner import (
 )
 from .resolve.hqp import HQPResolver
 from .resolve.pinv import PinvResolver
+from .self_pairs import check_allowed
 from .step import Resolver
 from .tasks import (
     AbsoluteOrientation,
@@ -38,6 +39,7 @@ from .tasks import (
     ObstacleAvoidance,
     Pointing,
     Posture,
+    SelfClearance,
     Task,
 )
 from .timing import Timed
@@ -114,7 +116,8 @@ def _absolute_task(workcell: Workcell, constraint, i: int) -> Task:
 
 def secondary_tasks(request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray) -> list[Task]:
     """The request's secondary criteria as tasks (section 4), in the composite's row order:
-    joint limits, absolute constraints, obstacles, the other arm, posture."""
+    joint limits, absolute constraints, obstacles, the other arm, the arm's own links,
+    posture."""
     secondary = request.secondary
     tasks: list[Task] = []
     if secondary.joint_limit_avoidance:
@@ -123,8 +126,9 @@ def secondary_tasks(request: schemas.PlanRequest, workcell: Workcell, q0: np.nda
     if secondary.obstacle_avoidance and request.workcell.obstacles:
         tasks.append(ObstacleAvoidance())
     if secondary.arm_clearance is not False:
-        clearance = 0.0 if secondary.arm_clearance is True else float(secondary.arm_clearance)
-        tasks.append(ArmClearance(clearance=clearance))
+        tasks.append(ArmClearance(clearance=_metres(secondary.arm_clearance)))
+    if secondary.self_clearance is not False:
+        tasks.append(SelfClearance(clearance=_metres(secondary.self_clearance)))
     if secondary.posture:
         tasks.append(Posture(q0.copy()))
     return tasks
@@ -146,11 +150,16 @@ def hard_limits(
     dampers = DistanceDampers(
         obstacles=secondary.obstacle_avoidance and bool(request.workcell.obstacles),
         arms=secondary.arm_clearance is not False,
-        arm_safety=0.0
-        if secondary.arm_clearance in (True, False)
-        else float(secondary.arm_clearance),
+        arm_safety=_metres(secondary.arm_clearance),
+        selves=secondary.self_clearance is not False,
+        self_safety=_metres(secondary.self_clearance),
     )
-    return [speed, dampers] if dampers.obstacles or dampers.arms else [speed]
+    return [speed, dampers] if dampers.any else [speed]
+
+
+def _metres(clearance: bool | float) -> float:
+    """A clearance given as true / false (none kept beyond contact) or in metres."""
+    return 0.0 if isinstance(clearance, bool) else float(clearance)
 
 
 def _segment(segment: SegmentOutcome) -> schemas.Segment:
@@ -209,6 +218,7 @@ def compare(
         ("max_joint_limit_violation", lambda t: t.metrics.max_joint_limit_violation),
         ("min_obstacle_distance", lambda t: t.metrics.min_obstacle_distance),
         ("min_arm_distance", lambda t: t.metrics.min_arm_distance),
+        ("min_self_distance", lambda t: t.metrics.min_self_distance),
         ("joint_path_length", path_length),
         ("duration", lambda t: t.metrics.duration),
         ("compute_time", lambda t: t.metrics.compute_time),
@@ -316,13 +326,28 @@ def build_planner(
     return Planner(workcell, clearance, tasks, limits, resolver, settings)
 
 
+def workcell_clearance(
+    request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray
+) -> Clearance:
+    """The workcell's bodies, its obstacles and, with self_clearance, the self pairs to
+    measure (workcell.allowed_collisions checked against the bodies' names either way)."""
+    secondary, allowed = request.secondary, request.workcell.allowed_collisions
+    self_check = None
+    if secondary.self_clearance is not False:
+        clearance = _metres(secondary.self_clearance)
+        self_check = SelfCheck(clearance, tuple(allowed), q0)
+    clearance = Clearance(workcell, _obstacles(request.workcell), self_check)
+    check_allowed([body.name for body in clearance.links], allowed)
+    return clearance
+
+
 def plan(
     request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None
 ) -> schemas.Trajectory:
     started = time.perf_counter()
     limits = limits or PlanLimits()
     workcell, q0 = prepare(request, limits)
-    clearance = Clearance(workcell, _obstacles(request.workcell))
+    clearance = workcell_clearance(request, workcell, q0)
     planner = build_planner(request, workcell, clearance, q0, limits.max_steps)
     specs = task_specs(request)
     outcome = planner.plan(q0, specs, deadline)

@@ -161,7 +161,7 @@ class Planner:
         if self.proximity_range > 0.0:
 
             def nearby() -> Nearby:
-                return Nearby(*self.clearance.nearby(q, self.proximity_range))
+                return self.clearance.nearby(q, self.proximity_range)
 
         return StepState(self.workcell, q, velocity, nearby, self.link_joint_ids)
 

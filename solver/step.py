@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from .clearance import Proximity
+from .clearance import Nearby
 from .jacobians import KinematicState
 from .workcell import Workcell
 
@@ -26,16 +26,7 @@ if TYPE_CHECKING:
     from .tasks import Task
 
 
-@dataclass(slots=True)
-class Nearby:
-    """The pairs within the planner's proximity range: links against obstacles, and bodies of
-    one arm against the other's (indices into `Clearance.links` / `.obstacles`)."""
-
-    obstacles: list[Proximity]
-    arms: list[Proximity]
-
-
-NOTHING_NEARBY = Nearby([], [])
+NOTHING_NEARBY = Nearby([], [], [])  # the pairs within the planner's proximity range
 
 
 class StepState(KinematicState):

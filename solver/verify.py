@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .clearance import Clearance
+from .clearance import KINDS, Clearance
 from .errors import NO_DEADLINE, Deadline
 from .workcell import Workcell
 
@@ -335,13 +335,17 @@ class Verdict:
     max_joint_limit_violation: float
     min_obstacle_distance: float | None
     min_arm_distance: float
+    min_self_distance: float | None = None  # None: self pairs not checked
     sample_relative_poses: list[pin.SE3] = field(default_factory=list)
 
 
 @njit(cache=True)
 def _reach_moves(travel, reach, arm_of_body):
-    """(arm 1, arm 2): the most any body of each arm can have moved for joint travels
-    |dq| (travel @ reach, per body, the largest of each arm's)."""
+    """Per kind of pair (obstacle, arm, self), how much its distance can have shrunk for
+    joint travels |dq|, from the most any body of each arm can have moved (travel @ reach,
+    per body, the largest of each arm's): one body's move for an obstacle pair, both arms'
+    for an arm pair, and for a self pair the distal body's move relative to the proximal
+    one, which only the joints between them make (within its own move)."""
     moved = [0.0, 0.0]
     for b in range(reach.shape[1]):
         total = 0.0
@@ -350,7 +354,8 @@ def _reach_moves(travel, reach, arm_of_body):
         arm = arm_of_body[b]
         if total > moved[arm]:
             moved[arm] = total
-    return moved[0], moved[1]
+    one = max(moved[0], moved[1])
+    return np.array([one, moved[0] + moved[1], one])
 
 
 class Verifier:
@@ -403,20 +408,20 @@ class Verifier:
         return reach
 
     def _relative(self, Q: np.ndarray, with_clearance: bool, deadline: Deadline):
-        """T_R at each row of Q (rotations, positions), and (min obstacle, min arm) distances
-        when asked: lower bounds, negative exactly at a collision (collision_distances). A
-        row is measured unless the last measured row, less how far the bodies can have
-        moved since (the joints' travel times each body's reach), already bounds it above
-        zero and above the least distance measured: it can be neither a collision nor the
-        minimum."""
+        """T_R at each row of Q (rotations, positions), and when asked the least distance
+        of each kind (count x 3: obstacle, arm, self; inf where a kind is absent): lower
+        bounds, negative exactly at a collision (collision_distances). A row is measured
+        unless the last measured row, less how far the bodies can have moved since (the
+        joints' travel times each body's reach), already bounds it above zero and above the
+        least distance measured: it can be neither a collision nor the minimum."""
         wc, clearance = self.workcell, self.clearance
         model, data = wc.model, wc.data
         f1, f2 = wc.tool_frame_ids
         count = len(Q)
         T_R = np.empty((count, 4, 4))
-        obstacle, arm = np.full(count, np.inf), np.full(count, np.inf)
+        distances = np.full((count, 3), np.inf)
         forward, placement = pin.forwardKinematics, pin.updateFramePlacement
-        last, least_obstacle, least_arm = -1, math.inf, math.inf
+        last, least = -1, np.full(3, np.inf)
         for k in range(count):
             if k % 256 == 0:
                 deadline.check()
@@ -425,15 +430,14 @@ class Verifier:
             if not with_clearance:
                 continue
             if last >= 0:
-                first, second = _reach_moves(np.abs(Q[k] - Q[last]), self._reach, self._arm_of_body)
-                obstacle[k] = obstacle[last] - max(first, second)
-                arm[k] = arm[last] - (first + second)
-                if obstacle[k] > max(least_obstacle, 0.0) and arm[k] > max(least_arm, 0.0):
+                moved = _reach_moves(np.abs(Q[k] - Q[last]), self._reach, self._arm_of_body)
+                distances[k] = distances[last] - moved
+                if (distances[k] > np.maximum(least, 0.0)).all():
                     continue
-            o, a = clearance.collision_distances()
-            obstacle[k], arm[k], last = np.inf if o is None else o, a, k
-            least_obstacle, least_arm = min(least_obstacle, obstacle[k]), min(least_arm, a)
-        return T_R[:, :3, :3], T_R[:, :3, 3], obstacle, arm
+            distances[k] = [math.inf if d is None else d for d in clearance.collision_distances()]
+            last = k
+            least = np.minimum(least, distances[k])
+        return T_R[:, :3, :3], T_R[:, :3, 3], distances
 
     def check(
         self,
@@ -455,6 +459,15 @@ class Verifier:
                 violation = min(violations, key=lambda x: x.time)
                 break
         return reading.verdict(violation)
+
+    def collision_detail(self, q: np.ndarray, kind: int, distance: float) -> str:
+        """What collided at q: the closest pair of that kind on the exact shapes."""
+        pin.forwardKinematics(self.workcell.model, self.workcell.data, q)
+        closest = self.clearance.closest_pairs()[kind]
+        if closest is None:
+            return f"{KINDS[kind]} distance {distance:.3g} m"
+        exact, a, b = closest
+        return f"{KINDS[kind]} collision: {a} and {b}, distance {exact:.3g} m"
 
     def _rate_violations(
         self, times: np.ndarray, v: np.ndarray, a: np.ndarray
@@ -483,11 +496,8 @@ class Verifier:
 
     def _needs_clearance(
         self,
-        q: np.ndarray,
-        obstacle: np.ndarray,
-        arm: np.ndarray,
+        distances: np.ndarray,
         Q: np.ndarray,
-        interval: np.ndarray,
         segment: CheckedSegment,
     ) -> np.ndarray:
         """Probe points between samples where a collision cannot be ruled out from the
@@ -509,10 +519,9 @@ class Verifier:
         per_arm = np.stack(
             [moved[:, arms == 0].max(axis=1), moved[:, arms == 1].max(axis=1)], axis=1
         )
-        k = np.arange(segment.first, segment.last)
-        doubtful = arm[k] <= per_arm.sum(axis=1)
-        if self.clearance.obstacles:
-            doubtful |= obstacle[k] <= per_arm.max(axis=1)
+        one = per_arm.max(axis=1)
+        shrink = np.stack([one, per_arm.sum(axis=1), one], axis=1)  # as _reach_moves
+        doubtful = (distances[segment.first : segment.last] <= shrink).any(axis=1)
         rows = np.flatnonzero(doubtful)
         if not rows.size:
             return np.zeros(0, dtype=int)
@@ -528,18 +537,18 @@ class _Reading:
         self.times, self.q, self.v, self.a = times, q, v, a
         count = len(q)
         self.R, self.p = np.empty((count, 3, 3)), np.empty((count, 3))
-        self.obstacle, self.arm = np.full(count, np.inf), np.full(count, np.inf)
+        self.distances = np.full((count, 3), np.inf)  # obstacle, arm, self (KINDS)
         self.done = np.zeros(count, dtype=bool)
-        self.has_obstacles = bool(verifier.clearance.obstacles)
+        clearance = verifier.clearance
+        self.kinds = np.array([bool(clearance.obstacles), True, clearance.checks_self])
         self.rates = verifier._rate_violations(times, v, a)
         self.worst_position: float | None = None
         self.worst_orientation: float | None = None
         self.worst_limit = 0.0
-        self.min_obstacle: float | None = math.inf if self.has_obstacles else None
-        self.min_arm = math.inf
-        # (obstacle, arm, q) rows whose distances went into the minima: lower bounds (a
-        # mesh's hull's, or a bound from the last row measured), made exact in `verdict`.
-        self.measured: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.minima = np.full(3, np.inf)
+        # (distances, q) rows whose distances went into the minima: lower bounds (a mesh's
+        # hull's, or a bound from the last row measured), made exact in `verdict`.
+        self.measured: list[tuple[np.ndarray, np.ndarray]] = []
 
     def segment(self, index: int, segment: CheckedSegment) -> list[Violation]:
         """Every promise the segment breaks, up to its first collision at a sample."""
@@ -562,10 +571,8 @@ class _Reading:
         violations += self._position_limits(index, segment, t, Q, on_sample)
         violations += self._probe(index, segment, t, Q, interval, on_sample, t <= horizon)
         violations += self._goal(index, segment)
-        if self.min_obstacle is not None:
-            self.min_obstacle = min(self.min_obstacle, float(self.obstacle[span].min()))
-        self.min_arm = min(self.min_arm, float(self.arm[span].min()))
-        self.measured.append((self.obstacle[span], self.arm[span], self.q[span]))
+        self.minima = np.minimum(self.minima, self.distances[span].min(axis=0))
+        self.measured.append((self.distances[span], self.q[span]))
         return violations
 
     def _read_samples(self, segment: CheckedSegment) -> int:
@@ -576,21 +583,26 @@ class _Reading:
             todo = np.arange(chunk, end)
             todo = todo[~self.done[todo]]
             if todo.size:
-                self.R[todo], self.p[todo], self.obstacle[todo], self.arm[todo] = (
-                    self.verifier._relative(self.q[todo], True, self.deadline)
+                self.R[todo], self.p[todo], self.distances[todo] = self.verifier._relative(
+                    self.q[todo], True, self.deadline
                 )
                 self.done[todo] = True
-            if (self.obstacle[chunk:end] < 0.0).any() or (self.arm[chunk:end] < 0.0).any():
+            if (self.distances[chunk:end] < 0.0).any():
                 return end - 1
         return segment.last
 
     def _sample_collisions(self, index: int, span: np.ndarray) -> list[Violation]:
+        return self._collisions(index, self.times[span], self.distances[span], self.q[span])
+
+    def _collisions(self, index, t, distances, Q) -> list[Violation]:
+        """The first collision of each kind among these points, naming its pair."""
         out = []
-        for kind, values in (("obstacle", self.obstacle), ("arm", self.arm)):
-            hit = span[0] + np.flatnonzero(values[span] < 0.0)
+        for kind in range(3):
+            hit = np.flatnonzero(distances[:, kind] < 0.0)
             if hit.size:
-                detail = f"{kind} distance {values[hit[0]]:.3g} m"
-                out.append(Violation("collision", index, float(self.times[hit[0]]), detail))
+                k = hit[0]
+                detail = self.verifier.collision_detail(Q[k], kind, distances[k, kind])
+                out.append(Violation("collision", index, float(t[k]), detail))
         return out
 
     def _position_limits(self, index, segment, t, Q, on_sample) -> list[Violation]:
@@ -617,9 +629,7 @@ class _Reading:
         the collisions there, and the distance from the commanded path."""
         commanded = segment.commanded
         path_checked = commanded is not None and not isinstance(commanded, CommandedGoal)
-        clear = self.verifier._needs_clearance(
-            self.q, self.obstacle, self.arm, Q, interval, segment
-        )
+        clear = self.verifier._needs_clearance(self.distances, Q, segment)
         clear = clear[within[clear]]
         between = np.flatnonzero(~on_sample & within)
         need = np.union1d(between, clear) if path_checked else clear
@@ -627,33 +637,20 @@ class _Reading:
         R[on_sample], p[on_sample] = self.R[interval[on_sample]], self.p[interval[on_sample]]
         violations = []
         if need.size:
-            R[need], p[need], obstacle, arm = self.verifier._relative(
+            R[need], p[need], distances = self.verifier._relative(
                 Q[need], bool(clear.size), self.deadline
             )
             if clear.size:
                 in_clear = np.isin(need, clear)
                 points = need[in_clear]
-                violations += self._probe_collisions(
-                    index, t[points], obstacle[in_clear], arm[in_clear]
-                )
-                self.measured.append((obstacle[in_clear], arm[in_clear], Q[points]))
+                probed = distances[in_clear]
+                self.minima = np.minimum(self.minima, probed.min(axis=0, initial=np.inf))
+                violations += self._collisions(index, t[points], probed, Q[points])
+                self.measured.append((probed, Q[points]))
         if path_checked:
             checked = on_sample | np.isin(np.arange(len(t)), need)
             violations += self._path(index, commanded, t[checked], R[checked], p[checked])
         return violations
-
-    def _probe_collisions(self, index, t, obstacle, arm) -> list[Violation]:
-        if self.min_obstacle is not None and obstacle.size:
-            self.min_obstacle = min(self.min_obstacle, float(obstacle.min()))
-        if arm.size:
-            self.min_arm = min(self.min_arm, float(arm.min()))
-        out = []
-        for kind, values in (("obstacle", obstacle), ("arm", arm)):
-            hit = np.flatnonzero(values < 0.0)
-            if hit.size:
-                detail = f"{kind} distance {values[hit[0]]:.3g} m"
-                out.append(Violation("collision", index, float(t[hit[0]]), detail))
-        return out
 
     def _path(self, index, commanded, t, R, p) -> list[Violation]:
         tol = self.verifier.tolerance
@@ -696,35 +693,30 @@ class _Reading:
         path = None
         if self.worst_position is not None and self.worst_orientation is not None:
             path = (self.worst_position, self.worst_orientation)
-        min_arm = float(self.min_arm) if done.any() else math.inf
-        min_obstacle = self.min_obstacle
+        minima = self.minima if done.any() else np.full(3, np.inf)
         if self.verifier.clearance.has_meshes and self.measured:
-            min_obstacle, min_arm = self._exact_minima(min_obstacle, min_arm)
-        return Verdict(violation, path, self.worst_limit, min_obstacle, min_arm, relative)
+            minima = self._exact_minima()
+        obstacle, arm, own = (float(m) if on else None for m, on in zip(minima, self.kinds))
+        assert arm is not None
+        return Verdict(violation, path, self.worst_limit, obstacle, arm, own, relative)
 
-    def _exact_minima(
-        self, min_obstacle: float | None, min_arm: float
-    ) -> tuple[float | None, float]:
+    def _exact_minima(self) -> np.ndarray:
         """The least distances on the meshes themselves: the measured rows in the order of
         their lower bounds, each made exact, until the next bound is no lower than the best
         exact distance found (branch and bound: few rows are evaluated)."""
         wc, clearance = self.verifier.workcell, self.verifier.clearance
-        obstacle = np.concatenate([m[0] for m in self.measured])
-        arm = np.concatenate([m[1] for m in self.measured])
-        Q = np.concatenate([m[2] for m in self.measured])
-        best = [math.inf, math.inf]
-        exact: dict[int, tuple[float | None, float]] = {}  # rows made exact, for both kinds
-        for which, bounds in ((0, obstacle), (1, arm)):
-            if which == 0 and min_obstacle is None:
-                continue
-            for k in np.argsort(bounds):
-                if bounds[k] >= best[which]:
+        bounds = np.concatenate([m[0] for m in self.measured])
+        Q = np.concatenate([m[1] for m in self.measured])
+        best = np.full(3, np.inf)
+        exact: dict[int, list[float]] = {}  # rows made exact, for every kind
+        for kind in np.flatnonzero(self.kinds):
+            for k in np.argsort(bounds[:, kind]):
+                if bounds[k, kind] >= best[kind]:
                     break
                 if k not in exact:
                     if len(exact) % 64 == 0:
                         self.deadline.check()
                     pin.forwardKinematics(wc.model, wc.data, Q[k])
-                    exact[k] = clearance.minimum_distances()
-                value = exact[k][which]
-                best[which] = min(best[which], math.inf if value is None else value)
-        return (None if min_obstacle is None else float(best[0])), float(best[1])
+                    exact[k] = [math.inf if d is None else d for d in clearance.minimum_distances()]
+                best[kind] = min(best[kind], exact[k][kind])
+        return best

@@ -14,6 +14,7 @@ cross-field rules the schema cannot state
   have no <collision> elements); a held part's mesh is a real (tetrahedron) STL;
 - `link_radius` as a list: one per link; the two robot names differ;
 - `timing.limits[].joint` and `secondary.absolute[].robot` name joints / robots that exist;
+  `workcell.allowed_collisions` entries name bodies that exist (the first robot's gripper);
 
 size (the run must stay within minutes on 2 cores)
 - at most 2 tasks and 2 waypoints; task positions scaled into 0.3 m, robot bases and tools into
@@ -166,6 +167,8 @@ def _fix(body: dict, path: str) -> None:
     for task in body["tasks"]:
         _small_task(task)
     workcell = body["workcell"]
+    if workcell.get("allowed_collisions"):
+        workcell["allowed_collisions"] = [[f"{names[0]}/gripper"] * 2] * min(len(workcell["allowed_collisions"]), 4)
     if "obstacles" in workcell:
         workcell["obstacles"] = workcell["obstacles"][:2]
         for obstacle in workcell["obstacles"]:

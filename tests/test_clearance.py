@@ -189,7 +189,7 @@ def test_evaluate_returns_exactly_the_pairs_brute_force_puts_within(workcell, rn
     for clearance, _ in scenes(workcell, rng):
         obstacle_truth, arm_truth = brute_force(workcell, clearance)
         for within in WITHIN:
-            obstacle_hits, arm_hits = clearance.evaluate(within=within)
+            obstacle_hits, arm_hits, _ = clearance.evaluate(within=within)
             for hits, truth in ((obstacle_hits, obstacle_truth), (arm_hits, arm_truth)):
                 found = _proximities(hits)
                 assert len(found) == len(hits)
@@ -210,7 +210,7 @@ def test_evaluate_matches_closed_form_capsule_and_sphere_distances(workcell, rng
     overlaps = 0
     for clearance, shapes in scenes(workcell, rng):
         segments = link_segments(workcell)
-        obstacle_hits, arm_hits = clearance.evaluate()
+        obstacle_hits, arm_hits, _ = clearance.evaluate()
         for hit in obstacle_hits:
             if shapes[hit.b] is None:
                 continue
@@ -233,7 +233,7 @@ def test_normals_of_separated_pairs_are_unit_and_point_from_a_to_b(workcell, rng
     being `distance` apart."""
     checked = 0
     for clearance, _ in scenes(workcell, rng):
-        obstacle_hits, arm_hits = clearance.evaluate()
+        obstacle_hits, arm_hits, _ = clearance.evaluate()
         for hit in obstacle_hits + arm_hits:
             assert np.linalg.norm(hit.normal) == pytest.approx(1.0, abs=1e-12)
             if hit.distance > 1e-6:
@@ -267,10 +267,10 @@ def test_minimum_distances_are_the_brute_force_minima(workcell, rng):
     brute-force distances; without obstacles the first is None."""
     for clearance, _ in scenes(workcell, rng):
         obstacle_truth, arm_truth = brute_force(workcell, clearance)
-        obstacle, arm = clearance.minimum_distances()
+        obstacle, arm, _ = clearance.minimum_distances()
         assert obstacle == pytest.approx(min(d for d, _, _ in obstacle_truth.values()), abs=1e-9)
         assert arm == pytest.approx(min(d for d, _, _ in arm_truth.values()), abs=1e-9)
-        bare_obstacle, bare_arm = Clearance(workcell, []).minimum_distances()
+        bare_obstacle, bare_arm, _ = Clearance(workcell, []).minimum_distances()
         assert bare_obstacle is None
         assert bare_arm == pytest.approx(arm, abs=1e-9)
 
@@ -280,7 +280,7 @@ def test_bounding_sphere_bounds_never_exceed_the_true_distances(workcell, rng):
     for clearance, _ in scenes(workcell, rng):
         obstacle_truth, arm_truth = brute_force(workcell, clearance)
         placements = [workcell.data.oMi[b.joint_id] * b.local for b in clearance.links]
-        obstacle_bound, arm_bound = clearance._bounds(np.array([M.translation for M in placements]))
+        obstacle_bound, arm_bound, _ = clearance._bounds(np.array([M.translation for M in placements]))
         assert obstacle_bound.shape == (len(clearance.links), len(clearance.obstacles))
         for (i, k), (d, _, _) in obstacle_truth.items():
             assert obstacle_bound[i, k] <= d + 1e-9
@@ -340,7 +340,7 @@ def test_nearby_skips_only_when_brute_force_finds_nothing_within(workcell, rng):
         for _ in range(40):
             q = q + rng.uniform(-0.003, 0.003, q.size)
             forward_kinematics(workcell, q)
-            obstacle_hits, arm_hits = clearance.nearby(q, within)
+            obstacle_hits, arm_hits, _ = clearance.nearby(q, within)
             obstacles, arms = brute_force(workcell, clearance)
             truth_obstacles = {pair for pair, (d, _, _) in obstacles.items() if d < within}
             truth_arms = {pair for pair, (d, _, _) in arms.items() if d < within}

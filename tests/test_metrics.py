@@ -171,6 +171,7 @@ def _timed_and_verdict(min_obstacle_distance, max_path_deviation):
         sample_relative_poses=poses,
         min_obstacle_distance=min_obstacle_distance,
         min_arm_distance=0.042,
+        min_self_distance=min_obstacle_distance,
         max_joint_limit_violation=0.0015,
         max_path_deviation=max_path_deviation,
     )
@@ -185,7 +186,7 @@ def test_trajectory_metrics_carry_the_verdict_and_the_tracking_errors(
     verdict_distance, metric_distance
 ):
     """Metrics: duration the last sample time, the tracking errors built in, the verdict's
-    distances (an infinite or missing obstacle distance as None), limit violation and path
+    distances (an infinite or missing obstacle or self distance as None), limit violation and path
     deviation, and the time since `compute_started`."""
     timed, verdict, segments = _timed_and_verdict(verdict_distance, (0.0021, 0.013))
     before = time.perf_counter()
@@ -197,6 +198,7 @@ def test_trajectory_metrics_carry_the_verdict_and_the_tracking_errors(
     assert metrics.max_orientation_error == pytest.approx(0.07, abs=1e-12)
     assert metrics.min_obstacle_distance == metric_distance
     assert metrics.min_arm_distance == 0.042
+    assert metrics.min_self_distance == metric_distance  # null when self pairs are off
     assert metrics.max_joint_limit_violation == 0.0015
     assert metrics.max_path_deviation == schemas.PathDeviation(position=0.0021, orientation=0.013)
     assert 1.5 <= metrics.compute_time <= 1.5 + elapsed

@@ -67,7 +67,7 @@ def level_name(level: Priority, task_name: str) -> str:
 
 
 from .absolute import AbsoluteOrientation, AbsolutePose, Pointing  # noqa: E402
-from .avoidance import ArmClearance, ObstacleAvoidance  # noqa: E402
+from .avoidance import ArmClearance, ObstacleAvoidance, SelfClearance  # noqa: E402
 from .joints import Damping, JointLimitAvoidance, Posture  # noqa: E402
 from .relative import RelativeDistance, RelativePose, RelativePosition  # noqa: E402
 
@@ -85,6 +85,7 @@ __all__ = [
     "RelativeDistance",
     "RelativePose",
     "RelativePosition",
+    "SelfClearance",
     "SECONDARY",
     "Task",
     "TaskRows",

@@ -1,4 +1,5 @@
-"""Keeping clear (section 4): links away from obstacles (eqs. 13-14) and the arms apart."""
+"""Keeping clear (section 4): links away from obstacles (eqs. 13-14), the arms apart, each arm's
+links apart."""
 
 from __future__ import annotations
 
@@ -56,7 +57,8 @@ class ObstacleAvoidance:
 class ArmClearance:
     """The arms kept apart: per pair of bodies (one per arm) whose gap g = d - clearance is
     within `influence`, one row n_hat^T (J_b - J_a) qdot = gain (1/g - 1/influence) (the
-    rate the gap opens, m/s, at most `cap`), as eq. 14 asks of obstacles."""
+    rate the gap opens, m/s, at most `cap`), as eq. 14 asks of obstacles. A pair closer
+    than the clearance at the start (Proximity.ceiling) keeps its start distance."""
 
     clearance: float = 0.0  # m
     gain: float = 0.01  # m^2/s
@@ -69,10 +71,14 @@ class ArmClearance:
     def proximity_range(self) -> float:
         return self.clearance + self.influence
 
+    @staticmethod
+    def pairs(state: StepState) -> list[Proximity]:
+        return state.nearby.arms
+
     def rows(self, state: StepState) -> TaskRows | None:
         blocks, rates = [], []
-        for hit in state.nearby.arms:
-            gap = hit.distance - self.clearance
+        for hit in self.pairs(state):
+            gap = hit.distance - min(self.clearance, hit.ceiling)
             if gap >= self.influence:
                 continue
             J_a = state.link_point_jacobian(hit.a, hit.point_a)
@@ -82,3 +88,16 @@ class ArmClearance:
         if not blocks:
             return None
         return np.vstack(blocks), np.array(rates)
+
+
+@dataclass(frozen=True)
+class SelfClearance(ArmClearance):
+    """Each arm's own links kept apart: ArmClearance's rows on the self pairs (two bodies of
+    one arm, both Jacobians that arm's)."""
+
+    influence: float = 0.05  # m: an arm's links sit closer to each other than to the other arm
+    name: ClassVar[str] = "self"
+
+    @staticmethod
+    def pairs(state: StepState) -> list[Proximity]:
+        return state.nearby.selves
