@@ -206,6 +206,10 @@ def _arm_bodies(workcell: Workcell) -> list[Body]:
     return bodies
 
 
+def _per_kind(within: float | tuple[float, float, float]) -> tuple[float, float, float]:
+    return (within,) * 3 if isinstance(within, (int, float)) else within
+
+
 class Nearby(NamedTuple):
     """Proximities by kind: links against obstacles (a: a link, b: an obstacle), bodies of
     one arm against the other's, and self pairs (two bodies of one arm); a and b index
@@ -276,7 +280,7 @@ class Clearance:
         self._contact_request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, 1)
         self._lever = self._levers()
         self._split = self.workcell.arm_slices[0].stop  # the first joint of the second arm
-        self._last: tuple[float, np.ndarray, tuple[float, float, float]] | None = None
+        self._last: tuple[object, np.ndarray, tuple[float, float, float]] | None = None
         link_index, obstacle_index = np.indices((len(self.links), len(obstacles)), dtype=np.int64)
         self._link_obstacle_index = (link_index.ravel(), obstacle_index.ravel())
         self.checks_self = self_check is not None
@@ -361,7 +365,7 @@ class Clearance:
         split = len(self.arm_pairs)
         return obstacle, pairs[:split], pairs[split:]
 
-    def nearby(self, q: np.ndarray, within: float) -> Nearby:
+    def nearby(self, q: np.ndarray, within: float | tuple[float, float, float]) -> Nearby:
         """evaluate(within) at q, or nothing, without looking, while the last evaluation's
         bounding-sphere bounds, less how far the bodies can have moved since, stay beyond
         `within`: a body's centre moves at most sum_j lever_j |q_j - q_j'| (lever: the arm's
@@ -375,7 +379,7 @@ class Clearance:
             one = max(first, second)
             if obstacle > one and arm > first + second and own > one:
                 return Nearby([], [], [])
-        nearby, margins = self._evaluate(within)
+        nearby, margins = self._evaluate(_per_kind(within))
         self._last = (within, q.copy(), margins)
         return nearby
 
@@ -404,34 +408,38 @@ class Clearance:
             levers[part] = [1.0 if k == "prismatic" else length for k in kinds]
         return levers
 
-    def evaluate(self, within: float = np.inf) -> Nearby:
-        """The proximities of pairs closer than `within`; pairs certainly farther are
-        skipped."""
-        return self._evaluate(within)[0]
+    def evaluate(self, within: float | tuple[float, float, float] = np.inf) -> Nearby:
+        """The proximities of pairs closer than `within` (one distance, or one per kind:
+        obstacle, arm, self; -inf leaves a kind out); pairs certainly farther are skipped."""
+        return self._evaluate(_per_kind(within))[0]
 
-    def _evaluate(self, within: float) -> tuple[Nearby, tuple[float, float, float]]:
-        """evaluate's proximities, and how far beyond `within` the nearest pair of each kind
-        surely is (its bounding-sphere bound, for `nearby`)."""
+    def _evaluate(
+        self, within: tuple[float, float, float]
+    ) -> tuple[Nearby, tuple[float, float, float]]:
+        """evaluate's proximities, and how far beyond its `within` the nearest pair of each
+        kind surely is (its bounding-sphere bound, for `nearby`; inf for a kind left out)."""
         placements, centers = self._placements()
         obstacle_bound, arm_bound, self_bound = self._bounds(centers)
-        margins = (
-            float(obstacle_bound.min(initial=np.inf)) - within,
-            float(arm_bound.min(initial=np.inf)) - within,
-            float(self_bound.min(initial=np.inf)) - within,
+        obstacle_within, arm_within, self_within = within
+        obstacle_margin, arm_margin, self_margin = (
+            float(bound.min(initial=np.inf)) - reach if reach > -math.inf else math.inf
+            for bound, reach in zip((obstacle_bound, arm_bound, self_bound), within)
         )
         transform = _lazy_transforms(placements)
         obstacle_hits: list[Proximity] = []
-        for i, k in zip(*np.nonzero(obstacle_bound < within)):
-            d, pa, pb, n = self._distance(
-                self.links[i], transform(i), self.obstacles[k], self._obstacle_transforms[k]
-            )
-            if d < within:
-                normal = self._normal(d, pa, pb, n, centers[i], self._obstacle_centers[k])
-                obstacle_hits.append(Proximity(int(i), int(k), d, pa, pb, normal))
-        arm_hits = self._pair_hits(self.arm_pairs, arm_bound, within, transform, centers)
+        if obstacle_within > -math.inf:
+            for i, k in zip(*np.nonzero(obstacle_bound < obstacle_within)):
+                d, pa, pb, n = self._distance(
+                    self.links[i], transform(i), self.obstacles[k], self._obstacle_transforms[k]
+                )
+                if d < obstacle_within:
+                    normal = self._normal(d, pa, pb, n, centers[i], self._obstacle_centers[k])
+                    obstacle_hits.append(Proximity(int(i), int(k), d, pa, pb, normal))
+        arm_hits = self._pair_hits(self.arm_pairs, arm_bound, arm_within, transform, centers)
         self_hits = self._pair_hits(
-            self.self_pairs, self_bound, within, transform, centers, self._self_ceilings
+            self.self_pairs, self_bound, self_within, transform, centers, self._self_ceilings
         )
+        margins = (obstacle_margin, arm_margin, self_margin)
         return Nearby(obstacle_hits, arm_hits, self_hits), margins
 
     def _pair_hits(
@@ -441,12 +449,18 @@ class Clearance:
         measured on the meshes themselves when their hulls are that close: an arm's links
         nest in each other's concavities, where their hulls overlap."""
         exact = ceilings is not None
-        hits = []
+        hits: list[Proximity] = []
+        if within == -math.inf:
+            return hits
         for pair in np.flatnonzero(bound < within):
             i, j = pairs[pair]
             a, b = self.links[i], self.links[j]
             d, pa, pb, n = self._distance(a, transform(i), b, transform(j))
             if exact and d < within and (a.exact is not None or b.exact is not None):
+                # The meshes beyond range by coal's contact test (10x cheaper than the
+                # distance) ask nothing.
+                if self.penetration(a, transform(i), b, transform(j), within) == 0.0:
+                    continue
                 d, pa, pb, n = self._exact(a, transform(i), b, transform(j))
             if d < within:
                 normal = self._normal(d, pa, pb, n, centers[i], centers[j])
@@ -471,8 +485,16 @@ class Clearance:
         """The least distance of each kind on the meshes themselves, or with
         `refine_below`, on a mesh pair's hulls (a lower bound of its meshes') unless they are
         closer than that."""
-        least = self._least_pairs(refine_below)
-        return Minima(*(None if pair is None else pair[0] for pair in least))
+        obstacle, arm, selves = (
+            None if pair is None else pair[0] for pair in self._least_pairs(refine_below)
+        )
+        assert arm is not None
+        return Minima(obstacle, arm, selves)
+
+    def least_distance(self, kind: int) -> float | None:
+        """minimum_distances' value of one kind alone (None: no such pairs)."""
+        least = self._least_pairs(math.inf, (kind == 0, kind == 1, kind == 2))[kind]
+        return None if least is None else least[0]
 
     def closest_pairs(self) -> list[tuple[float, str, str] | None]:
         """Per kind, (distance, body, body) of its closest pair on the exact shapes (None:
@@ -492,15 +514,18 @@ class Clearance:
             out.append((distance, a, b))
         return out
 
-    def _least_pairs(self, refine_below: float) -> list[tuple[float, int] | None]:
-        """Per kind, (least distance, its pair's index), best first: each pair waits under
-        its best lower bound (bounding spheres, then its hulls' distance), and coal measures
-        the next finer one only while that bound is below the least found so far."""
+    def _least_pairs(
+        self, refine_below: float, kinds: tuple[bool, bool, bool] = (True, True, True)
+    ) -> list[tuple[float, int] | None]:
+        """Per kind asked, (least distance, its pair's index), best first: each pair waits
+        under its best lower bound (bounding spheres, then its hulls' distance), and coal
+        measures the next finer one only while that bound is below the least found so far.
+        A kind not asked, or absent, is None."""
         placements, centers = self._placements()
         obstacle_bound, arm_bound, self_bound = self._bounds(centers)
         transform = _lazy_transforms(placements)
         out: list[tuple[float, int] | None] = []
-        if self.obstacles:
+        if self.obstacles and kinds[0]:
             count = len(self.obstacles)
             out.append(
                 self._least(
@@ -517,7 +542,7 @@ class Clearance:
         else:
             out.append(None)
         for kind, bound in ((1, arm_bound), (2, self_bound)):
-            if kind == 2 and not self.checks_self:
+            if not kinds[kind] or (kind == 2 and not self.checks_self):
                 out.append(None)
                 continue
             pairs = self.pairs(kind)

@@ -223,13 +223,13 @@ class DistanceDampers:
         return self.obstacles or self.arms or self.selves
 
     @property
-    def proximity_range(self) -> float:
-        ranges = (
-            [self.obstacle_safety + self.influence] * self.obstacles
-            + [self.arm_safety + self.influence] * self.arms
-            + [self.self_safety + self.self_influence] * self.selves
+    def proximity_ranges(self) -> tuple[float, float, float]:
+        """How far (obstacle, arm, self pairs) it looks (-inf: not at all)."""
+        return (
+            self.obstacle_safety + self.influence if self.obstacles else -math.inf,
+            self.arm_safety + self.influence if self.arms else -math.inf,
+            self.self_safety + self.self_influence if self.selves else -math.inf,
         )
-        return max(ranges, default=0.0)
 
     def constraint(self, state: StepState, dt: float) -> Inequalities | None:
         nearby = state.nearby

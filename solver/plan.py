@@ -334,8 +334,7 @@ def workcell_clearance(
     secondary, allowed = request.secondary, request.workcell.allowed_collisions
     self_check = None
     if secondary.self_clearance is not False:
-        clearance = _metres(secondary.self_clearance)
-        self_check = SelfCheck(clearance, tuple(allowed), q0)
+        self_check = SelfCheck(_metres(secondary.self_clearance), tuple(allowed), q0)
     clearance = Clearance(workcell, _obstacles(request.workcell), self_check)
     check_allowed([body.name for body in clearance.links], allowed)
     return clearance

@@ -150,18 +150,24 @@ class Planner:
         self.workcell, self.clearance, self.settings = workcell, clearance, settings
         self.tasks, self.limits, self.resolver = list(tasks), list(limits), resolver
         self.link_joint_ids = [body.joint_id for body in clearance.links]
-        self.proximity_range = max(
-            (getattr(x, "proximity_range", 0.0) for x in [*self.tasks, *self.limits]), default=0.0
+        # Per kind of pair (obstacle, arm, self), the farthest any task or limit looks.
+        unused = (-math.inf,) * 3
+        self.proximity_ranges = tuple(
+            max(ranges)
+            for ranges in zip(
+                unused,
+                *(getattr(x, "proximity_ranges", unused) for x in [*self.tasks, *self.limits]),
+            )
         )
         self.deadline = NO_DEADLINE
 
     def state(self, q: np.ndarray, velocity: np.ndarray) -> StepState:
         """The step's state; the pairs nearby are found when a task or limit first asks."""
         nearby = None
-        if self.proximity_range > 0.0:
+        if max(self.proximity_ranges) > -math.inf:
 
             def nearby() -> Nearby:
-                return self.clearance.nearby(q, self.proximity_range)
+                return self.clearance.nearby(q, self.proximity_ranges)
 
         return StepState(self.workcell, q, velocity, nearby, self.link_joint_ids)
 

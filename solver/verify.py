@@ -701,22 +701,19 @@ class _Reading:
         return Verdict(violation, path, self.worst_limit, obstacle, arm, own, relative)
 
     def _exact_minima(self) -> np.ndarray:
-        """The least distances on the meshes themselves: the measured rows in the order of
-        their lower bounds, each made exact, until the next bound is no lower than the best
-        exact distance found (branch and bound: few rows are evaluated)."""
+        """The least distances on the meshes themselves, kind by kind: the measured rows in
+        the order of their lower bounds, each made exact, until the next bound is no lower
+        than the best exact distance found (branch and bound: few rows are evaluated)."""
         wc, clearance = self.verifier.workcell, self.verifier.clearance
         bounds = np.concatenate([m[0] for m in self.measured])
         Q = np.concatenate([m[1] for m in self.measured])
         best = np.full(3, np.inf)
-        exact: dict[int, list[float]] = {}  # rows made exact, for every kind
         for kind in np.flatnonzero(self.kinds):
             for k in np.argsort(bounds[:, kind]):
                 if bounds[k, kind] >= best[kind]:
                     break
-                if k not in exact:
-                    if len(exact) % 64 == 0:
-                        self.deadline.check()
-                    pin.forwardKinematics(wc.model, wc.data, Q[k])
-                    exact[k] = [math.inf if d is None else d for d in clearance.minimum_distances()]
-                best[kind] = min(best[kind], exact[k][kind])
+                self.deadline.check()
+                pin.forwardKinematics(wc.model, wc.data, Q[k])
+                value = clearance.least_distance(int(kind))
+                best[kind] = min(best[kind], math.inf if value is None else value)
         return best

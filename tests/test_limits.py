@@ -135,7 +135,7 @@ def test_arm_dampers_are_minus_the_distance_rate(workcell, rng, safety):
     dampers = DistanceDampers(arms=True, arm_safety=safety)
     bare = Clearance(workcell, [])
     skipped = 0
-    for q in close_arm_configurations(workcell, rng, 3, high=dampers.proximity_range):
+    for q in close_arm_configurations(workcell, rng, 3, high=max(dampers.proximity_ranges)):
         state = state_at(workcell, q, bare)
         part = dampers.constraint(state, 0.01)
         G, h = part.G.copy(), part.h.copy()
@@ -150,7 +150,7 @@ def test_arm_dampers_are_minus_the_distance_rate(workcell, rng, safety):
             gap = coal_distance(workcell, a, b, q) - safety
             assert bound == pytest.approx(dampers.speed * gap / dampers.influence, abs=1e-12)
     assert skipped > 0
-    q = close_arm_configurations(workcell, rng, 1, high=dampers.proximity_range)[0]
+    q = close_arm_configurations(workcell, rng, 1, high=max(dampers.proximity_ranges))[0]
     with_spheres = Clearance(workcell, spheres_beside_links(workcell, q, rng, [0.02]))
     part = dampers.constraint(state_at(workcell, q, with_spheres), 0.01)
     assert part.sources and all(s.source.startswith("arms ") for s in part.sources)
@@ -162,9 +162,10 @@ def test_dampers_ask_nothing_out_of_range_and_have_the_documented_range(workcell
     q = np.array([0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0] * 2)
     state = state_at(workcell, q, Clearance(workcell, []))
     assert DistanceDampers(obstacles=True, arms=True).constraint(state, 0.01) is None
-    assert DistanceDampers(obstacles=True).proximity_range == pytest.approx(0.105)
-    assert DistanceDampers(arms=True, arm_safety=0.03).proximity_range == pytest.approx(0.13)
-    assert DistanceDampers().proximity_range == 0.0
+    assert DistanceDampers(obstacles=True).proximity_ranges == (pytest.approx(0.105), -math.inf, -math.inf)
+    assert DistanceDampers(arms=True, arm_safety=0.03).proximity_ranges == (-math.inf, pytest.approx(0.13), -math.inf)
+    assert DistanceDampers(selves=True, self_safety=0.01).proximity_ranges == (-math.inf, -math.inf, pytest.approx(0.06))
+    assert DistanceDampers().proximity_ranges == (-math.inf,) * 3
 
 
 def test_obstacle_damper_is_minus_the_distance_rate_when_overlapping(workcell):

@@ -388,7 +388,7 @@ def test_arm_clearance_rows_are_the_gradients_of_pair_distances(workcell, rng, c
     task = ArmClearance(clearance=clearance_m)
     bare = Clearance(workcell, [])
     for q in close_arm_configurations(workcell, rng, 3, high=0.15 + clearance_m):
-        state = state_at(workcell, q, bare, within=task.proximity_range)
+        state = state_at(workcell, q, bare, within=max(task.proximity_ranges))
         J, z = rows_now(task, state)
         pairs = [h for h in state.nearby.arms if h.distance - clearance_m < task.influence]
         assert J.shape == (len(pairs), workcell.dof)

@@ -3,12 +3,15 @@ links apart."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar, cast
 
 import numpy as np
 
 from . import Priority, TaskRows
+
+NOT_NEEDED = -math.inf  # a proximity range: this kind of pair is not looked at
 
 if TYPE_CHECKING:
     from ..clearance import Proximity
@@ -28,8 +31,10 @@ class ObstacleAvoidance:
     level: ClassVar[Priority] = Priority.CLEARANCE_LIMITS_POSTURE
 
     @property
-    def proximity_range(self) -> float:
-        return self.influence
+    def proximity_ranges(self) -> tuple[float, float, float]:
+        """How far (obstacle, arm, self pairs) it looks: what Clearance.nearby measures
+        (NOT_NEEDED: that kind not at all)."""
+        return (self.influence, NOT_NEEDED, NOT_NEEDED)
 
     def rows(self, state: StepState) -> TaskRows | None:
         """Lewis eq. 14: z_iO = -n_hat / d per link near an obstacle (here gain sum over its
@@ -68,8 +73,8 @@ class ArmClearance:
     level: ClassVar[Priority] = Priority.CLEARANCE_LIMITS_POSTURE
 
     @property
-    def proximity_range(self) -> float:
-        return self.clearance + self.influence
+    def proximity_ranges(self) -> tuple[float, float, float]:
+        return (NOT_NEEDED, self.clearance + self.influence, NOT_NEEDED)
 
     @staticmethod
     def pairs(state: StepState) -> list[Proximity]:
@@ -97,6 +102,10 @@ class SelfClearance(ArmClearance):
 
     influence: float = 0.05  # m: an arm's links sit closer to each other than to the other arm
     name: ClassVar[str] = "self"
+
+    @property
+    def proximity_ranges(self) -> tuple[float, float, float]:
+        return (NOT_NEEDED, NOT_NEEDED, self.clearance + self.influence)
 
     @staticmethod
     def pairs(state: StepState) -> list[Proximity]:
