@@ -1,6 +1,6 @@
 """Hostile input against a live `make run PORT=8130` (loopback, bounded): oversize, deep and
 huge-array bodies, 20 parallel 4 MB bodies, a half-sent body, a big compare, a flat and a
-600k-face part mesh; then memory and a plan. Run from the repository root: .venv/bin/python scripts/hostile_live.py"""
+600k-face part mesh, two 64-link arms with self-clearance; then memory and a plan. Run from the repository root: .venv/bin/python scripts/hostile_live.py"""
 import base64, json, socket, struct, subprocess, sys, time, concurrent.futures as cf
 import httpx
 sys.path.insert(0, "tests")
@@ -48,6 +48,14 @@ print("flat part mesh (a plate):", r.status_code, r.json()["errors"][0]["loc"][-
 dense = "v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nv 0 0 0.01\n" + "f 1 2 3\n" * 600_000
 t = time.monotonic(); r = post(with_part({"type": "mesh", "format": "obj", "data": base64.b64encode(dense.encode()).decode()}))
 print("600k-face OBJ part: %d in %.1f s" % (r.status_code, time.monotonic() - t), r.json()["errors"][0]["msg"])
+links = [{"a": 0.05, "alpha": 1.5708 * (-1) ** k, "d": 0.02, "theta_offset": 0, "lower": -3, "upper": 3,
+          "velocity": 2, "acceleration": 5} for k in range(64)]
+arm = lambda name, x: {"name": name, "description": {"dh": {"convention": "standard", "links": links}},
+                       "base": {"position": {"x": x}}, "tool": {"position": {"z": 0.05}}, "link_radius": 0.01}
+snakes = {"workcell": {"robots": [arm("l", 0.0), arm("r", 2.0)]}, "secondary": {"self_clearance": 0.01},
+          "tasks": [{"type": "approach", "target": {"position": {"z": 0.1}}}]}
+t = time.monotonic(); r = post(snakes, timeout=120)
+print("two 64-link arms with self-clearance (4,009 self pairs): %d in %.1f s" % (r.status_code, time.monotonic() - t))
 own = rss_kib(pid); total = own + sum(rss_kib(c) for c in descendants(pid))
 print("peak RSS: server %d MiB, with workers %d MiB; alive:" % (own / 1024, total / 1024), httpx.get(URL + "/healthz").status_code)
 print("a plan afterwards:", post(sq).json()["status"])

@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from .errors import NO_DEADLINE, Deadline
 from .geometry import LinkGeometry, rotation_z_to
 from .self_pairs import choose_self_pairs
 from .spheres import pair_index, sphere_gaps
@@ -247,7 +248,11 @@ class Clearance:
     (after pinocchio's forward kinematics has filled data.oMi)."""
 
     def __init__(
-        self, workcell: Workcell, obstacles: list[Body], self_check: SelfCheck | None = None
+        self,
+        workcell: Workcell,
+        obstacles: list[Body],
+        self_check: SelfCheck | None = None,
+        deadline: Deadline = NO_DEADLINE,
     ):
         self.workcell = workcell
         self.links: list[Body] = _arm_bodies(workcell)
@@ -288,7 +293,7 @@ class Clearance:
         self.self_exemptions: dict[str, int] = {}  # why candidate self pairs were left out
         self._pair_index = pair_index(self.arm_pairs)
         if self_check is not None:
-            self.self_pairs, self.self_exemptions = choose_self_pairs(self, self_check)
+            self.self_pairs, self.self_exemptions = choose_self_pairs(self, self_check, deadline)
         self._pair_index = pair_index(self.arm_pairs + self.self_pairs)
         self._self_ceilings = np.full(len(self.self_pairs), math.inf)
         if self_check is not None and self_check.start is not None:

@@ -327,7 +327,10 @@ def build_planner(
 
 
 def workcell_clearance(
-    request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray
+    request: schemas.PlanRequest,
+    workcell: Workcell,
+    q0: np.ndarray,
+    deadline: Deadline = NO_DEADLINE,
 ) -> Clearance:
     """The workcell's bodies, its obstacles and, with self_clearance, the self pairs to
     measure (workcell.allowed_collisions checked against the bodies' names either way)."""
@@ -335,7 +338,7 @@ def workcell_clearance(
     self_check = None
     if secondary.self_clearance is not False:
         self_check = SelfCheck(_metres(secondary.self_clearance), tuple(allowed), q0)
-    clearance = Clearance(workcell, _obstacles(request.workcell), self_check)
+    clearance = Clearance(workcell, _obstacles(request.workcell), self_check, deadline)
     check_allowed([body.name for body in clearance.links], allowed)
     return clearance
 
@@ -346,7 +349,7 @@ def plan(
     started = time.perf_counter()
     limits = limits or PlanLimits()
     workcell, q0 = prepare(request, limits)
-    clearance = workcell_clearance(request, workcell, q0)
+    clearance = workcell_clearance(request, workcell, q0, deadline)
     planner = build_planner(request, workcell, clearance, q0, limits.max_steps)
     specs = task_specs(request)
     outcome = planner.plan(q0, specs, deadline)

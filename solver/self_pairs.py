@@ -20,7 +20,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .errors import InvalidInput
+from .errors import NO_DEADLINE, Deadline, InvalidInput
 from .spheres import pair_index, sphere_gaps
 
 if TYPE_CHECKING:
@@ -50,7 +50,7 @@ def check_allowed(names: Sequence[str], allowed: Sequence[tuple[str, str]]) -> N
 
 
 def choose_self_pairs(
-    clearance: Clearance, check: SelfCheck
+    clearance: Clearance, check: SelfCheck, deadline: Deadline = NO_DEADLINE
 ) -> tuple[list[tuple[int, int]], dict[str, int]]:
     """The self pairs to measure (indices into clearance.links), and how many candidates
     each rule left out."""
@@ -74,12 +74,14 @@ def choose_self_pairs(
     touching = {p for p, d in zip(candidates, clearance._pair_distances(candidates)) if d <= 0.0}
     exempt["default"] += len(touching)
     candidates = [pair for pair in candidates if pair not in touching]
-    close = _ever_close(clearance, candidates, NEVER_MARGIN)
+    close = _ever_close(clearance, candidates, NEVER_MARGIN, deadline)
     exempt["never"] += int((~close).sum())
     return [pair for pair, kept in zip(candidates, close) if kept], dict(exempt)
 
 
-def _ever_close(clearance: Clearance, pairs: list[tuple[int, int]], within: float) -> np.ndarray:
+def _ever_close(
+    clearance: Clearance, pairs: list[tuple[int, int]], within: float, deadline: Deadline
+) -> np.ndarray:
     """Per pair, whether it came closer than `within` in one of SAMPLES random
     configurations (bounding spheres first, then the hulls, then coal's contact test on the
     exact shapes with `within` as its security margin)."""
@@ -92,7 +94,9 @@ def _ever_close(clearance: Clearance, pairs: list[tuple[int, int]], within: floa
     rng = np.random.default_rng(SEED)
     first, second = pair_index(pairs)
     extent = clearance._link_extent
-    for q in rng.uniform(lower, upper, size=(SAMPLES, wc.dof)):
+    for sample, q in enumerate(rng.uniform(lower, upper, size=(SAMPLES, wc.dof))):
+        if sample % 32 == 0:
+            deadline.check()
         pin.forwardKinematics(wc.model, wc.data, q)
         placements, centers = clearance._placements()
         bounds = sphere_gaps(centers, extent, centers, extent, first, second)
