@@ -42,6 +42,8 @@ bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_hqp.py
 	$(BIN)/python bench/bench_timing.py
 	$(BIN)/python bench/bench_whole.py
+	$(BIN)/python bench/bench_geometry.py
+	$(BIN)/python bench/bench_carry.py
 
 # Every runtime wheel the lock pins, on Linux x86-64 and aarch64 and macOS arm64, for CPython
 # 3.11, 3.12 and 3.13 (pip download --only-binary=:all: per platform; needs the index).

@@ -15,6 +15,7 @@ from .plan import (
     AbsoluteConstraint,
     ActiveConstraint,
     ApproachTask,
+    CarryTask,
     Comparison,
     ComparisonRow,
     Failure,

@@ -86,7 +86,21 @@ class ScrewTask(Strict):
         return self
 
 
-Task = Annotated[ApproachTask | MoveTask | ScrewTask, Field(discriminator="type")]
+class CarryTask(SpeedFields):
+    """Both hands carry one object: T_R held at its value (the primary), while the object's
+    frame (`object`, in tool 1's frame) follows world waypoints, straight lines in position
+    and slerp in orientation (eq. 16's absolute Jacobian made the next task)."""
+
+    type: Literal["carry"]
+    waypoints: list[Pose] = Field(
+        min_length=1, max_length=1000, description="The object frame's world poses."
+    )
+    object: Pose = Field(
+        default_factory=Pose, description="The object's frame in tool 1's frame."
+    )
+
+
+Task = Annotated[ApproachTask | MoveTask | ScrewTask | CarryTask, Field(discriminator="type")]
 
 
 class _OnOneArm(Strict):

@@ -57,7 +57,7 @@ echo "ready after $seconds s"
 python3 -c "import sys; sys.exit($ready - $started > 15)" || fail "ready after $seconds s (limit 15 s)"
 # Every plan example (each task type): a kernel compiled at request time would fail on the
 # read-only cache.
-for example in examples/square_two_ur5.json examples/screw_nut_bolt.json examples/reversal_then_mate.json examples/fixture_two_ur5.json examples/nut_bolt_parts.json examples/folded_arm_two_ur5.json; do
+for example in examples/square_two_ur5.json examples/screw_nut_bolt.json examples/reversal_then_mate.json examples/fixture_two_ur5.json examples/nut_bolt_parts.json examples/folded_arm_two_ur5.json examples/carry_box_two_ur5.json; do
   status=$(curl -sf -X POST "http://127.0.0.1:$port/v1/plan" -H 'content-type: application/json' \
     -d @"$example" | python3 -c 'import json,sys; t=json.load(sys.stdin); print(t["status"], len(t["points"]), "points")') || status="error"
   echo "plan $(basename "$example"): $status"

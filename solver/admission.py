@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
 
 import schemas
 
@@ -45,26 +44,33 @@ def _recovery_seconds(
     return seconds
 
 
-def _task_seconds(request: schemas.PlanRequest, start: pin.SE3, limits: PlanLimits) -> float:
-    """The tasks' durations at their speeds (a move's path length checked on the way)."""
+def _task_seconds(request: schemas.PlanRequest, start: KinematicState, limits: PlanLimits) -> float:
+    """The tasks' durations at their speeds (a move's or a carry's path length checked on
+    the way; a carry's object from where tool 1 starts)."""
     seconds = 0.0
-    previous = start.translation
+    previous = start.relative_pose.translation
+    carried = start.tool_poses[0].translation
     for i, task in enumerate(request.tasks):
-        if task.type == "move":
-            points = [previous] + [vector_from_schema(w.position) for w in task.waypoints]
+        if task.type in ("move", "carry"):
+            first = carried if task.type == "carry" else previous
+            points = [first] + [vector_from_schema(w.position) for w in task.waypoints]
             length = float(sum(np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:])))
             if length > limits.max_path_length:
+                kind = "object's" if task.type == "carry" else "relative"
                 raise InvalidInput(
                     ("tasks", i, "waypoints"),
-                    f"the relative path is {length:.3g} m long; the limit is "
+                    f"the {kind} path is {length:.3g} m long; the limit is "
                     f"{limits.max_path_length:g} m",
                 )
             turning = np.pi * len(task.waypoints) / task.angular_speed / 4
             seconds += length / task.linear_speed + turning
-            previous = points[-1]
+            if task.type == "carry":
+                carried = points[-1]
+            else:
+                previous = points[-1]
         elif task.type == "screw":
             seconds += 2 * np.pi * abs(task.turns) / task.angular_speed
-        else:
+        elif task.type == "approach":
             target = vector_from_schema(task.target.position)
             distance = float(np.linalg.norm(target - previous))
             seconds += distance / task.linear_speed + np.pi / task.angular_speed
@@ -78,7 +84,7 @@ def _check_size(
     """Refuse (422, naming the field) what would run past the limits, before running it."""
     step, dof = request.timing.sample_period, workcell.dof
     seconds = _recovery_seconds(request, workcell, q0, limits) if request.mode == "hqp" else 0.0
-    seconds += _task_seconds(request, KinematicState(workcell, q0).relative_pose, limits)
+    seconds += _task_seconds(request, KinematicState(workcell, q0), limits)
     steps = seconds / step
     if not math.isfinite(steps) or steps > limits.max_steps:
         raise InvalidInput(

@@ -13,14 +13,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import pinocchio as pin
 
 import schemas
 
 from .clearance import KINDS, Clearance
 from .errors import NO_DEADLINE, Deadline, Failure, InvalidInput
 from .jacobians import KinematicState
-from .planner import ApproachSpec, MoveSpec, PathOutcome, SegmentOutcome, TaskSpec
+from .planner import ApproachSpec, CarrySpec, MoveSpec, PathOutcome, SegmentOutcome, TaskSpec
 from .sequence import MoveReference
 from .timing import (
     SegmentPath,
@@ -34,6 +33,7 @@ from .timing import (
 )
 from .verify import (
     CheckedSegment,
+    CommandedCarry,
     CommandedGoal,
     CommandedMove,
     CommandedScrew,
@@ -55,15 +55,19 @@ class Delivered:
     warnings: list[str] = field(default_factory=list)
 
 
-def commanded_path(spec: TaskSpec, start: pin.SE3):
+def commanded_path(spec: TaskSpec, start: KinematicState):
     """A task's commanded relative path, from the request and where the task starts (the
-    relative pose of the returned sample it starts on, which the task before was checked to
-    end on, at its goal within the convergence tolerances)."""
+    returned sample it starts on, which the task before was checked to end on, at its goal
+    within the convergence tolerances); a carry's also holds the object's world path."""
+    relative = start.relative_pose.copy()
     if isinstance(spec, ApproachSpec):
         return CommandedGoal(spec.target)
     if isinstance(spec, MoveSpec):
-        return CommandedMove(start, list(spec.waypoints))
-    return CommandedScrew(start, spec.axis, spec.point, spec.pitch, spec.turns)
+        return CommandedMove(relative, list(spec.waypoints))
+    if isinstance(spec, CarrySpec):
+        carried = start.tool_poses[0] * spec.offset
+        return CommandedCarry(relative, spec.offset, carried, list(spec.waypoints))
+    return CommandedScrew(relative, spec.axis, spec.point, spec.pitch, spec.turns)
 
 
 def _on_path_prefix(
@@ -79,6 +83,7 @@ def _on_path_prefix(
     collided, if that is where it stops."""
     count, collided = len(points), None
     R, p = np.empty((count, 3, 3)), np.empty((count, 3))
+    R1, p1 = np.empty((count, 3, 3)), np.empty((count, 3))
     for k, q in enumerate(points):
         if k % 256 == 0:
             deadline.check()
@@ -91,11 +96,13 @@ def _on_path_prefix(
             break
         T = T1.actInv(T2)
         R[k], p[k] = T.rotation, T.translation
+        R1[k], p1[k] = T1.rotation, T1.translation
     if count == 0:
         return 0, collided
     if isinstance(commanded, CommandedGoal):
         return count - 1, collided
-    position, orientation = commanded.deviation(R[:count], p[:count], tolerance, deadline)
+    tool = (R1[:count], p1[:count])
+    position, orientation = commanded.deviation(R[:count], p[:count], tolerance, deadline, tool)
     off = np.flatnonzero((position > tolerance.position) | (orientation > tolerance.orientation))
     return (count - 1, collided) if not off.size else (max(int(off[0]) - 1, 0), None)
 
@@ -149,8 +156,7 @@ class _Delivery:
         self.segments = [replace(s) for s in outcome.segments]
         self.commanded = {
             s.task: commanded_path(
-                specs[s.task],
-                KinematicState(workcell, outcome.path[s.start_index]).relative_pose.copy(),
+                specs[s.task], KinematicState(workcell, outcome.path[s.start_index])
             )
             for s in self.segments
             if s.task >= 0

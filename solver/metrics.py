@@ -26,7 +26,7 @@ def tracking_errors(
     """Max distance of T_R from the move/screw reference at each sample's reference time."""
     worst_position = worst_orientation = None
     for segment, (first, last) in zip(segments, bounds):
-        if segment.reference is None:
+        if segment.reference is None or segment.type == "carry":  # its path is the object's
             continue
         worst_position = worst_position or 0.0
         worst_orientation = worst_orientation or 0.0

@@ -1,5 +1,5 @@
-"""A segment's primary tasks, step by step: eq. 9 along a move's or screw's reference, or
-eq. 10's approach to a goal."""
+"""A segment's primary tasks, step by step: eq. 9 along a move's or screw's reference,
+eq. 10's approach to a goal, or a carry (T_R held, the object along its world path)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pinocchio as pin
 
 from .rotations import follow_rows
-from .sequence import MoveReference, ScrewReference
+from .sequence import MoveReference, ScrewReference, norm3, pose_error
 from .step import StepState, Window
-from .tasks import RelativeDistance, RelativePose, RelativePosition, Task
+from .tasks import ObjectPath, RelativeDistance, RelativePose, RelativePosition, Task
 
 
 class Follow:
@@ -84,3 +84,66 @@ class Approach:
         )
         rates = np.concatenate([[d_dot], omega]) / demand
         return [RelativeDistance(rates), RelativePosition(linear / demand)]
+
+
+class Carry:
+    """Both hands carry the object: T_R held at its start (J_R qdot = gains x its drift, no
+    feed-forward), and the object's frame along its world reference the way Follow follows
+    T_R's (secant twist plus feedback, in the world frame), one level below."""
+
+    def __init__(
+        self,
+        hold: pin.SE3,
+        offset: pin.SE3,
+        reference: MoveReference,
+        gains: np.ndarray,
+    ):
+        self.hold = hold
+        self.hold_arrays = (np.ascontiguousarray(hold.rotation), hold.translation.copy())
+        self.offset, self.reference, self.gains = offset, reference, gains
+        self.goal = reference.end  # the object's last waypoint, in the world
+        self.tau_ahead, self.ahead = -1.0, reference.end_arrays
+        self.error = np.zeros(6)  # the larger of the hold's and the object's tracking errors
+
+    def window(self, step: float, tau: float) -> Window:
+        if tau < self.reference.duration:
+            return Window(step, tau, self.reference.next_break(tau))
+        return Window(step, tau)
+
+    def object_pose(self, state: StepState) -> pin.SE3:
+        return state.tool_poses[0] * self.offset
+
+    def goal_errors(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
+        """The object's pose error to its last waypoint (world) and T_R's drift from its hold."""
+        return pose_error(self.goal, self.object_pose(state)), pose_error(
+            self.hold, state.relative_pose
+        )
+
+    def primary(self, state: StepState, window: Window, seconds: float, goal_error) -> list[Task]:
+        tau = window.tau
+        target = self.ahead if tau == self.tau_ahead else self.reference.pose_arrays(tau)
+        self.tau_ahead = min(tau + seconds, window.next_break)
+        self.ahead = self.reference.pose_arrays(self.tau_ahead)
+        carried = self.object_pose(state)
+        feedforward, drift, feedback = follow_rows(
+            *self.ahead,
+            *target,
+            np.ascontiguousarray(carried.rotation),
+            carried.translation,
+            seconds,
+            self.gains,
+        )
+        T_R = state.relative_pose
+        _, hold_error, hold_feedback = follow_rows(
+            *self.hold_arrays, *self.hold_arrays, T_R.rotation, T_R.translation, seconds, self.gains
+        )
+        self.error = np.concatenate(
+            [
+                max(drift[:3], hold_error[:3], key=norm3),
+                max(drift[3:], hold_error[3:], key=norm3),
+            ]
+        )
+        return [
+            RelativePose(np.zeros(6), hold_feedback, tracking=False),
+            ObjectPath(self.offset.translation, feedforward, feedback, window.tracking),
+        ]

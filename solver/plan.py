@@ -18,6 +18,7 @@ from .limits import DistanceDampers, JointSpeedBounds, Limit
 from .metrics import trajectory_metrics
 from .planner import (
     ApproachSpec,
+    CarrySpec,
     MoveSpec,
     Planner,
     PlannerSettings,
@@ -82,6 +83,13 @@ def _task_spec(task) -> TaskSpec:
     if task.type == "move":
         return MoveSpec(
             tuple(se3_from_pose(w) for w in task.waypoints), task.linear_speed, task.angular_speed
+        )
+    if task.type == "carry":
+        return CarrySpec(
+            tuple(se3_from_pose(w) for w in task.waypoints),
+            se3_from_pose(task.object),
+            task.linear_speed,
+            task.angular_speed,
         )
     return ScrewSpec(
         vector_from_schema(task.axis),

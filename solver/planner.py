@@ -19,7 +19,7 @@ from .clearance import Clearance
 from .errors import NO_DEADLINE, Deadline, Failure, InfeasibleStep
 from .jacobians import KinematicState
 from .limits import ActiveBound, JointSpeedBounds, Limit, blocked_joints
-from .phases import Approach, Follow
+from .phases import Approach, Carry, Follow
 from .sequence import MoveReference, ScrewReference, error_norms, norm3, pose_error
 from .step import Nearby, Resolver, Step, StepState, Window
 from .tasks import Task
@@ -53,7 +53,16 @@ class ScrewSpec:
     type: str = "screw"
 
 
-TaskSpec = ApproachSpec | MoveSpec | ScrewSpec
+@dataclass(frozen=True)
+class CarrySpec:
+    waypoints: tuple[pin.SE3, ...]  # the object frame's, in the world
+    offset: pin.SE3  # the object frame in tool 1's frame
+    linear_speed: float
+    angular_speed: float
+    type: str = "carry"
+
+
+TaskSpec = ApproachSpec | MoveSpec | ScrewSpec | CarrySpec
 
 
 @dataclass(frozen=True)
@@ -245,9 +254,18 @@ class Planner:
             -1, "recovery", start_index, len(self._path) - 1, failure is None, 0.0, 0.0, None
         ), failure
 
-    def phase(self, task: TaskSpec, start: pin.SE3) -> Follow | Approach:
-        """The segment's primary: a reference from where the last task ended, or an approach."""
+    def phase(self, task: TaskSpec, start: KinematicState) -> Follow | Approach | Carry:
+        """The segment's primary: a reference from where the last task ended, an approach,
+        or a carry (T_R held where it starts, the object along its world reference)."""
         settings = self.settings
+        if isinstance(task, CarrySpec):
+            gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
+            carried = start.tool_poses[0] * task.offset
+            path = MoveReference(
+                carried, list(task.waypoints), task.linear_speed, task.angular_speed, settings.step
+            )
+            return Carry(start.relative_pose.copy(), task.offset, path, gains)
+        relative = start.relative_pose.copy()
         if isinstance(task, ApproachSpec):
             return Approach(
                 task.target,
@@ -259,11 +277,15 @@ class Planner:
         gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
         if isinstance(task, MoveSpec):
             move = MoveReference(
-                start, list(task.waypoints), task.linear_speed, task.angular_speed, settings.step
+                relative,
+                list(task.waypoints),
+                task.linear_speed,
+                task.angular_speed,
+                settings.step,
             )
             return Follow(move, gains)
         screw = ScrewReference(
-            start,
+            relative,
             task.axis,
             task.point,
             task.pitch,
@@ -282,9 +304,8 @@ class _Segment:
         self.planner, self.index, self.task = planner, index, task
         self.q = planner._path[-1].copy()
         self.start_index = len(planner._path) - 1
-        start = KinematicState(planner.workcell, self.q).relative_pose.copy()
-        self.phase = planner.phase(task, start)
-        self.reference = self.phase.reference if isinstance(self.phase, Follow) else None
+        self.phase = planner.phase(task, KinematicState(planner.workcell, self.q))
+        self.reference = None if isinstance(self.phase, Approach) else self.phase.reference
         self.label = f"task {index} ({task.type})"
         self.diagnostics = SegmentDiagnostics() if planner.resolver.reports else None
         self.tau = 0.0
@@ -304,7 +325,7 @@ class _Segment:
             state = planner.state(self.q, planner.velocity)
             window = self.phase.window(self.settings.step, self.tau)
             self.tracking = window.tracking
-            if not self.tracking and self._converged(state.relative_pose):
+            if not self.tracking and self._converged(state):
                 break
             seconds = planner.resolver.seconds(window)
             primary = self.phase.primary(state, window, seconds, self.goal_error)
@@ -314,15 +335,25 @@ class _Segment:
             if step is None:
                 break
             self._integrate(step)
-            if self._stopped(state.relative_pose, step.time_scale):
+            if self._stopped(state, step.time_scale):
                 break
         return self._outcome()
 
-    def _converged(self, T_R: pin.SE3) -> bool:
-        """Converging on the goal: how far it is, and whether that is within the tolerances."""
-        self.goal_error = pose_error(self.phase.goal, T_R)
+    def _goal_errors(self, state: StepState) -> None:
+        """How far the goal is: T_R's (a carry: the object's, and T_R's drift from its hold,
+        whichever is larger)."""
+        if isinstance(self.phase, Carry):
+            self.goal_error, hold = self.phase.goal_errors(state)
+            self.position_error = max(norm3(self.goal_error[:3]), norm3(hold[:3]))
+            self.orientation_error = max(norm3(self.goal_error[3:]), norm3(hold[3:]))
+            return
+        self.goal_error = pose_error(self.phase.goal, state.relative_pose)
         self.position_error = norm3(self.goal_error[:3])
         self.orientation_error = norm3(self.goal_error[3:])
+
+    def _converged(self, state: StepState) -> bool:
+        """Converging on the goal: how far it is, and whether that is within the tolerances."""
+        self._goal_errors(state)
         settings = self.settings
         return (
             self.position_error <= settings.position_tolerance
@@ -331,7 +362,7 @@ class _Segment:
 
     def _off_path(self) -> bool:
         """Off the reference by more than the path tolerance: the segment fails here."""
-        assert isinstance(self.phase, Follow) and self.reference is not None
+        assert isinstance(self.phase, (Follow, Carry)) and self.reference is not None
         error, settings = self.phase.error, self.settings
         position, orientation = norm3(error[:3]), norm3(error[3:])
         if (
@@ -343,7 +374,7 @@ class _Segment:
         self.failure = Failure(
             "joint_limits" if blocked else "tracking",
             self.index,
-            f"{self.label}: could not follow the relative path (error {position:.3g} m, "
+            f"{self.label}: could not follow the {self._path_name} (error {position:.3g} m, "
             f"{orientation:.3g} rad at t = {self.tau:.2f} s of {self.reference.duration:.2f} s)"
             f"{blocked}",
         )
@@ -374,7 +405,11 @@ class _Segment:
         planner._append(self.q, self.tau, self.index)
         self.steps += 1
 
-    def _stopped(self, T_R: pin.SE3, time_scale: float) -> bool:
+    @property
+    def _path_name(self) -> str:
+        return "object's path" if isinstance(self.phase, Carry) else "relative path"
+
+    def _stopped(self, state: StepState, time_scale: float) -> bool:
         """Progress kept (the reference's while tracking, the goal's after); a stall or the
         step limit ends the segment as a failure."""
         progress = self.position_error + 0.1 * self.orientation_error  # 0.1 m per rad
@@ -388,7 +423,7 @@ class _Segment:
         max_steps = self.settings.max_steps
         too_long = len(self.planner._path) > max_steps
         if self.tracking and (stalled or too_long):  # for the reason below
-            self.position_error, self.orientation_error = error_norms(self.phase.goal, T_R)
+            self._goal_errors(state)
         if stalled:
             self.failure = self._stall()
         elif too_long:
@@ -409,7 +444,7 @@ class _Segment:
                 "joint_limits" if blocked else "stalled",
                 self.index,
                 f"{self.label}: stopped at t = {self.tau:.2f} s of its "
-                f"{self.reference.duration:.2f} s relative path ({errors} from the final "
+                f"{self.reference.duration:.2f} s {self._path_name} ({errors} from the final "
                 f"waypoint){blocked or '; no joint motion could follow it further'}",
             )
         aim = "target" if self.reference is None else "final waypoint"

@@ -123,6 +123,7 @@ class CommandedMove:
         p: np.ndarray,
         tolerance: PathTolerance,
         deadline: Deadline = NO_DEADLINE,
+        tool: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(position, orientation) distance of each pose from the path at the path point
         that best fits both (least max(position / tol, orientation / tol)), tried at the
@@ -213,6 +214,7 @@ class CommandedScrew:
         p: np.ndarray,
         tolerance: PathTolerance,
         deadline: Deadline = NO_DEADLINE,
+        tool: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """As CommandedMove.deviation, over the helix: theta read from the orientation (the
         turn about the axis, unwrapped along the probe, which is in time order), from the
@@ -262,11 +264,42 @@ class CommandedGoal:
     def __init__(self, target: pin.SE3):
         self.end = target
 
-    def deviation(self, R, p, tolerance, deadline=NO_DEADLINE):
+    def deviation(self, R, p, tolerance, deadline=NO_DEADLINE, tool=None):
         return None
 
 
-Commanded = CommandedMove | CommandedScrew | CommandedGoal
+class CommandedCarry:
+    """A carry: T_R held where the task starts, and the object's frame (`offset` in tool
+    1's frame) along straight lines and slerps through its world waypoints."""
+
+    def __init__(self, hold: pin.SE3, offset: pin.SE3, start: pin.SE3, waypoints: list[pin.SE3]):
+        self.end, self.offset = hold, offset  # end: T_R's, at every point of the task
+        self.path = CommandedMove(start, waypoints)  # the object's, in the world
+        self.object_end = self.path.end
+
+    def object_poses(self, tool: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        R1, p1 = tool
+        return R1 @ self.offset.rotation, p1 + R1 @ self.offset.translation
+
+    def deviation(
+        self,
+        R: np.ndarray,
+        p: np.ndarray,
+        tolerance: PathTolerance,
+        deadline: Deadline = NO_DEADLINE,
+        tool: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The larger of T_R's distance from its hold and the object's from its world path
+        (CommandedMove's), per pose; `tool`: tool 1's world rotations and positions."""
+        assert tool is not None
+        position, orientation = self.path.deviation(*self.object_poses(tool), tolerance, deadline)
+        hold = self.end
+        drift = np.linalg.norm(p - hold.translation, axis=1)
+        turn = rotation_angles(hold.rotation.T @ R)
+        return np.maximum(position, drift), np.maximum(orientation, turn)
+
+
+Commanded = CommandedMove | CommandedScrew | CommandedGoal | CommandedCarry
 
 
 # -- the interpolant between samples ----------------------------------------------------
@@ -408,7 +441,8 @@ class Verifier:
         return reach
 
     def _relative(self, Q: np.ndarray, with_clearance: bool, deadline: Deadline):
-        """T_R at each row of Q (rotations, positions), and when asked the least distance
+        """T_R at each row of Q (rotations, positions), tool 1's world pose (the same), and
+        when asked the least distance
         of each kind (count x 3: obstacle, arm, self; inf where a kind is absent): lower
         bounds, negative exactly at a collision (collision_distances). A row is measured
         unless the last measured row, less how far the bodies can have moved since (the
@@ -418,7 +452,7 @@ class Verifier:
         model, data = wc.model, wc.data
         f1, f2 = wc.tool_frame_ids
         count = len(Q)
-        T_R = np.empty((count, 4, 4))
+        T_R, T_1 = np.empty((count, 4, 4)), np.empty((count, 4, 4))
         distances = np.full((count, 3), np.inf)
         forward, placement = pin.forwardKinematics, pin.updateFramePlacement
         last, least = -1, np.full(3, np.inf)
@@ -426,7 +460,9 @@ class Verifier:
             if k % 256 == 0:
                 deadline.check()
             forward(model, data, Q[k])
-            T_R[k] = placement(model, data, f1).actInv(placement(model, data, f2)).homogeneous
+            tool = placement(model, data, f1)
+            T_1[k] = tool.homogeneous
+            T_R[k] = tool.actInv(placement(model, data, f2)).homogeneous
             if not with_clearance:
                 continue
             if last >= 0:
@@ -437,7 +473,7 @@ class Verifier:
             distances[k] = [math.inf if d is None else d for d in clearance.collision_distances()]
             last = k
             least = np.minimum(least, distances[k])
-        return T_R[:, :3, :3], T_R[:, :3, 3], distances
+        return T_R[:, :3, :3], T_R[:, :3, 3], distances, (T_1[:, :3, :3], T_1[:, :3, 3])
 
     def check(
         self,
@@ -537,6 +573,7 @@ class _Reading:
         self.times, self.q, self.v, self.a = times, q, v, a
         count = len(q)
         self.R, self.p = np.empty((count, 3, 3)), np.empty((count, 3))
+        self.R1, self.p1 = np.empty((count, 3, 3)), np.empty((count, 3))  # tool 1 in the world
         self.distances = np.full((count, 3), np.inf)  # obstacle, arm, self (KINDS)
         self.done = np.zeros(count, dtype=bool)
         clearance = verifier.clearance
@@ -583,9 +620,11 @@ class _Reading:
             todo = np.arange(chunk, end)
             todo = todo[~self.done[todo]]
             if todo.size:
-                self.R[todo], self.p[todo], self.distances[todo] = self.verifier._relative(
+                R, p, distances, (R1, p1) = self.verifier._relative(
                     self.q[todo], True, self.deadline
                 )
+                self.R[todo], self.p[todo], self.distances[todo] = R, p, distances
+                self.R1[todo], self.p1[todo] = R1, p1
                 self.done[todo] = True
             if (self.distances[chunk:end] < 0.0).any():
                 return end - 1
@@ -634,10 +673,13 @@ class _Reading:
         between = np.flatnonzero(~on_sample & within)
         need = np.union1d(between, clear) if path_checked else clear
         R, p = np.empty((len(t), 3, 3)), np.empty((len(t), 3))
-        R[on_sample], p[on_sample] = self.R[interval[on_sample]], self.p[interval[on_sample]]
+        R1, p1 = np.empty((len(t), 3, 3)), np.empty((len(t), 3))
+        samples = interval[on_sample]
+        R[on_sample], p[on_sample] = self.R[samples], self.p[samples]
+        R1[on_sample], p1[on_sample] = self.R1[samples], self.p1[samples]
         violations = []
         if need.size:
-            R[need], p[need], distances = self.verifier._relative(
+            R[need], p[need], distances, (R1[need], p1[need]) = self.verifier._relative(
                 Q[need], bool(clear.size), self.deadline
             )
             if clear.size:
@@ -649,12 +691,13 @@ class _Reading:
                 self.measured.append((probed, Q[points]))
         if path_checked:
             checked = on_sample | np.isin(np.arange(len(t)), need)
-            violations += self._path(index, commanded, t[checked], R[checked], p[checked])
+            tool = (R1[checked], p1[checked])
+            violations += self._path(index, commanded, t[checked], R[checked], p[checked], tool)
         return violations
 
-    def _path(self, index, commanded, t, R, p) -> list[Violation]:
+    def _path(self, index, commanded, t, R, p, tool) -> list[Violation]:
         tol = self.verifier.tolerance
-        position, orientation = commanded.deviation(R, p, tol, self.deadline)
+        position, orientation = commanded.deviation(R, p, tol, self.deadline, tool)
         self.worst_position = max(self.worst_position or 0.0, float(position.max()))
         self.worst_orientation = max(self.worst_orientation or 0.0, float(orientation.max()))
         off = np.flatnonzero((position > tol.position) | (orientation > tol.orientation))
@@ -673,9 +716,16 @@ class _Reading:
             return []
         k = segment.last
         assert segment.commanded is not None  # a task's (not the recovery's)
-        goal = segment.commanded.end
+        commanded = segment.commanded
+        goal = commanded.end
         position = float(np.linalg.norm(self.p[k] - goal.translation))
         orientation = float(rotation_angles((goal.rotation.T @ self.R[k])[None])[0])
+        if isinstance(commanded, CommandedCarry):  # and the object at its last waypoint
+            R_object, p_object = commanded.object_poses((self.R1[k : k + 1], self.p1[k : k + 1]))
+            end = commanded.object_end
+            position = max(position, float(np.linalg.norm(p_object[0] - end.translation)))
+            turn = rotation_angles(end.rotation.T @ R_object)
+            orientation = max(orientation, float(turn[0]))
         position_tolerance, orientation_tolerance = self.verifier.goal_tolerance
         out = []
         if position > position_tolerance * (1 + 1e-6) or orientation > orientation_tolerance * (

@@ -34,7 +34,15 @@ from proxsuite import proxqp
 from ..errors import InfeasibleStep
 from ..limits import ActiveBound, Constraints, Limit
 from ..step import Step, StepState, Window
-from ..tasks import LEVEL_DAMPING, Damping, Priority, RelativePose, Task, level_name
+from ..tasks import (
+    LEVEL_DAMPING,
+    Damping,
+    ObjectPath,
+    Priority,
+    RelativePose,
+    Task,
+    level_name,
+)
 from . import _qp_kernels as kernels
 
 FREEZE_RANK_TOLERANCE = 1e-9
@@ -431,6 +439,9 @@ class HQPResolver:
                 return step
         if isinstance(primary, RelativePose) and primary.tracking:
             time_scale = primary.time_scale = _time_scale(state, primary, hard, dt)
+        carried = tasks[1] if len(tasks) > 1 and isinstance(tasks[1], ObjectPath) else None
+        if carried is not None and carried.tracking and isinstance(primary, RelativePose):
+            time_scale = carried.time_scale = _carry_time_scale(state, primary, carried, hard, dt)
         solution = self.qp.solve(Hierarchy.of_tasks(state, tasks), hard)
         return Step(solution.x, dt, min(time_scale * dt, window.to_break), time_scale, solution)
 
@@ -477,6 +488,27 @@ class HQPResolver:
 def _primary_and_damping(tasks: Sequence[Task]) -> bool:
     """The hierarchy is eq. 9's primary and the damping level, nothing between."""
     return len(tasks) == 2 and type(tasks[1]) is Damping
+
+
+def _carry_time_scale(
+    state: StepState, hold: RelativePose, carried: ObjectPath, hard: Constraints, dt: float
+) -> float:
+    """_time_scale for a carry: the object's reference slowed so that T_R's hold and the
+    object's path, stacked ([J_R; J_O], no feed-forward on the hold), fit the bounds."""
+    joints = hard.joints
+    assert joints is not None
+    J_object, _ = carried.rows(state)
+    return kernels.time_scale(
+        np.vstack([state.relative_jacobian(), J_object]),
+        np.concatenate([np.zeros(6), carried.feedforward]),
+        np.concatenate([hold.feedback, carried.feedback]),
+        state.velocity,
+        joints.velocity,
+        joints.acceleration,
+        dt,
+        hard.G,
+        hard.h,
+    )
 
 
 def _time_scale(state: StepState, primary: RelativePose, hard: Constraints, dt: float) -> float:

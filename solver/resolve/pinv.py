@@ -11,7 +11,7 @@ from numba import njit
 
 from ..linalg import damped_pseudo_inverse
 from ..step import Step, StepState, Window
-from ..tasks import SECONDARY, Task, TaskRows
+from ..tasks import SECONDARY, ObjectPath, Task, TaskRows
 
 
 def composite(state: StepState, tasks: Sequence[Task]) -> tuple[np.ndarray, np.ndarray] | None:
@@ -45,6 +45,8 @@ def resolve(
     parallel rows would otherwise ask for unbounded self-motion."""
     J_R = state.relative_jacobian()
     stacked = composite(state, tasks)
+    if any(isinstance(task, ObjectPath) for task in tasks):
+        return _carry(state, tasks, J_R, stacked)
     constrained = stacked is not None and self_motion != "projected"
     # The primary tasks always ask (their rows are J_R's, J_RD's, J_RP's).
     primary = [cast(TaskRows, task.rows(state)) for task in tasks if task.level < SECONDARY]
@@ -67,6 +69,31 @@ def resolve(
         else:  # (J_C P_JR)^+ = N (J_C N)^+ with P_JR = N N^T: the same singular values
             N = relative.null_space
             qdot = qdot + N @ (damped_pseudo_inverse(J_C @ N).pinv @ z_H)
+    return qdot
+
+
+def _carry(state: StepState, tasks: Sequence[Task], J_R: np.ndarray, stacked) -> np.ndarray:
+    """A carry: T_R held (eq. 9, z_R the hold's feedback), the object's path within J_R's
+    null space N as the self-motion's first criterion (section 4's constrained form,
+    qdot += N (J_O N)^+ (z_O - J_O qdot)), and the secondary criteria's composite as in
+    `resolve` within what both leave free."""
+    (J_first, z_first), (J_object, z_object) = (
+        cast(TaskRows, task.rows(state)) for task in tasks if task.level < SECONDARY
+    )
+    relative = damped_pseudo_inverse(J_R, null_space=True)
+    qdot = relative.pinv @ z_first
+    N = relative.null_space
+    # Damped only nearer a singularity than J_R is: two arms holding one object often pass
+    # within 0.05 of one (s_min of J_O N ~0.03 m on the carry example), and damping there
+    # lets the object lag its path by a milliradian.
+    carried = damped_pseudo_inverse(
+        J_object @ N, max_damping=0.01, singular_region=0.01, null_space=stacked is not None
+    )
+    qdot = qdot + N @ (carried.pinv @ (z_object - J_object @ qdot))
+    if stacked is not None:
+        free = N @ carried.null_space
+        J_C, z_H = stacked
+        qdot = qdot + free @ (damped_pseudo_inverse(J_C @ free).pinv @ z_H)
     return qdot
 
 

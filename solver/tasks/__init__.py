@@ -21,7 +21,7 @@ class Priority(IntEnum):
     """Task levels, highest first."""
 
     RELATIVE = 0  # eq. 9's J_R (mating), or eq. 10's J_RD (approach)
-    RELATIVE_POSITION = 1  # eq. 10's J_RP, within J_RD's null space
+    RELATIVE_POSITION = 1  # eq. 10's J_RP within J_RD's null space; a carried object's path
     ABSOLUTE = 2  # world-frame constraints of one tool (section 5)
     CLEARANCE_LIMITS_POSTURE = 3  # obstacles, the other arm, joint limits, posture (section 4)
     DAMPING = 4  # min ||qdot||^2: hqp's last level, so its optimum is unique
@@ -66,7 +66,7 @@ def level_name(level: Priority, task_name: str) -> str:
     return task_name if level < SECONDARY else LEVEL_NAMES[level]
 
 
-from .absolute import AbsoluteOrientation, AbsolutePose, Pointing  # noqa: E402
+from .absolute import AbsoluteOrientation, AbsolutePose, ObjectPath, Pointing  # noqa: E402
 from .avoidance import ArmClearance, ObstacleAvoidance, SelfClearance  # noqa: E402
 from .joints import Damping, JointLimitAvoidance, Posture  # noqa: E402
 from .relative import RelativeDistance, RelativePose, RelativePosition  # noqa: E402
@@ -78,6 +78,7 @@ __all__ = [
     "Damping",
     "JointLimitAvoidance",
     "LEVEL_DAMPING",
+    "ObjectPath",
     "ObstacleAvoidance",
     "Pointing",
     "Posture",

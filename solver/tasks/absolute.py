@@ -109,3 +109,36 @@ def _pointing_rows(R, axis, world_axis, angular_jacobian, gain):
     z = np.empty(2)
     z[0], z[1] = gain * (b1 @ omega), gain * (b2 @ omega)
     return rows, z
+
+
+@dataclass(slots=True)
+class ObjectPath:
+    """carry's second primary: the held object's frame along its world path, J_O qdot =
+    s v_ff + v_fb (world frame, m/s and rad/s), in what J_R leaves free. J_O is eq. 16's
+    absolute Jacobian of tool 1 carried to the object's origin (v_O = v_1 + w x r, r the
+    object's origin from tool 1's, in the world): the object moves rigidly with tool 1, and
+    with tool 2 while T_R holds."""
+
+    offset: np.ndarray  # the object's origin in tool 1's frame (m)
+    feedforward: np.ndarray  # (6,): the reference's secant twist over the step
+    feedback: np.ndarray  # (6,): the gains times the object's pose error
+    tracking: bool = True
+    time_scale: float = 1.0  # s in [0, 1], set by hqp under the bounds
+    name: ClassVar[str] = "object"
+    level: ClassVar[Priority] = Priority.RELATIVE_POSITION
+
+    def rows(self, state: StepState) -> TaskRows:
+        return object_jacobian(
+            state, self.offset
+        ), self.time_scale * self.feedforward + self.feedback
+
+
+def object_jacobian(state: StepState, offset: np.ndarray) -> np.ndarray:
+    """The 6xN world-frame Jacobian of the point `offset` (tool 1's frame) moving with tool 1."""
+    J = state.absolute_jacobian(0).copy()
+    r = state.tool_poses[0].rotation @ offset
+    # v_O = v_1 - [r]x w_1
+    J[0] += r[2] * J[4] - r[1] * J[5]
+    J[1] += r[0] * J[5] - r[2] * J[3]
+    J[2] += r[1] * J[3] - r[0] * J[4]
+    return J
