@@ -229,7 +229,7 @@ def test_the_default_hierarchys_compiled_closed_form_is_the_qps_point_and_the_ps
         hard = Constraints.of([limit.constraint(state, dt) for limit in limits])
         assert np.all(step.qdot <= hard.upper) and np.all(step.qdot >= hard.lower)
         reference = RelativePose(feedforward, feedback)
-        reference.time_scale = _time_scale(state, reference, hard, dt)
+        reference.time_scale = _time_scale(state, state.relative_jacobian(), feedforward, feedback, hard, dt)
         assert step.time_scale == pytest.approx(reference.time_scale, abs=1e-12)
         qps = HierarchicalQP("daqp", shortcut=False).solve(Hierarchy.of_tasks(state, [reference, Damping(N)]), hard)
         if resolver.qp.counts["closed form"]:

@@ -438,10 +438,20 @@ class HQPResolver:
             if step is not None:
                 return step
         if isinstance(primary, RelativePose) and primary.tracking:
-            time_scale = primary.time_scale = _time_scale(state, primary, hard, dt)
+            time_scale = primary.time_scale = _time_scale(
+                state, state.relative_jacobian(), primary.feedforward, primary.feedback, hard, dt
+            )
         carried = tasks[1] if len(tasks) > 1 and isinstance(tasks[1], ObjectPath) else None
         if carried is not None and carried.tracking and isinstance(primary, RelativePose):
-            time_scale = carried.time_scale = _carry_time_scale(state, primary, carried, hard, dt)
+            J_object, _ = carried.rows(state)
+            time_scale = carried.time_scale = _time_scale(
+                state,
+                np.vstack([state.relative_jacobian(), J_object]),
+                np.concatenate([np.zeros(6), carried.feedforward]),
+                np.concatenate([primary.feedback, carried.feedback]),
+                hard,
+                dt,
+            )
         solution = self.qp.solve(Hierarchy.of_tasks(state, tasks), hard)
         return Step(solution.x, dt, min(time_scale * dt, window.to_break), time_scale, solution)
 
@@ -490,39 +500,26 @@ def _primary_and_damping(tasks: Sequence[Task]) -> bool:
     return len(tasks) == 2 and type(tasks[1]) is Damping
 
 
-def _carry_time_scale(
-    state: StepState, hold: RelativePose, carried: ObjectPath, hard: Constraints, dt: float
+def _time_scale(
+    state: StepState,
+    J: np.ndarray,
+    feedforward: np.ndarray,
+    feedback: np.ndarray,
+    hard: Constraints,
+    dt: float,
 ) -> float:
-    """_time_scale for a carry: the object's reference slowed so that T_R's hold and the
-    object's path, stacked ([J_R; J_O], no feed-forward on the hold), fit the bounds."""
-    joints = hard.joints
-    assert joints is not None
-    J_object, _ = carried.rows(state)
-    return kernels.time_scale(
-        np.vstack([state.relative_jacobian(), J_object]),
-        np.concatenate([np.zeros(6), carried.feedforward]),
-        np.concatenate([hold.feedback, carried.feedback]),
-        state.velocity,
-        joints.velocity,
-        joints.acceleration,
-        dt,
-        hard.G,
-        hard.h,
-    )
-
-
-def _time_scale(state: StepState, primary: RelativePose, hard: Constraints, dt: float) -> float:
-    """The largest s in [0, 1] keeping x = x_prev + J_R^+ (s ff + fb - J_R x_prev) (the step
+    """The largest s in [0, 1] keeping x = x_prev + J^+ (s ff + fb - J x_prev) (the step
     closest to the last one that does the task) within the speed bounds (velocity,
     acceleration) and the distance dampers: how fast the reference may advance (the path
-    keeps its shape). Position limits are the redundancy's to get around, not a reason to
-    slow down."""
+    keeps its shape). J is J_R (a move, a screw) or, for a carry, [J_R; J_O] with no
+    feed-forward on the hold. Position limits are the redundancy's to get around, not a
+    reason to slow down."""
     joints = hard.joints
     assert joints is not None  # the planner's limits always bound the joints
     return kernels.time_scale(
-        state.relative_jacobian(),
-        primary.feedforward,
-        primary.feedback,
+        J,
+        feedforward,
+        feedback,
         state.velocity,
         joints.velocity,
         joints.acceleration,
