@@ -258,8 +258,8 @@ class Planner:
         """The segment's primary: a reference from where the last task ended, an approach,
         or a carry (T_R held where it starts, the object along its world reference)."""
         settings = self.settings
+        gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
         if isinstance(task, CarrySpec):
-            gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
             carried = start.tool_poses[0] * task.offset
             path = MoveReference(
                 carried, list(task.waypoints), task.linear_speed, task.angular_speed, settings.step
@@ -274,7 +274,6 @@ class Planner:
                 settings.position_gain,
                 settings.orientation_gain,
             )
-        gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
         if isinstance(task, MoveSpec):
             move = MoveReference(
                 relative,

@@ -442,9 +442,9 @@ class Verifier:
 
     def _relative(self, Q: np.ndarray, with_clearance: bool, deadline: Deadline):
         """T_R at each row of Q (rotations, positions), tool 1's world pose (the same), and
-        when asked the least distance
-        of each kind (count x 3: obstacle, arm, self; inf where a kind is absent): lower
-        bounds, negative exactly at a collision (collision_distances). A row is measured
+        when asked the least distance of each kind (count x 3: obstacle, arm, self; inf
+        where a kind is absent): lower bounds, negative exactly at a collision
+        (collision_distances). A row is measured
         unless the last measured row, less how far the bodies can have moved since (the
         joints' travel times each body's reach), already bounds it above zero and above the
         least distance measured: it can be neither a collision nor the minimum."""
