@@ -95,9 +95,7 @@ class CarryTask(SpeedFields):
     waypoints: list[Pose] = Field(
         min_length=1, max_length=1000, description="The object frame's world poses."
     )
-    object: Pose = Field(
-        default_factory=Pose, description="The object's frame in tool 1's frame."
-    )
+    object: Pose = Field(default_factory=Pose, description="The object's frame in tool 1's frame.")
 
 
 Task = Annotated[ApproachTask | MoveTask | ScrewTask | CarryTask, Field(discriminator="type")]
