@@ -51,6 +51,8 @@ from .robot import (
     JointLimits,
     Robot,
     RobotDescription,
+    SharedArm,
+    SharedModel,
     Size,
     Sphere,
     Tool,

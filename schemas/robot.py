@@ -231,8 +231,41 @@ Obstacle = Annotated[Sphere | Capsule | Box, Field(discriminator="type")]
 BodyName = Annotated[str, Field(min_length=3, max_length=256)]
 
 
+class SharedModelURDF(Strict):
+    xml: str = Field(min_length=1, max_length=2_000_000)
+    base_link: str = Field(min_length=1)
+    acceleration: JointAcceleration | None = Field(
+        default=None, description="Every joint's acceleration limit; default 10 rad/s^2 (m/s^2)."
+    )
+
+
+class SharedModelDescription(Strict):
+    urdf: SharedModelURDF
+
+
+class SharedArm(Strict):
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", max_length=64)
+    tip_link: str = Field(min_length=1)
+    tool: Tool = Field(default_factory=Tool, description="Held part's frame in the tip link.")
+
+
+class SharedModel(Strict):
+    """One robot with two arms (a torso, a waist): the joints on the way to both tips are
+    shared, named shared/<joint>, and come first."""
+
+    description: SharedModelDescription
+    base: Pose = Field(default_factory=Pose, description="The base link's pose in the world.")
+    arms: list[SharedArm] = Field(min_length=2, max_length=2)
+    link_radius: Length = Field(default=0.05, description="Capsule radius of every link.")
+
+
 class Workcell(Strict):
-    robots: list[Robot] = Field(min_length=2, max_length=2)
+    """Two robots, or one model with two tips (exactly one of them)."""
+
+    robots: list[Robot] | None = Field(default=None, min_length=2, max_length=2)
+    model: SharedModel | None = Field(
+        default=None, description="Instead of robots: one model with two tips."
+    )
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=256)
     allowed_collisions: list[tuple[BodyName, BodyName]] = Field(
         default_factory=list,
@@ -241,6 +274,12 @@ class Workcell(Strict):
         "'<robot>/<link>' ('<robot>/gripper' and '<robot>/part' for the tool and the held "
         "part).",
     )
+
+    @model_validator(mode="after")
+    def _one_description(self) -> Workcell:
+        if (self.robots is None) == (self.model is None):
+            raise ValueError("give either robots (two) or model (one robot with two tips)")
+        return self
 
 
 class JointLimits(Strict):

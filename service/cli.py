@@ -78,9 +78,9 @@ def plot(
         ),
     ]
     figure, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    n1 = workcell.arms[0].chain.dof
+    second = workcell.arm_slices[1].start  # shared joints (a torso) are drawn with arm 1's
     for k, name in enumerate(trajectory.joint_names):
-        axes[0 if k < n1 else 1].plot(t, q[:, k], label=name.split("/", 1)[1])
+        axes[0 if k < second else 1].plot(t, q[:, k], label=name)
     for ax, arm in zip(axes, workcell.arms):
         ax.set(ylabel=f"{arm.name} (rad or m)")
         ax.legend(fontsize=6, ncol=3)

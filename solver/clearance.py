@@ -26,16 +26,20 @@ from .errors import NO_DEADLINE, Deadline
 from .geometry import LinkGeometry, rotation_z_to
 from .self_pairs import choose_self_pairs
 from .spheres import pair_index, sphere_gaps
-from .workcell import Workcell
+from .workcell import SHARED, Workcell
 
 
 @njit(cache=True)
-def _arm_moves(q, q_last, lever, split):
-    """sum_j lever_j |q_j - q_last_j| over each arm's joints (arm 1: j < split)."""
+def _arm_moves(q, q_last, lever, shared, split):
+    """sum_j lever_j |q_j - q_last_j| over the joints that move each arm (the shared ones,
+    j < shared, move both; then arm 1's, j < split, then arm 2's)."""
     first = second = 0.0
     for j in range(q.size):
         move = lever[j] * abs(q[j] - q_last[j])
-        if j < split:
+        if j < shared:
+            first += move
+            second += move
+        elif j < split:
             first += move
         else:
             second += move
@@ -93,8 +97,9 @@ def _geometry_bodies(
 
 
 def _link_place(workcell: Workcell, arm_index: int, joint_id: int) -> int:
-    """0 for the base (the world), k for the k-th joint of the arm."""
-    return workcell.arm_joint_ids[arm_index].index(joint_id) + 1 if joint_id else 0
+    """0 for the base (the world), k for the k-th joint from the world to the arm's tip
+    (the shared joints first)."""
+    return workcell.chain_joint_ids(arm_index).index(joint_id) + 1 if joint_id else 0
 
 
 @dataclass(frozen=True)
@@ -184,11 +189,24 @@ def _arm_bodies(workcell: Workcell) -> list[Body]:
                     c.radius,
                     c.joint_id in last_joints,
                     f"{arm.name}/{arm.chain.joints[c.link].link or c.link + 1}",
-                    c.link + 1,
+                    _link_place(workcell, arm_index, c.joint_id),
                 )
                 for c in workcell.capsules
                 if c.arm == arm_index
             ]
+    bodies += [
+        _capsule_body(
+            SHARED,
+            c.joint_id,
+            c.a,
+            c.b,
+            c.radius,
+            name=f"shared/{workcell.shared[c.link].link or c.link + 1}",
+            link=c.link + 1,
+        )
+        for c in workcell.capsules
+        if c.arm == SHARED
+    ]
     for arm_index, arm in enumerate(workcell.arms):
         bodies += _geometry_bodies(workcell, arm_index, last_joints[arm_index], arm.parts)
         flange, tool = arm.chain.tip, arm.chain.tip * arm.tool
@@ -201,7 +219,7 @@ def _arm_bodies(workcell: Workcell) -> list[Body]:
                 arm.link_radius[-1],
                 hand=True,
                 name=f"{arm.name}/gripper",
-                link=arm.chain.dof,
+                link=len(workcell.chain_joint_ids(arm_index)),
             )
         )
     return bodies
@@ -284,6 +302,7 @@ class Clearance:
         self._collide_request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, 1)
         self._contact_request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, 1)
         self._lever = self._levers()
+        self._shared = self.workcell.shared_slice.stop  # the joints before: both arms'
         self._split = self.workcell.arm_slices[0].stop  # the first joint of the second arm
         self._last: tuple[object, np.ndarray, tuple[float, float, float]] | None = None
         link_index, obstacle_index = np.indices((len(self.links), len(obstacles)), dtype=np.int64)
@@ -379,7 +398,7 @@ class Clearance:
         only one relative to the other)."""
         last = self._last
         if last is not None and last[0] == within:
-            first, second = _arm_moves(q, last[1], self._lever, self._split)
+            first, second = _arm_moves(q, last[1], self._lever, self._shared, self._split)
             obstacle, arm, own = last[2]
             one = max(first, second)
             if obstacle > one and arm > first + second and own > one:
@@ -391,9 +410,11 @@ class Clearance:
     def _levers(self) -> np.ndarray:
         """Per joint, a bound on how fast a body centre downstream moves per unit of joint
         motion (m/rad, or 1 for a prismatic joint): the arm's whole length for a revolute
-        joint (link offsets, the prismatic joints' strokes, tip, tool)."""
+        joint (link offsets, the prismatic joints' strokes, tip, tool); a shared joint's, the
+        torso beyond it and the longer arm."""
         wc = self.workcell
         levers = np.empty(wc.dof)
+        reach = 0.0
         for arm_index, (arm, part) in enumerate(zip(wc.arms, wc.arm_slices)):
             length = sum(float(np.linalg.norm(j.placement.translation)) for j in arm.chain.joints)
             length += float(np.linalg.norm(arm.chain.tip.translation))
@@ -411,6 +432,13 @@ class Clearance:
             strokes = np.maximum(np.abs(wc.lower[part]), np.abs(wc.upper[part]))
             length += float(sum(x for x, k in zip(strokes, kinds) if k == "prismatic"))
             levers[part] = [1.0 if k == "prismatic" else length for k in kinds]
+            reach = max(reach, length)
+        # A shared joint moves both arms: out to either tip, through the rest of the torso.
+        shared = wc.shared_slice
+        strokes = np.maximum(np.abs(wc.lower[shared]), np.abs(wc.upper[shared]))
+        torso = sum(float(np.linalg.norm(j.placement.translation)) for j in wc.shared[1:])
+        torso += float(sum(x for x, j in zip(strokes, wc.shared) if j.kind == "prismatic"))
+        levers[shared] = [1.0 if j.kind == "prismatic" else torso + reach for j in wc.shared]
         return levers
 
     def evaluate(self, within: float | tuple[float, float, float] = np.inf) -> Nearby:

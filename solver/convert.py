@@ -179,6 +179,12 @@ def workcell_from_schema(
     workcell: schemas.Workcell, urdf_limits: URDFLimits = URDFLimits()
 ) -> Workcell:
     """Errors are located relative to the workcell; urdf_limits caps each URDF (solver.urdf)."""
+    if workcell.model is not None:
+        try:
+            return shared_workcell(workcell.model, urdf_limits)
+        except InvalidInput as error:
+            raise error.under("model") from None
+    assert workcell.robots is not None  # the schema holds one of robots / model
     arms = []
     for index, robot in enumerate(workcell.robots):
         try:
@@ -186,3 +192,58 @@ def workcell_from_schema(
         except InvalidInput as error:
             raise error.under("robots", index) from None
     return Workcell((arms[0], arms[1]))  # the schema holds a workcell to two robots
+
+
+def shared_workcell(model: schemas.SharedModel, urdf_limits: URDFLimits = URDFLimits()) -> Workcell:
+    """One URDF with two tips: the joints the two chains (base link to each tip) start
+    with in common are shared, counted once, first; each arm keeps the rest, its base the
+    last shared joint's frame (link capsules; a shared model has no <collision> reading
+    yet)."""
+    urdf = model.description.urdf
+    chains = []
+    for k, arm in enumerate(model.arms):
+        try:
+            chains.append(
+                chain_from_urdf(
+                    urdf.xml, urdf.base_link, arm.tip_link, urdf.acceleration, urdf_limits
+                )
+            )
+        except InvalidInput as error:
+            field = error.loc[-1] if error.loc else "xml"
+            if field == "tip_link":
+                raise InvalidInput(("arms", k, "tip_link"), error.msg) from None
+            raise error.under("description", "urdf") from None
+    first, second = chains
+    shared = 0
+    while (
+        shared < min(first.dof, second.dof)
+        and first.joints[shared].name == second.joints[shared].name
+    ):
+        shared += 1
+    for k, chain in enumerate(chains):
+        if chain.dof == shared:
+            raise InvalidInput(
+                ("arms", k, "tip_link"),
+                "the arm has no joint of its own: its tip is on the way to the other tip",
+            )
+    base = se3_from_pose(model.base)
+    arms = []
+    for k, (arm, chain) in enumerate(zip(model.arms, chains)):
+        own = Chain(chain.joints[shared:], chain.tip)
+        try:
+            parts = parts_from_tool(arm.tool, own)
+        except InvalidInput as error:
+            raise error.under("arms", k, "tool") from None
+        arms.append(
+            Arm(
+                name=arm.name,
+                chain=own,
+                base=pin.SE3.Identity() if shared else base,
+                tool=se3_from_pose(arm.tool),
+                link_radius=(model.link_radius,) * own.dof,
+                parts=parts,
+            )
+        )
+    if arms[0].name == arms[1].name:
+        raise InvalidInput(("arms", 1, "name"), f"both arms are named '{arms[0].name}'")
+    return Workcell((arms[0], arms[1]), first.joints[:shared], base, model.link_radius)

@@ -58,16 +58,20 @@ class KinematicState:
     def relative_jacobian(self) -> np.ndarray:
         """J_R (6xN) from the tools' local Jacobians J1, J2 (each in its own tool frame):
         J_R = diag(R_R, R_R) J2 - [I -[p_R]x; 0 I] J1, with (R_R, p_R) = T_R; the arm-2 term
-        is eq. 6's rotation of tool 2's twist, the arm-1 term eqs. 4-5's sign flip."""
+        is eq. 6's rotation of tool 2's twist, the arm-1 term eqs. 4-5's sign flip. Shared
+        joints (a torso) move both tools alike: their columns are zero by construction."""
         wc = self.workcell
         model, data = wc.model, wc.data
         T_R = self.relative_pose
-        return _relative_jacobian(
+        J_R = _relative_jacobian(
             T_R.rotation,
             T_R.translation,
             pin.getFrameJacobian(model, data, wc.tool_frame_ids[0], _LOCAL),
             pin.getFrameJacobian(model, data, wc.tool_frame_ids[1], _LOCAL),
         )
+        if wc.shared:
+            J_R[:, wc.shared_slice] = 0.0
+        return J_R
 
     def point_jacobian(self, joint_id: int, point: np.ndarray) -> np.ndarray:
         """Lewis eq. 13: the 3xN world linear-velocity Jacobian of a point (world coordinates)
@@ -129,7 +133,7 @@ def relative_jacobian_from_u_chain(workcell: Workcell, q: np.ndarray) -> np.ndar
     axis is the joint's own, which is z for every DH joint."""
     arm1, arm2 = workcell.arms
     s1, s2 = workcell.arm_slices
-    columns: list[np.ndarray] = [np.empty(0)] * workcell.dof
+    columns: list[np.ndarray] = [np.zeros(6)] * workcell.dof  # shared joints: zero (eq. 6)
 
     def column(U: pin.SE3, joint: ChainJoint, robot1: bool) -> np.ndarray:
         a, p = U.rotation @ joint.axis, U.translation

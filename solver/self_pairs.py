@@ -22,6 +22,7 @@ import pinocchio as pin
 
 from .errors import NO_DEADLINE, Deadline, InvalidInput
 from .spheres import pair_index, sphere_gaps
+from .workcell import SHARED
 
 if TYPE_CHECKING:
     from .clearance import Clearance, SelfCheck
@@ -42,7 +43,8 @@ def check_allowed(names: Sequence[str], allowed: Sequence[tuple[str, str]]) -> N
                     ("workcell", "allowed_collisions", k, side),
                     f"no body named {name!r}; the bodies are {known}",
                 )
-        if arm_of[pair[0]] != arm_of[pair[1]]:
+        arms = {arm_of[pair[0]], arm_of[pair[1]]} - {"shared"}  # a torso is both arms'
+        if len(arms) > 1:
             raise InvalidInput(
                 ("workcell", "allowed_collisions", k),
                 "both bodies must belong to one arm (self pairs only)",
@@ -61,7 +63,7 @@ def choose_self_pairs(
     for i, a in enumerate(bodies):
         for j in range(i + 1, len(bodies)):
             b = bodies[j]
-            if a.arm != b.arm:
+            if a.arm != b.arm and SHARED not in (a.arm, b.arm):  # the torso is both arms'
                 continue
             if abs(a.link - b.link) <= 1:
                 exempt["adjacent"] += 1

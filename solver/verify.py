@@ -375,11 +375,12 @@ class Verdict:
 @njit(cache=True)
 def _reach_moves(travel, reach, arm_of_body):
     """Per kind of pair (obstacle, arm, self), how much its distance can have shrunk for
-    joint travels |dq|, from the most any body of each arm can have moved (travel @ reach,
-    per body, the largest of each arm's): one body's move for an obstacle pair, both arms'
-    for an arm pair, and for a self pair the distal body's move relative to the proximal
-    one, which only the joints between them make (within its own move)."""
-    moved = [0.0, 0.0]
+    joint travels |dq|, from the most any body of each arm (and of a shared torso) can have
+    moved (travel @ reach, per body, the largest of each group's): one body's move for an
+    obstacle pair, both arms' for an arm pair, and for a self pair the distal body's move
+    relative to the proximal one, which only the joints between them make (within its own
+    move)."""
+    moved = [0.0, 0.0, 0.0]
     for b in range(reach.shape[1]):
         total = 0.0
         for j in range(travel.size):
@@ -387,7 +388,7 @@ def _reach_moves(travel, reach, arm_of_body):
         arm = arm_of_body[b]
         if total > moved[arm]:
             moved[arm] = total
-    one = max(moved[0], moved[1])
+    one = max(moved[0], moved[1], moved[2])
     return np.array([one, moved[0] + moved[1], one])
 
 
@@ -417,13 +418,12 @@ class Verifier:
         dq times this (prismatic: dq)."""
         wc = self.workcell
         reach = np.zeros((wc.dof, len(self.clearance.links)))
-        column_of_joint = {
-            joint_id: c for c, joint_id in enumerate(j for ids in wc.arm_joint_ids for j in ids)
-        }
+        order = [*wc.shared_joint_ids, *(j for ids in wc.arm_joint_ids for j in ids)]
+        column_of_joint = {joint_id: c for c, joint_id in enumerate(order)}
         for b, body in enumerate(self.clearance.links):
             if body.joint_id == 0:  # fixed to the world (a base link's shape)
                 continue
-            ids = wc.arm_joint_ids[body.arm]
+            ids = wc.chain_joint_ids(body.arm)
             center = body.local.translation if body.center is None else body.local.act(body.center)
             extent = float(np.linalg.norm(center)) + body.half_length + body.radius
             position = ids.index(body.joint_id)
@@ -552,11 +552,9 @@ class Verifier:
         )  # (I, N)
         moved = travel @ self._reach  # (I, bodies): bound on each body's displacement
         arms = np.array([body.arm for body in self.clearance.links])
-        per_arm = np.stack(
-            [moved[:, arms == 0].max(axis=1), moved[:, arms == 1].max(axis=1)], axis=1
-        )
+        per_arm = np.stack([moved[:, arms == k].max(axis=1, initial=0.0) for k in range(3)], axis=1)
         one = per_arm.max(axis=1)
-        shrink = np.stack([one, per_arm.sum(axis=1), one], axis=1)  # as _reach_moves
+        shrink = np.stack([one, per_arm[:, :2].sum(axis=1), one], axis=1)  # as _reach_moves
         doubtful = (distances[segment.first : segment.last] <= shrink).any(axis=1)
         rows = np.flatnonzero(doubtful)
         if not rows.size:

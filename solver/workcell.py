@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .chain import Chain
+from .chain import Chain, ChainJoint
 from .errors import InvalidInput
 from .geometry import LinkGeometry
 
@@ -28,6 +28,9 @@ class Arm:
     geometry: tuple[LinkGeometry, ...] = ()  # the URDF's collision model; () = the capsules
     geometry_warning: str | None = None  # why the capsules stand in for a URDF's geometry
     parts: tuple[LinkGeometry, ...] = ()  # the held part's shapes, on the last joint
+
+
+SHARED = 2  # the arm index of the shared joints' bodies (a torso's)
 
 
 @dataclass(frozen=True)
@@ -65,9 +68,16 @@ def link_radii(radius: float | Sequence[float], dof: int) -> tuple[float, ...]:
 
 @dataclass
 class Workcell:
-    """The combined model. Holds one pinocchio Data: a Workcell serves one thread."""
+    """The combined model. Holds one pinocchio Data: a Workcell serves one thread.
+
+    `shared`: joints on the way to both tips (a torso), first in q and named
+    shared/<joint>, placed from `shared_base`; the arms' chains then start at the last one's
+    frame (their `base` relative to it)."""
 
     arms: tuple[Arm, Arm]
+    shared: tuple[ChainJoint, ...] = ()
+    shared_base: pin.SE3 = field(default_factory=pin.SE3.Identity)
+    shared_radius: float = 0.05  # the shared links' capsules
     model: pin.Model = field(init=False)
     data: pin.Data = field(init=False)
 
@@ -80,50 +90,80 @@ class Workcell:
         model = pin.Model()
         self.tool_frame_ids: list[int] = []
         self.arm_joint_ids: list[list[int]] = []
+        self.shared_joint_ids: list[int] = []
         self.capsules: list[LinkCapsule] = []
         self.joint_kinds: list[str] = []
+        root = 0
+        for joint in self.shared:
+            placement = self.shared_base * joint.placement if root == 0 else joint.placement
+            root = model.addJoint(
+                root, _joint_model(joint.kind, joint.axis), placement, f"shared/{joint.name}"
+            )
+            self.shared_joint_ids.append(root)
+            self.joint_kinds.append(joint.kind)
         for arm_index, arm in enumerate(self.arms):
-            parent = 0
-            joint_ids = []
-            for joint in arm.chain.joints:
-                placement = arm.base * joint.placement if parent == 0 else joint.placement
-                parent = model.addJoint(
-                    parent,
-                    _joint_model(joint.kind, joint.axis),
-                    placement,
-                    f"{arm.name}/{joint.name}",
-                )
-                joint_ids.append(parent)
-                self.joint_kinds.append(joint.kind)
-            model.addFrame(
-                pin.Frame(f"{arm.name}/flange", parent, arm.chain.tip, pin.FrameType.OP_FRAME)
-            )
-            tool = model.addFrame(
-                pin.Frame(
-                    f"{arm.name}/tool", parent, arm.chain.tip * arm.tool, pin.FrameType.OP_FRAME
-                )
-            )
-            self.tool_frame_ids.append(tool)
-            self.arm_joint_ids.append(joint_ids)
-            ends = [j.placement.translation for j in arm.chain.joints[1:]] + [
-                arm.chain.tip.translation
-            ]
-            for link, (joint_id, end) in enumerate(zip(joint_ids, ends)):
-                self.capsules.append(
-                    LinkCapsule(
-                        arm_index, link, joint_id, np.zeros(3), end.copy(), arm.link_radius[link]
-                    )
-                )
+            self._add_arm(model, arm_index, arm, root)
+        self._shared_capsules()
         self.model = model
         self.data = model.createData()
-        joints = [j for arm in self.arms for j in arm.chain.joints]
-        self.joint_names = [model.names[j] for ids in self.arm_joint_ids for j in ids]
+        joints = [*self.shared, *(j for arm in self.arms for j in arm.chain.joints)]
+        self.joint_names = [
+            model.names[j]
+            for j in [*self.shared_joint_ids, *(j for ids in self.arm_joint_ids for j in ids)]
+        ]
         self.lower = np.array([j.lower for j in joints])
         self.upper = np.array([j.upper for j in joints])
         self.velocity_limit = np.array([j.velocity for j in joints])
         self.acceleration_limit = np.array([j.acceleration for j in joints])
-        n1 = self.arms[0].chain.dof
-        self.arm_slices = (slice(0, n1), slice(n1, model.nv))
+        s, n1 = len(self.shared), self.arms[0].chain.dof
+        self.shared_slice = slice(0, s)
+        self.arm_slices = (slice(s, s + n1), slice(s + n1, model.nv))
+
+    def _add_arm(self, model: pin.Model, arm_index: int, arm: Arm, root: int) -> None:
+        """Arm `arm_index`'s joints from `root` (the world, or the last shared joint), its
+        flange and tool frames, and its link capsules."""
+        parent = root
+        joint_ids = []
+        for k, joint in enumerate(arm.chain.joints):
+            placement = arm.base * joint.placement if k == 0 else joint.placement
+            parent = model.addJoint(
+                parent,
+                _joint_model(joint.kind, joint.axis),
+                placement,
+                f"{arm.name}/{joint.name}",
+            )
+            joint_ids.append(parent)
+            self.joint_kinds.append(joint.kind)
+        model.addFrame(
+            pin.Frame(f"{arm.name}/flange", parent, arm.chain.tip, pin.FrameType.OP_FRAME)
+        )
+        tool = model.addFrame(
+            pin.Frame(f"{arm.name}/tool", parent, arm.chain.tip * arm.tool, pin.FrameType.OP_FRAME)
+        )
+        self.tool_frame_ids.append(tool)
+        self.arm_joint_ids.append(joint_ids)
+        ends = [j.placement.translation for j in arm.chain.joints[1:]] + [arm.chain.tip.translation]
+        for link, (joint_id, end) in enumerate(zip(joint_ids, ends)):
+            self.capsules.append(
+                LinkCapsule(
+                    arm_index, link, joint_id, np.zeros(3), end.copy(), arm.link_radius[link]
+                )
+            )
+
+    def _shared_capsules(self) -> None:
+        """The shared links' capsules (arm SHARED), each to the next shared joint's origin,
+        the last to the arms' bases."""
+        ends = [j.placement.translation for j in self.shared[1:]]
+        ends.append((self.arms[0].base.translation + self.arms[1].base.translation) / 2)
+        for link, (joint_id, end) in enumerate(zip(self.shared_joint_ids, ends)):
+            self.capsules.append(
+                LinkCapsule(SHARED, link, joint_id, np.zeros(3), end.copy(), self.shared_radius)
+            )
+
+    def chain_joint_ids(self, arm: int) -> list[int]:
+        """The joints from the world to arm `arm`'s tip (SHARED: the shared joints alone)."""
+        own = [] if arm == SHARED else self.arm_joint_ids[arm]
+        return [*self.shared_joint_ids, *own]
 
     @property
     def dof(self) -> int:

@@ -13,6 +13,8 @@ cross-field rules the schema cannot state
   `meshes` (it names none); `collision: "urdf"` only on a catalog URDF robot (the others
   have no <collision> elements); a held part's mesh is a real (tetrahedron) STL;
 - `link_radius` as a list: one per link; the two robot names differ;
+- `workcell.model` (one robot with two tips) a real two-tip URDF (a waist, two 6-joint arms);
+  exactly one of `robots` / `model` (null is neither);
 - `timing.limits[].joint` and `secondary.absolute[].robot` name joints / robots that exist;
   `workcell.allowed_collisions` entries name bodies that exist (the first robot's gripper);
 
@@ -149,7 +151,62 @@ def _fix_absolute(constraint: dict, names: list[str]) -> None:
         constraint["robot"] = 1
 
 
+SHARED_MODEL_URDF = (
+    '<robot name="two_tips"><link name="base_link"/><link name="torso"/>'
+    '<joint name="waist" type="revolute"><parent link="base_link"/><child link="torso"/>'
+    '<axis xyz="0 0 1"/><limit lower="-2" upper="2" velocity="1" effort="1"/></joint>'
+    + "".join(
+        f'<link name="{side}{k}"/><joint name="{side}_j{k}" type="revolute">'
+        f'<parent link="{"torso" if k == 0 else f"{side}{k - 1}"}"/><child link="{side}{k}"/>'
+        f'<origin xyz="{"0 %s 0.2" % y if k == 0 else "0.2 0 0"}" rpy="0 0.3 0"/>'
+        f'<axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="2" effort="1"/></joint>'
+        for side, y in (("l", 0.3), ("r", -0.3))
+        for k in range(6)
+    )
+    + "</robot>"
+)
+
+
+def _fix_model(workcell: dict) -> list[str]:
+    """A generated one-model workcell: a real two-tip URDF (a waist, two 6-joint arms) in
+    place of the drawn one, its tips, no robots beside it; its joint names."""
+    workcell.pop("robots", None)
+    model = workcell["model"]
+    model["description"] = {"urdf": {"xml": SHARED_MODEL_URDF, "base_link": "base_link"}}
+    arms = model.get("arms") or []
+    for k, arm in enumerate(arms[:2]):
+        arm["name"], arm["tip_link"] = ("left", "l5") if k == 0 else ("right", "r5")
+        _scale_positions({"tool": arm.get("tool")}, 1.0)
+        if isinstance(arm.get("tool"), dict):
+            arm["tool"].pop("geometry", None)
+    _scale_positions({"base": model.get("base")}, 1.0)
+    return ["shared/waist"] + [f"{arm}/{s}_j{k}" for arm, s in (("left", "l"), ("right", "r")) for k in range(6)]
+
+
 def _fix(body: dict, path: str) -> None:
+    workcell = body.get("workcell", {})
+    for key in ("robots", "model"):  # null says nothing: the other one decides
+        if key in workcell and workcell[key] is None:
+            del workcell[key]
+    if "robots" in workcell and "model" in workcell:
+        del workcell["model"]
+    if "robots" not in workcell and "model" not in workcell:
+        workcell["robots"] = [{"description": {"catalog": "ur5"}}, {"description": {"catalog": "ur5"}}]
+    if "model" in workcell:
+        joints = _fix_model(body["workcell"])
+        key = "positions" if path == "/v1/kinematics" else "start"
+        if body.get(key) is not None:
+            body[key] = [q * 3.0 / 1000.0 for q in _fit(body[key], len(joints))]
+        if path != "/v1/kinematics":
+            body["tasks"] = body["tasks"][:2]
+            for task in body["tasks"]:
+                _small_task(task)
+            body["workcell"]["allowed_collisions"] = []
+            for override in (body.get("timing") or {}).get("limits") or []:
+                override["joint"] = joints[0]
+            for constraint in (body.get("secondary") or {}).get("absolute") or []:
+                _fix_absolute(constraint, ["left", "right"])
+        return
     robots = body.get("workcell", {}).get("robots", [])
     for robot in robots:
         _fix_robot(robot)

@@ -34,3 +34,38 @@ def arm_urdf(off_chain_joints: int = 0, axis: str = "0 0 1", origin: str = "0 0 
                      f'<child link="o{i}"/><axis xyz="1 0 0"/>{LIMIT}</joint>')
     parts.append("</robot>")
     return "".join(parts)
+
+
+def torso_two_ur5_urdf() -> str:
+    """Two UR5s (the vendored URDF, names prefixed left_ / right_, without geometry) on one
+    1 m plate that turns about z on a waist joint at its middle: the left base 0.5 m along
+    -x, the right along +x turned by pi, as the examples' two-UR5 workcells stand."""
+    from pathlib import Path
+    from xml.etree import ElementTree as ET
+
+    source = Path(__file__).resolve().parent.parent / "solver" / "models" / "ur5_robot.urdf"
+    robot = ET.Element("robot", name="torso_two_ur5")
+    ET.SubElement(robot, "link", name="base_link")
+    ET.SubElement(robot, "link", name="plate")
+    waist = ET.SubElement(robot, "joint", name="waist", type="revolute")
+    ET.SubElement(waist, "parent", link="base_link")
+    ET.SubElement(waist, "child", link="plate")
+    ET.SubElement(waist, "axis", xyz="0 0 1")
+    ET.SubElement(waist, "limit", lower="-1.5", upper="1.5", velocity="1", effort="100")
+    for side, xyz, rpy in (("left", "-0.5 0 0", "0 0 0"), ("right", "0.5 0 0", "0 0 3.141592653589793")):
+        arm = ET.fromstring(source.read_text())
+        for element in arm:
+            if element.tag not in ("link", "joint") or "world" in element.get("name", ""):
+                continue  # the URDF's own world link and joint: the plate holds it
+            element.set("name", f"{side}_{element.get('name')}")
+            for tag in ("visual", "collision"):
+                for child in element.findall(tag):
+                    element.remove(child)
+            for ref in (*element.findall("parent"), *element.findall("child")):
+                ref.set("link", f"{side}_{ref.get('link')}")
+            robot.append(element)
+        mount = ET.SubElement(robot, "joint", name=f"{side}_mount", type="fixed")
+        ET.SubElement(mount, "parent", link="plate")
+        ET.SubElement(mount, "child", link=f"{side}_base_link")
+        ET.SubElement(mount, "origin", xyz=xyz, rpy=rpy)
+    return ET.tostring(robot, encoding="unicode")
