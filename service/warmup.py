@@ -35,11 +35,12 @@ _START = [
     1.5708,
 ]
 _FLIPPED = {"x": 0.0, "y": 1.0, "z": 0.0, "w": 0.0}
+_SIDEWAYS = {"x": 0.0, "y": 0.7071068, "z": 0.0, "w": 0.7071068}  # tool 1 at _START
 
 
 def _warm_plans() -> list[schemas.PlanRequest]:
-    """Short plans with every task type: both modes with every secondary criterion, and
-    hqp with none (the default request, its closed form compiled apart)."""
+    """Short plans with every task type (a carry last): both modes with every secondary
+    criterion, and hqp with none (the default request, its closed form compiled apart)."""
     workcell = {
         "robots": _UR5_PAIR,
         "obstacles": [{"type": "sphere", "center": {"x": 0.5, "y": 0.4, "z": 0.5}, "radius": 0.05}],
@@ -60,11 +61,16 @@ def _warm_plans() -> list[schemas.PlanRequest]:
             "pitch": 0.0015,
             "turns": 0.02,
         },
+        {  # the part carried 1 cm up, from about where tool 1 starts
+            "type": "carry",
+            "waypoints": [{"position": {"x": 0.38, "y": 0.0, "z": 0.36}, "orientation": _SIDEWAYS}],
+        },
     ]
     secondary = {
         "joint_limit_avoidance": True,
         "obstacle_avoidance": True,
         "arm_clearance": True,
+        "self_clearance": 0.01,
         "posture": True,
         "absolute": [
             {"robot": 2, "type": "pointing", "axis": {"x": 1.0}, "world_axis": {"z": 1.0}}

@@ -1,6 +1,7 @@
 """The warm-up (service.warmup) compiles every kernel signature the requests use: after it,
 the examples in every mode, backend and self-motion, with and without their secondary
-criteria, and a keep-speed move, compile nothing new. A compile at request time would stall
+criteria, a keep-speed move, every other example (meshes, parts, self-clearance, a carry) in
+both modes and the two-tip waist model, compile nothing new. A compile at request time would stall
 the request and, where numba's cache is read-only (the image), fail it."""
 
 from __future__ import annotations
@@ -36,6 +37,12 @@ for name in ("square_two_ur5", "screw_nut_bolt", "reversal_then_mate"):
 projected = example("square_two_ur5")
 projected["secondary"]["self_motion"] = "projected"
 run(projected)
+for name in ("fixture_two_ur5", "nut_bolt_parts", "folded_arm_two_ur5", "carry_box_two_ur5"):
+    for mode in ("pinv", "hqp"):
+        run({**example(name), "mode": mode})
+from test_shared_joints import _torso_screw
+for mode in ("pinv", "hqp"):
+    run(_torso_screw(mode))
 keep_speed = example("square_two_ur5")
 keep_speed["tasks"][0]["keep_speed"] = True
 run(keep_speed)
