@@ -373,23 +373,31 @@ class Verdict:
 
 
 @njit(cache=True)
-def _reach_moves(travel, reach, arm_of_body):
-    """Per kind of pair (obstacle, arm, self), how much its distance can have shrunk for
-    joint travels |dq|, from the most any body of each arm (and of a shared torso) can have
-    moved (travel @ reach, per body, the largest of each group's): one body's move for an
-    obstacle pair, both arms' for an arm pair, and for a self pair the distal body's move
-    relative to the proximal one, which only the joints between them make (within its own
-    move)."""
-    moved = [0.0, 0.0, 0.0]
+def _bounded_since(Q, k, last, reach, arm_of_body, distances, least):
+    """distances[k] = distances[last] less how far each kind of pair (obstacle, arm, self)
+    can have closed for the joint travels |Q[k] - Q[last]|, from the most any body of each
+    arm (and of a shared torso) can have moved (travel @ reach per body, each group's
+    largest): one body's move for an obstacle pair, both arms' for an arm pair, and for a
+    self pair the distal body's move relative to the proximal one, which only the joints
+    between them make (within its own move). True when every kind then stays above zero
+    and above the least distance measured (the row can be neither a collision nor a
+    minimum)."""
+    moved = np.zeros(3)
     for b in range(reach.shape[1]):
         total = 0.0
-        for j in range(travel.size):
-            total += travel[j] * reach[j, b]
+        for j in range(Q.shape[1]):
+            total += abs(Q[k, j] - Q[last, j]) * reach[j, b]
         arm = arm_of_body[b]
         if total > moved[arm]:
             moved[arm] = total
     one = max(moved[0], moved[1], moved[2])
-    return np.array([one, moved[0] + moved[1], one])
+    shrink = (one, moved[0] + moved[1], one)
+    bounded = True
+    for kind in range(3):
+        distances[k, kind] = distances[last, kind] - shrink[kind]
+        if not distances[k, kind] > max(least[kind], 0.0):
+            bounded = False
+    return bounded
 
 
 class Verifier:
@@ -410,6 +418,7 @@ class Verifier:
         self.hard_position_limits = hard_position_limits
         self.velocity_limit, self.acceleration_limit = velocity_limit, acceleration_limit
         self._reach = self._body_reach()
+        self.tools = True  # whether _relative returns tool 1's poses (a carry's path needs them)
         self._arm_of_body = np.array([body.arm for body in clearance.links], dtype=np.int64)
 
     def _body_reach(self) -> np.ndarray:
@@ -456,20 +465,19 @@ class Verifier:
         distances = np.full((count, 3), np.inf)
         forward, placement = pin.forwardKinematics, pin.updateFramePlacement
         last, least = -1, np.full(3, np.inf)
+        reach, arm_of_body, tools = self._reach, self._arm_of_body, self.tools
         for k in range(count):
             if k % 256 == 0:
                 deadline.check()
             forward(model, data, Q[k])
             tool = placement(model, data, f1)
-            T_1[k] = tool.homogeneous
+            if tools:
+                T_1[k] = tool.homogeneous
             T_R[k] = tool.actInv(placement(model, data, f2)).homogeneous
             if not with_clearance:
                 continue
-            if last >= 0:
-                moved = _reach_moves(np.abs(Q[k] - Q[last]), self._reach, self._arm_of_body)
-                distances[k] = distances[last] - moved
-                if (distances[k] > np.maximum(least, 0.0)).all():
-                    continue
+            if last >= 0 and _bounded_since(Q, k, last, reach, arm_of_body, distances, least):
+                continue
             distances[k] = [math.inf if d is None else d for d in clearance.collision_distances()]
             last = k
             least = np.minimum(least, distances[k])
@@ -486,6 +494,7 @@ class Verifier:
     ) -> Verdict:
         """Segment by segment, in time order, up to the first segment that breaks a promise
         (its earliest violation is the verdict's: nothing after it is returned anyway)."""
+        self.tools = any(isinstance(s.commanded, CommandedCarry) for s in segments)
         reading = _Reading(self, times, q, v, a, deadline)
         violation = None
         for index, segment in enumerate(segments):
@@ -554,7 +563,7 @@ class Verifier:
         arms = np.array([body.arm for body in self.clearance.links])
         per_arm = np.stack([moved[:, arms == k].max(axis=1, initial=0.0) for k in range(3)], axis=1)
         one = per_arm.max(axis=1)
-        shrink = np.stack([one, per_arm[:, :2].sum(axis=1), one], axis=1)  # as _reach_moves
+        shrink = np.stack([one, per_arm[:, :2].sum(axis=1), one], axis=1)  # as _bounded_since
         doubtful = (distances[segment.first : segment.last] <= shrink).any(axis=1)
         rows = np.flatnonzero(doubtful)
         if not rows.size:
