@@ -395,8 +395,8 @@ def _bounded_since(Q, k, last, reach, arm_of_body, distances, least):
     bounded = True
     for kind in range(3):
         distances[k, kind] = distances[last, kind] - shrink[kind]
-        if not distances[k, kind] > max(least[kind], 0.0):
-            bounded = False
+        if distances[k, kind] < math.inf and not distances[k, kind] > max(least[kind], 0.0):
+            bounded = False  # (a kind with no pairs, inf, bounds nothing)
     return bounded
 
 
