@@ -261,6 +261,10 @@ class SelfCheck:
 KINDS = ("obstacle", "arm", "self")
 
 
+def _only(kind: int) -> tuple[bool, bool, bool]:
+    return (kind == 0, kind == 1, kind == 2)
+
+
 class Clearance:
     """The bodies of a workcell and its obstacles, and their distances at a configuration
     (after pinocchio's forward kinematics has filled data.oMi)."""
@@ -299,7 +303,6 @@ class Clearance:
             [np.zeros(3) if b.center is None else b.center for b in self.links]
         )
         self.has_meshes = any(b.exact is not None for b in self.links)
-        self._collide_request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, 1)
         self._contact_request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, 1)
         self._lever = self._levers()
         self._shared = self.workcell.shared_slice.stop  # the joints before: both arms'
@@ -310,7 +313,6 @@ class Clearance:
         self.checks_self = self_check is not None
         self.self_pairs: list[tuple[int, int]] = []
         self.self_exemptions: dict[str, int] = {}  # why candidate self pairs were left out
-        self._pair_index = pair_index(self.arm_pairs)
         if self_check is not None:
             self.self_pairs, self.self_exemptions = choose_self_pairs(self, self_check, deadline)
         self._pair_index = pair_index(self.arm_pairs + self.self_pairs)
@@ -501,13 +503,14 @@ class Clearance:
                 hits.append(Proximity(i, j, d, pa, pb, normal, ceiling))
         return hits
 
-    def _pair_distances(self, pairs: list[tuple[int, int]], exact: bool = True) -> list[float]:
-        """The distance of each pair at the current placements, on the exact shapes or on
-        the planner's (a mesh's hull)."""
+    def _pair_distances(self, pairs: list[tuple[int, int]]) -> list[float]:
+        """The exact distance of each pair at the current placements."""
         placements, _ = self._placements()
         transform = _lazy_transforms(placements)
-        measure = self._mesh_distance if exact else lambda *pair: self._distance(*pair)[0]
-        return [measure(self.links[i], transform(i), self.links[j], transform(j)) for i, j in pairs]
+        return [
+            self._mesh_distance(self.links[i], transform(i), self.links[j], transform(j))
+            for i, j in pairs
+        ]
 
     def collision_distances(self) -> Minima:
         """Lower bounds of minimum_distances, negative exactly when bodies collide: a mesh
@@ -526,26 +529,23 @@ class Clearance:
 
     def least_distance(self, kind: int) -> float | None:
         """minimum_distances' value of one kind alone (None: no such pairs)."""
-        least = self._least_pairs(math.inf, (kind == 0, kind == 1, kind == 2))[kind]
+        least = self._least_pairs(math.inf, _only(kind))[kind]
         return None if least is None else least[0]
 
-    def closest_pairs(self) -> list[tuple[float, str, str] | None]:
-        """Per kind, (distance, body, body) of its closest pair on the exact shapes (None:
-        no such kind): what a collision report names."""
-        out: list[tuple[float, str, str] | None] = []
-        for kind, least in enumerate(self._least_pairs(math.inf)):
-            if least is None or least[1] < 0:
-                out.append(None)
-                continue
-            distance, index = least
-            if kind == 0:
-                count = len(self.obstacles)
-                a, b = self.links[index // count].name, f"obstacle {index % count}"
-            else:
-                i, j = self.pairs(kind)[index]
-                a, b = self.links[i].name, self.links[j].name
-            out.append((distance, a, b))
-        return out
+    def collision_detail(self, kind: int, distance: float) -> str:
+        """What collides at the current placements: the closest pair of that kind on the
+        exact shapes (`distance`, the lower bound that found it, where none is named)."""
+        least = self._least_pairs(math.inf, _only(kind))[kind]
+        if least is None or least[1] < 0:
+            return f"{KINDS[kind]} distance {distance:.3g} m"
+        exact, index = least
+        if kind == 0:
+            count = len(self.obstacles)
+            a, b = self.links[index // count].name, f"obstacle {index % count}"
+        else:
+            i, j = self.pairs(kind)[index]
+            a, b = self.links[i].name, self.links[j].name
+        return f"{KINDS[kind]} collision: {a} and {b}, distance {exact:.3g} m"
 
     def _least_pairs(
         self, refine_below: float, kinds: tuple[bool, bool, bool] = (True, True, True)
@@ -657,7 +657,8 @@ class Clearance:
         normal = np.array(result.normal)
         if distance <= 0.0:
             contact = coal.CollisionResult()
-            if coal.collide(shape_a, tf_a, shape_b, tf_b, self._collide_request, contact):
+            self._contact_request.security_margin = 0.0
+            if coal.collide(shape_a, tf_a, shape_b, tf_b, self._contact_request, contact):
                 touch = contact.getContact(0)
                 distance = -max(abs(touch.penetration_depth), 1e-9)
                 point_a = point_b = np.array(touch.pos)

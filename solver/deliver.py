@@ -16,7 +16,7 @@ import numpy as np
 
 import schemas
 
-from .clearance import KINDS, Clearance
+from .clearance import Clearance
 from .errors import NO_DEADLINE, Deadline, Failure, InvalidInput
 from .jacobians import KinematicState
 from .planner import ApproachSpec, CarrySpec, MoveSpec, PathOutcome, SegmentOutcome, TaskSpec
@@ -89,10 +89,10 @@ def _on_path_prefix(
             deadline.check()
         T1, T2 = workcell.tool_poses(q)
         minima = clearance.collision_distances()  # the link placements just computed
-        kind = next((i for i, d in enumerate(minima) if d is not None and d < 0.0), None)
-        if kind is not None:
+        hit = next(((i, d) for i, d in enumerate(minima) if d is not None and d < 0.0), None)
+        if hit is not None:
             count = k
-            collided = f"{KINDS[kind]} distance {minima[kind]:.3g} m"
+            collided = clearance.collision_detail(*hit)
             break
         T = T1.actInv(T2)
         R[k], p[k] = T.rotation, T.translation

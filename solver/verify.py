@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .clearance import KINDS, Clearance
+from .clearance import Clearance
 from .errors import NO_DEADLINE, Deadline
 from .workcell import Workcell
 
@@ -505,15 +505,6 @@ class Verifier:
                 break
         return reading.verdict(violation)
 
-    def collision_detail(self, q: np.ndarray, kind: int, distance: float) -> str:
-        """What collided at q: the closest pair of that kind on the exact shapes."""
-        pin.forwardKinematics(self.workcell.model, self.workcell.data, q)
-        closest = self.clearance.closest_pairs()[kind]
-        if closest is None:
-            return f"{KINDS[kind]} distance {distance:.3g} m"
-        exact, a, b = closest
-        return f"{KINDS[kind]} collision: {a} and {b}, distance {exact:.3g} m"
-
     def _rate_violations(
         self, times: np.ndarray, v: np.ndarray, a: np.ndarray
     ) -> list[tuple[int, str, str]]:
@@ -647,7 +638,9 @@ class _Reading:
             hit = np.flatnonzero(distances[:, kind] < 0.0)
             if hit.size:
                 k = hit[0]
-                detail = self.verifier.collision_detail(Q[k], kind, distances[k, kind])
+                wc = self.verifier.workcell
+                pin.forwardKinematics(wc.model, wc.data, Q[k])
+                detail = self.verifier.clearance.collision_detail(kind, distances[k, kind])
                 out.append(Violation("collision", index, float(t[k]), detail))
         return out
 
