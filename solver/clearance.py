@@ -320,7 +320,7 @@ class Clearance:
         if self_check is not None and self_check.start is not None:
             pin.forwardKinematics(workcell.model, workcell.data, self_check.start)
             self._self_ceilings = np.array(
-                [max(0.0, d) for d in self._pair_distances(self.self_pairs)]
+                [max(0.0, d) for d in self._pair_distances(self.self_pairs, deadline)]
             )
 
     def pairs(self, kind: int) -> list[tuple[int, int]]:
@@ -503,14 +503,21 @@ class Clearance:
                 hits.append(Proximity(i, j, d, pa, pb, normal, ceiling))
         return hits
 
-    def _pair_distances(self, pairs: list[tuple[int, int]]) -> list[float]:
-        """The exact distance of each pair at the current placements."""
+    def _pair_distances(
+        self, pairs: list[tuple[int, int]], deadline: Deadline = NO_DEADLINE
+    ) -> list[float]:
+        """The exact distance of each pair at the current placements (thousands of mesh
+        pairs on a large model: the deadline is checked as they go)."""
         placements, _ = self._placements()
         transform = _lazy_transforms(placements)
-        return [
-            self._mesh_distance(self.links[i], transform(i), self.links[j], transform(j))
-            for i, j in pairs
-        ]
+        out = []
+        for k, (i, j) in enumerate(pairs):
+            if k % 64 == 0:
+                deadline.check()
+            out.append(
+                self._mesh_distance(self.links[i], transform(i), self.links[j], transform(j))
+            )
+        return out
 
     def collision_distances(self) -> Minima:
         """Lower bounds of minimum_distances, negative exactly when bodies collide: a mesh

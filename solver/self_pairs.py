@@ -73,7 +73,8 @@ def choose_self_pairs(
                 candidates.append((i, j))
     wc = clearance.workcell
     pin.forwardKinematics(wc.model, wc.data, wc.home())
-    touching = {p for p, d in zip(candidates, clearance._pair_distances(candidates)) if d <= 0.0}
+    at_home = clearance._pair_distances(candidates, deadline)
+    touching = {p for p, d in zip(candidates, at_home) if d <= 0.0}
     exempt["default"] += len(touching)
     candidates = [pair for pair in candidates if pair not in touching]
     close = _ever_close(clearance, candidates, NEVER_MARGIN, deadline)
@@ -102,7 +103,9 @@ def _ever_close(
         pin.forwardKinematics(wc.model, wc.data, q)
         placements, centers = clearance._placements()
         bounds = sphere_gaps(centers, extent, centers, extent, first, second)
-        for k in np.flatnonzero(~close & (bounds < within)):
+        for n, k in enumerate(np.flatnonzero(~close & (bounds < within))):
+            if n % 256 == 255:
+                deadline.check()
             i, j = pairs[k]
             a, b = clearance.links[i], clearance.links[j]
             tf_a, tf_b = _transform(placements[i]), _transform(placements[j])
