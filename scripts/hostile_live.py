@@ -1,6 +1,6 @@
 """Hostile input against a live `make run PORT=8130` (loopback, bounded): oversize, deep and
 huge-array bodies, 20 parallel 4 MB bodies, a half-sent body, a big compare, a flat and a
-600k-face part mesh, two 64-link arms with self-clearance; then memory and a plan. Run from the repository root: .venv/bin/python scripts/hostile_live.py"""
+600k-face part mesh, two 64-link arms with self-clearance, long allowed-pair names, far carries; then memory and a plan. Run from the repository root: .venv/bin/python scripts/hostile_live.py"""
 import base64, json, socket, struct, subprocess, sys, time, concurrent.futures as cf
 import httpx
 sys.path.insert(0, "tests")
@@ -56,6 +56,13 @@ snakes = {"workcell": {"robots": [arm("l", 0.0), arm("r", 2.0)]}, "secondary": {
           "tasks": [{"type": "approach", "target": {"position": {"z": 0.1}}}]}
 t = time.monotonic(); r = post(snakes, timeout=120)
 print("two 64-link arms with self-clearance (4,009 self pairs): %d in %.1f s" % (r.status_code, time.monotonic() - t))
+names = dict(sq, secondary={"self_clearance": 0.01})
+names["workcell"] = dict(sq["workcell"], allowed_collisions=[["left/" + "x" * 250, "left/" + "y" * 250]] * 1024)
+t = time.monotonic(); r = post(names)
+print("1,024 allowed pairs of 256-char names: %d in %.2f s" % (r.status_code, time.monotonic() - t), r.json()["errors"][0]["loc"])
+far = [{"position": {"x": 0.5 + 9.0 * (k % 2), "y": 0.0, "z": 0.5}} for k in range(1000)]
+t = time.monotonic(); r = post(dict(sq, tasks=[{"type": "carry", "waypoints": far}] * 8))
+print("8 carries of 1,000 waypoints 9 m apart: %d in %.2f s" % (r.status_code, time.monotonic() - t), r.json()["errors"][0]["loc"])
 own = rss_kib(pid); total = own + sum(rss_kib(c) for c in descendants(pid))
 print("peak RSS: server %d MiB, with workers %d MiB; alive:" % (own / 1024, total / 1024), httpx.get(URL + "/healthz").status_code)
 print("a plan afterwards:", post(sq).json()["status"])
