@@ -15,7 +15,7 @@ from starlette.middleware.cors import CORSMiddleware
 from .middleware import BearerAuth, BodyLimit, BodyTimeout, RequestContext, ServerErrors
 from .observability import configure_logging
 from .problems import PROBLEM_MEDIA_TYPE, install_problem_handlers, use_problem_media_type
-from .routers import health, kinematics, plan, robots
+from .routers import health, kinematics, plan, robots, viewer
 from .runner import WorkPool
 from .settings import Settings
 
@@ -35,7 +35,7 @@ def _require_bearer(schema: dict) -> dict:
         for status in (401, 403)
     }
     for path, operations in schema.get("paths", {}).items():
-        if path in BearerAuth.OPEN_PATHS:
+        if BearerAuth.is_open(path):
             continue
         for operation in operations.values():
             operation["security"] = [{"bearer": []}]
@@ -125,6 +125,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_problem_handlers(app)
     for module in (health, robots, kinematics, plan):
         app.include_router(module.router)
+    app.include_router(viewer.api)
+    app.include_router(viewer.page)
     _use_own_openapi(app, settings)
     _add_middleware(app, settings)
     return app

@@ -176,6 +176,11 @@ class BearerAuth:
 
     OPEN_PATHS = frozenset({"/healthz", "/readyz"})
 
+    @classmethod
+    def is_open(cls, path: str) -> bool:
+        """The probes, and /viewer with its static assets (the page asks for the key)."""
+        return path in cls.OPEN_PATHS or path == "/viewer" or path.startswith("/viewer/")
+
     def __init__(self, app, digests: tuple[bytes, ...]):
         self.app = app
         self.digests = digests
@@ -188,7 +193,7 @@ class BearerAuth:
         return matched
 
     async def __call__(self, scope, receive, send):
-        if scope["type"] != "http" or not self.digests or scope["path"] in self.OPEN_PATHS:
+        if scope["type"] != "http" or not self.digests or self.is_open(scope["path"]):
             return await self.app(scope, receive, send)
         authorization = dict(scope.get("headers") or []).get(b"authorization", b"")
         scheme, _, token = authorization.partition(b" ")

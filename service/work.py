@@ -23,6 +23,7 @@ from schemas import (
     Trajectory,
     TrajectoryPoint,
 )
+from schemas.scene import SceneRequest
 from solver.admission import PlanLimits, prepare
 from solver.errors import Deadline
 from solver.kinematics import evaluate_kinematics
@@ -118,11 +119,20 @@ def kinematics(deadline: Deadline, raw: bytes, urdf_limits: URDFLimits) -> bytes
     return answer.model_dump_json().encode()
 
 
+def scene(deadline: Deadline, raw: bytes, limits: PlanLimits) -> bytes:
+    from solver.scene import build_scene
+
+    answer = build_scene(validate_body(SceneRequest, raw), deadline, limits)
+    deadline.check()
+    return answer.model_dump_json().encode()
+
+
 JOBS: dict[str, Callable] = {
     "check_plan": check_plan,
     "plan": plan,
     "compare": compare,
     "kinematics": kinematics,
+    "scene": scene,
 }
 WARM_UP: dict[str, Callable[[], None]] = {
     "plan": warm_up,

@@ -542,17 +542,33 @@ class Clearance:
     def collision_detail(self, kind: int, distance: float) -> str:
         """What collides at the current placements: the closest pair of that kind on the
         exact shapes (`distance`, the lower bound that found it, where none is named)."""
+        closest = self.closest_pair(kind)
+        if closest is None:
+            return f"{KINDS[kind]} distance {distance:.3g} m"
+        exact, a, b, _, _ = closest
+        return f"{KINDS[kind]} collision: {a} and {b}, distance {exact:.3g} m"
+
+    def closest_pair(self, kind: int) -> tuple[float, str, str, np.ndarray, np.ndarray] | None:
+        """The closest pair of a kind at the current placements on the exact shapes: its
+        distance, the two bodies' names and their witness points (world); None: no pairs."""
         least = self._least_pairs(math.inf, _only(kind))[kind]
         if least is None or least[1] < 0:
-            return f"{KINDS[kind]} distance {distance:.3g} m"
-        exact, index = least
+            return None
+        placements, _ = self._placements()
+        transform = _lazy_transforms(placements)
+        index = least[1]
         if kind == 0:
             count = len(self.obstacles)
-            a, b = self.links[index // count].name, f"obstacle {index % count}"
+            link, obstacle = index // count, index % count
+            a, tf_a = self.links[link], transform(link)
+            b, tf_b = self.obstacles[obstacle], self._obstacle_transforms[obstacle]
+            names = (a.name, f"obstacle {obstacle}")
         else:
             i, j = self.pairs(kind)[index]
-            a, b = self.links[i].name, self.links[j].name
-        return f"{KINDS[kind]} collision: {a} and {b}, distance {exact:.3g} m"
+            a, tf_a, b, tf_b = self.links[i], transform(i), self.links[j], transform(j)
+            names = (a.name, b.name)
+        exact, point_a, point_b, _ = self._exact(a, tf_a, b, tf_b)
+        return exact, names[0], names[1], np.array(point_a), np.array(point_b)
 
     def _least_pairs(
         self, refine_below: float, kinds: tuple[bool, bool, bool] = (True, True, True)

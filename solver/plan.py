@@ -22,6 +22,8 @@ from .planner import (
     MoveSpec,
     Planner,
     PlannerSettings,
+    Progress,
+    ProgressCallback,
     ScrewSpec,
     SegmentOutcome,
     TaskSpec,
@@ -352,15 +354,23 @@ def workcell_clearance(
 
 
 def plan(
-    request: schemas.PlanRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None
+    request: schemas.PlanRequest,
+    deadline: Deadline = NO_DEADLINE,
+    limits: PlanLimits | None = None,
+    progress: ProgressCallback | None = None,
 ) -> schemas.Trajectory:
+    """progress: called every few hundred integration steps and after each task, then once
+    as timing and the verifier start."""
     started = time.perf_counter()
     limits = limits or PlanLimits()
     workcell, q0 = prepare(request, limits)
     clearance = workcell_clearance(request, workcell, q0, deadline)
     planner = build_planner(request, workcell, clearance, q0, limits.max_steps)
     specs = task_specs(request)
-    outcome = planner.plan(q0, specs, deadline)
+    outcome = planner.plan(q0, specs, deadline, progress)
+    if progress is not None:
+        done = sum(1 for s in outcome.segments if s.task >= 0)
+        progress(Progress("timing", done, len(specs), len(outcome.path) - 1))
     delivered = deliver(request, workcell, clearance, specs, outcome, limits.max_points, deadline)
     metrics = trajectory_metrics(
         delivered.timed, delivered.verdict, delivered.segments, compute_started=started

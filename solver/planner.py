@@ -9,7 +9,7 @@ steps, integrates and tracks progress: converged, stalled, or off the relative p
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -143,6 +143,20 @@ def _blocking(active: Sequence[ActiveBound]) -> str:
     return f"; blocked by the position limits of {', '.join(joints)}" if joints else ""
 
 
+@dataclass(frozen=True)
+class Progress:
+    """How far a plan has come (the CLI's progress bar; jobs' progress events)."""
+
+    stage: str  # 'planning', then 'timing' (timing and the verifier)
+    tasks_done: int
+    task_count: int
+    steps: int  # integration steps so far
+
+
+ProgressCallback = Callable[[Progress], None]
+PROGRESS_EVERY = 256  # steps between two reports
+
+
 class Planner:
     """Integrates a task sequence: each segment's primary tasks with the secondary `tasks`
     (any level below the primary), under `limits` (hqp's; none for pinv), by `resolver`."""
@@ -169,6 +183,8 @@ class Planner:
             )
         )
         self.deadline = NO_DEADLINE
+        self.progress: ProgressCallback | None = None
+        self._tasks_done, self._task_count = 0, 0
 
     def state(self, q: np.ndarray, velocity: np.ndarray) -> StepState:
         """The step's state; the pairs nearby are found when a task or limit first asks."""
@@ -186,9 +202,14 @@ class Planner:
         return self.resolver(state, [*primary, *self.tasks], self.limits, window)
 
     def plan(
-        self, q0: np.ndarray, tasks: Sequence[TaskSpec], deadline: Deadline = NO_DEADLINE
+        self,
+        q0: np.ndarray,
+        tasks: Sequence[TaskSpec],
+        deadline: Deadline = NO_DEADLINE,
+        progress: ProgressCallback | None = None,
     ) -> PathOutcome:
-        self.deadline = deadline
+        self.deadline, self.progress = deadline, progress
+        self._tasks_done, self._task_count = 0, len(tasks)
         self._path, self._tau, self._segment_of_point = [q0.copy()], [0.0], [0]
         self.velocity = np.zeros(self.workcell.dof)  # the last step's joint velocity
         segments: list[SegmentOutcome] = []
@@ -202,6 +223,8 @@ class Planner:
                 break
             outcome, failure = _Segment(self, index, task).run()
             segments.append(outcome)
+            self._tasks_done = index + 1
+            self._report()
         return PathOutcome(
             np.array(self._path),
             np.array(self._tau),
@@ -213,10 +236,17 @@ class Planner:
     def _speed_bounds(self) -> JointSpeedBounds | None:
         return next((lim for lim in self.limits if isinstance(lim, JointSpeedBounds)), None)
 
+    def _report(self) -> None:
+        if self.progress is not None:
+            steps = len(self._path) - 1
+            self.progress(Progress("planning", self._tasks_done, self._task_count, steps))
+
     def _append(self, q: np.ndarray, tau: float, segment: int) -> None:
         self._path.append(q)
         self._tau.append(tau)
         self._segment_of_point.append(segment)
+        if self.progress is not None and len(self._path) % PROGRESS_EVERY == 0:
+            self._report()
 
     def _recover(self, speed: JointSpeedBounds) -> tuple[SegmentOutcome, Failure | None]:
         """Bring joints that start outside their limits back inside, each at its velocity and

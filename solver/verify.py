@@ -194,11 +194,11 @@ class CommandedScrew:
         self.start, self.axis, self.point = start, np.asarray(axis, float), np.asarray(point, float)
         self.lead = pitch / (2.0 * math.pi)
         self.total = 2.0 * math.pi * turns
-        self.end = self._pose(self.total)
+        self.end = self.pose(self.total)
         offset = start.translation - self.point
         self.radial = offset - (offset @ self.axis) * self.axis  # the start's offset from the axis
 
-    def _pose(self, theta: float) -> pin.SE3:
+    def pose(self, theta: float) -> pin.SE3:
         H = pin.AngleAxis(theta, self.axis).matrix()
         return pin.SE3(
             H @ self.start.rotation,

@@ -18,7 +18,7 @@ router = APIRouter(prefix="/v1", tags=["plan"], route_class=OffLoopRoute)
 RESPONSES = problem_responses(400, 408, 413, 415, 422, 503, 504)
 
 
-def _limits(request: Request) -> PlanLimits:
+def plan_limits(request: Request) -> PlanLimits:
     settings = request.app.state.settings
     return PlanLimits(
         max_steps=settings.max_steps,
@@ -30,7 +30,7 @@ def _limits(request: Request) -> PlanLimits:
 
 
 async def _planned(job: str, body: RawBody, request: Request) -> Response:
-    limits = _limits(request)
+    limits = plan_limits(request)
     await request.app.state.checker.run("check_plan", body, limits)  # never behind plans
     payload, records = await request.app.state.runner.run(job, body, limits)
     for record in records:
