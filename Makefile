@@ -29,12 +29,13 @@ $(BIN)/.dev: pyproject.toml constraints.txt | $(BIN)/python
 run: $(BIN)/.runtime
 	TANDEM_HOST=$(HOST) TANDEM_PORT=$(PORT) $(BIN)/python -m service
 
-# Lint and format (ruff, line length 100), types (mypy, pyproject's files), then the tests.
+# Lint and format (ruff, line length 100), types (mypy, pyproject's files), then the tests;
+# the viewer's browser test drives a Chromium that scripts/chromium.sh finds (or installs).
 test: $(BIN)/.dev
 	$(BIN)/ruff check solver schemas service
 	$(BIN)/ruff format --check solver schemas service
 	$(BIN)/mypy
-	$(BIN)/python -m pytest
+	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest
 
 bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_jacobian.py

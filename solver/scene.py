@@ -49,8 +49,9 @@ PAIR_KINDS: tuple[PairKind, PairKind, PairKind] = ("obstacle", "arm", "self")  #
 NEAR_LIMIT = 0.05  # a joint within 5% of its range of a limit is marked
 MAX_TOOL_PATH = 2000  # drawn positions per tool
 CLOSEST_PROBES = 400  # samples measured for the closest approach before the window around it
-PATH_SAMPLES = 24  # drawn points per move piece, per screw turn
-AXES_EVERY = 6  # an orientation frame every this many drawn points
+PATH_SAMPLES = 24  # drawn points per move piece
+SCREW_SAMPLES = 48  # drawn points per screw turn
+AXES_EVERY = 4  # an orientation frame every this many drawn points
 
 
 def _mesh_format(uri: str) -> MeshFormat:
@@ -121,7 +122,7 @@ def dh_urdf(chain: Chain, name: str) -> str:
             )
         parent = joint.link
     SubElement(robot, "link", name="flange")
-    tip = SubElement(robot, "joint", name="flange", type="fixed")
+    tip = SubElement(robot, "joint", name="flange_fixed", type="fixed")
     _origin(tip, chain.tip)
     SubElement(tip, "parent", link=parent)
     SubElement(tip, "child", link="flange")
@@ -257,7 +258,7 @@ def sample_commanded(commanded) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(commanded, CommandedGoal):
         return commanded.end.translation[None], commanded.end.rotation[None]
     if isinstance(commanded, CommandedScrew):
-        count = max(2, int(abs(commanded.total) / (2 * math.pi) * PATH_SAMPLES) + 2)
+        count = max(2, int(abs(commanded.total) / (2 * math.pi) * SCREW_SAMPLES) + 2)
         poses = [commanded.pose(theta) for theta in np.linspace(0.0, commanded.total, count)]
         return np.array([T.translation for T in poses]), np.array([T.rotation for T in poses])
     assert isinstance(commanded, CommandedMove)
@@ -397,9 +398,16 @@ def _finite_or_none(values: np.ndarray) -> list[float | None]:
 def build_scene(
     scene: SceneRequest, deadline: Deadline = NO_DEADLINE, limits: PlanLimits | None = None
 ) -> Scene:
+    """Errors name their field in the scene request (request.workcell..., trajectory...)."""
     limits = limits or PlanLimits()
     request = scene.request
-    workcell, q0 = prepare(request, limits)
+    try:
+        workcell, q0 = prepare(request, limits)
+        clearance = (
+            workcell_clearance(request, workcell, q0, deadline) if scene.trajectory else None
+        )
+    except InvalidInput as error:
+        raise error.under("request") from None
     if request.workcell.model is not None:
         robots = [_shared_robot(request.workcell.model, workcell)]
     else:
@@ -409,9 +417,8 @@ def build_scene(
     tool_paths: list[list[list[float]]] = [[], []]
     closest: list[SceneApproach] = []
     limit_marks: list[SceneLimitMark] = []
-    if scene.trajectory is not None:
+    if scene.trajectory is not None and clearance is not None:
         times, positions = _positions(scene.trajectory, workcell)
-        clearance = workcell_clearance(request, workcell, q0, deadline)
         commanded = _commanded(request, workcell, scene.trajectory, positions)
         tool_paths = _tool_paths(workcell, positions)
         closest = _closest(workcell, clearance, times, positions, deadline)

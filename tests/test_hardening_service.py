@@ -202,6 +202,12 @@ def test_bearer_tokens_when_keys_are_set():
                 problem(client.get(path, headers={"authorization": f"Basic {KEY}"}), 401)
                 assert client.get(path, headers={"authorization": f"Bearer {KEY}"}).status_code == 200
             problem(client.post("/v1/plan", json=example("square_two_ur5")), 401)
+            # The viewer's page and assets hold no data and are open (the page asks for the
+            # key); what it calls is not.
+            for path in ("/viewer", "/viewer/assets/viewer.js", "/viewer/assets/tandem-three.js"):
+                assert client.get(path).status_code == 200
+            problem(client.get("/viewerx"), 401)
+            problem(client.post("/v1/scene", json={"request": example("square_two_ur5")}), 401)
             document = client.get("/openapi.json", headers={"authorization": f"Bearer {KEY}"}).json()
             assert document["components"]["securitySchemes"]["bearer"]["scheme"] == "bearer"
             assert "401" in document["paths"]["/v1/plan"]["post"]["responses"]
