@@ -67,7 +67,7 @@ def _tetrahedron_stl() -> str:
 
 TETRAHEDRON_STL = _tetrahedron_stl()
 ARM_JOINTS = [f"j{i}" for i in range(6)]
-BODY_OPERATIONS = {"/v1/plan", "/v1/compare", "/v1/kinematics"}
+BODY_OPERATIONS = {"/v1/plan", "/v1/compare", "/v1/kinematics", "/v1/scene"}
 COUNTS: Counter = Counter()
 
 
@@ -183,7 +183,11 @@ def _fix_model(workcell: dict) -> list[str]:
     return ["shared/waist"] + [f"{arm}/{s}_j{k}" for arm, s in (("left", "l"), ("right", "r")) for k in range(6)]
 
 
-def _fix(body: dict, path: str) -> None:
+def _fix(body: dict, path: str) -> list[str]:
+    """Fixes the body in place; the workcell's joint names."""
+    if path == "/v1/scene":
+        _fix_scene(body)
+        return []
     workcell = body.get("workcell", {})
     for key in ("robots", "model"):  # null says nothing: the other one decides
         if key in workcell and workcell[key] is None:
@@ -206,7 +210,7 @@ def _fix(body: dict, path: str) -> None:
                 override["joint"] = joints[0]
             for constraint in (body.get("secondary") or {}).get("absolute") or []:
                 _fix_absolute(constraint, ["left", "right"])
-        return
+        return joints
     robots = body.get("workcell", {}).get("robots", [])
     for robot in robots:
         _fix_robot(robot)
@@ -219,7 +223,7 @@ def _fix(body: dict, path: str) -> None:
     if body.get(key) is not None:
         body[key] = [q * 3.0 / 1000.0 for q in _fit(body[key], len(joints))]
     if path == "/v1/kinematics":
-        return
+        return joints
     body["tasks"] = body["tasks"][:2]
     for task in body["tasks"]:
         _small_task(task)
@@ -253,6 +257,31 @@ def _fix(body: dict, path: str) -> None:
                 override[limit] = max(override[limit], floor)
     for constraint in (body.get("secondary") or {}).get("absolute") or []:
         _fix_absolute(constraint, names)
+    return joints
+
+
+def _fix_scene(body: dict) -> None:
+    """A scene request: its plan request fixed as a plan's; its trajectory (if any) made to
+    fit that workcell: its joints, times that do not decrease, segments within its points."""
+    joints = _fix(body["request"], "/v1/plan")
+    trajectory = body.get("trajectory")
+    if not isinstance(trajectory, dict):
+        return
+    trajectory["joint_names"] = joints
+    points = trajectory["points"][:4]
+    for k, point in enumerate(points):
+        point["positions"] = [q * 3.0 / 1000.0 for q in _fit(point["positions"], len(joints))]
+        for key in ("velocities", "accelerations"):
+            if key in point:
+                point[key] = _fit(point[key], len(joints)) if point[key] else []
+        point["time_from_start"] = 0.1 * k
+    trajectory["points"] = points
+    tasks = len(body["request"]["tasks"])
+    for segment in trajectory.get("segments", [])[:4]:
+        segment["start_index"] = min(segment["start_index"], len(points) - 1)
+        segment["end_index"] = min(max(segment["end_index"], segment["start_index"]), len(points) - 1)
+        segment["task"] = min(segment["task"], tasks - 1)
+    trajectory["segments"] = trajectory.get("segments", [])[:4]
 
 
 @schemathesis.hook
