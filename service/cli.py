@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -32,13 +33,15 @@ class ProgressBar:
             delay=0.5,
             disable=not sys.stderr.isatty(),
             file=sys.stderr,
+            # A pseudo-terminal may report 0 x 0, where tqdm draws nothing: shutil falls back.
+            ncols=shutil.get_terminal_size().columns,
+            nrows=shutil.get_terminal_size().lines,
             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} tasks, {postfix} [{elapsed}]",
         )
 
     def __call__(self, progress: Progress) -> None:
-        self.bar.n = progress.tasks_done
         self.bar.set_postfix_str(f"{progress.steps} steps, {progress.stage}", refresh=False)
-        self.bar.refresh()
+        self.bar.update(progress.tasks_done - self.bar.n)  # redraws once past the delay
 
     def close(self) -> None:
         self.bar.close()
@@ -95,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         from .figures import plot
 
         workcell = workcell_from_schema(request.workcell)
-        for path in plot(request, trajectory, scene, workcell, args.plot):
+        for path in plot(trajectory, scene, workcell, args.plot):
             print(f"wrote {path}", file=sys.stderr)
     if args.html:
         from .embed import standalone_html

@@ -11,6 +11,7 @@ Legends sit outside the axes, so they cover no data."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -18,6 +19,9 @@ import pinocchio as pin
 import schemas
 from schemas.scene import Scene
 from solver.workcell import Workcell
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 ARM_COLORS = ("#3f7fd0", "#e08a2c")
 AXIS_COLORS = ("#d62728", "#2ca02c", "#1f5fd6")
@@ -66,7 +70,7 @@ def _relative_panel(axes, positions, rotations, commanded, title: str, trace: bo
     axes.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title=title)
 
 
-def relative_figure(plt, file: Path, relative: list[pin.SE3], trajectory, scene: Scene) -> Path:
+def relative_figure(plt, relative: list[pin.SE3], trajectory, scene: Scene):
     """The whole relative path, and beside it the first screw on its own scale."""
     positions = np.array([T.translation for T in relative])
     rotations = np.array([T.rotation for T in relative])
@@ -99,9 +103,7 @@ def relative_figure(plt, file: Path, relative: list[pin.SE3], trajectory, scene:
                 handles.append(handle)
                 labels.append(label)
     figure.legend(handles, labels, loc="outside right center", fontsize=8)
-    figure.savefig(file, dpi=110)
-    plt.close(figure)
-    return file
+    return figure
 
 
 def _skeleton(workcell: Workcell, q: np.ndarray, arm: int) -> np.ndarray:
@@ -116,7 +118,7 @@ def _skeleton(workcell: Workcell, q: np.ndarray, arm: int) -> np.ndarray:
     return np.array(points)
 
 
-def world_figure(plt, file: Path, workcell: Workcell, q: np.ndarray, scene: Scene) -> Path:
+def world_figure(plt, workcell: Workcell, q: np.ndarray, scene: Scene):
     figure = plt.figure(figsize=(8, 6.5), layout="constrained")
     axes = figure.add_subplot(projection="3d")
     instants = np.unique(np.linspace(0, len(q) - 1, KEY_INSTANTS).astype(int))
@@ -165,9 +167,7 @@ def world_figure(plt, file: Path, workcell: Workcell, q: np.ndarray, scene: Scen
     axes.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
     axes.set_title("Both arms in the world (fig. 5), lighter = earlier")
     figure.legend(loc="outside right center", fontsize=8)
-    figure.savefig(file, dpi=110)
-    plt.close(figure)
-    return file
+    return figure
 
 
 def _shares(values: np.ndarray, lower, upper, bound) -> tuple[np.ndarray, list[bool]]:
@@ -197,9 +197,7 @@ def _segment_marks(ax, starts: list[tuple[float, str]], named: bool) -> None:
             )
 
 
-def joints_figure(
-    plt, file: Path, trajectory: schemas.Trajectory, scene: Scene, workcell: Workcell
-) -> Path:
+def joints_figure(plt, trajectory: schemas.Trajectory, scene: Scene, workcell: Workcell):
     points = trajectory.points
     t = np.array([p.time_from_start for p in points])
     rows = (  # name, values, position limits, rate limits, the limits' lines
@@ -235,17 +233,27 @@ def joints_figure(
         f"Joints against their limits ({trajectory.mode}, {trajectory.status}); dashed: the "
         "limits, dotted: segment starts"
     )
-    figure.savefig(file, dpi=110)
-    plt.close(figure)
-    return file
+    return figure
+
+
+def figures(
+    plt, trajectory: schemas.Trajectory, scene: Scene, workcell: Workcell
+) -> dict[str, Figure]:
+    """The three figures by file name (matplotlib Figures, not yet saved)."""
+    q = np.array([p.positions for p in trajectory.points])
+    relative = []
+    for x in q:
+        T1, T2 = workcell.tool_poses(x)
+        relative.append(T1.actInv(T2))
+    return {
+        "relative_path.png": relative_figure(plt, relative, trajectory, scene),
+        "world_path.png": world_figure(plt, workcell, q, scene),
+        "joints.png": joints_figure(plt, trajectory, scene, workcell),
+    }
 
 
 def plot(
-    request: schemas.PlanRequest,
-    trajectory: schemas.Trajectory,
-    scene: Scene,
-    workcell: Workcell,
-    directory: Path,
+    trajectory: schemas.Trajectory, scene: Scene, workcell: Workcell, directory: Path
 ) -> list[Path]:
     try:
         import matplotlib
@@ -255,13 +263,9 @@ def plot(
     except ImportError:
         raise SystemExit("--plot needs matplotlib: pip install 'tandem[plot]'") from None
     directory.mkdir(parents=True, exist_ok=True)
-    q = np.array([p.positions for p in trajectory.points])
-    relative = []
-    for x in q:
-        T1, T2 = workcell.tool_poses(x)
-        relative.append(T1.actInv(T2))
-    return [
-        relative_figure(plt, directory / "relative_path.png", relative, trajectory, scene),
-        world_figure(plt, directory / "world_path.png", workcell, q, scene),
-        joints_figure(plt, directory / "joints.png", trajectory, scene, workcell),
-    ]
+    written = []
+    for name, figure in figures(plt, trajectory, scene, workcell).items():
+        figure.savefig(directory / name, dpi=110)
+        plt.close(figure)
+        written.append(directory / name)
+    return written
