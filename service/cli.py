@@ -36,7 +36,7 @@ class ProgressBar:
             # A pseudo-terminal may report 0 x 0, where tqdm draws nothing: shutil falls back.
             ncols=shutil.get_terminal_size().columns,
             nrows=shutil.get_terminal_size().lines,
-            bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} tasks, {postfix} [{elapsed}]",
+            bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} tasks{postfix} [{elapsed}]",
         )
 
     def __call__(self, progress: Progress) -> None:

@@ -120,12 +120,20 @@ def warm_up() -> None:
         return
     import numpy as np
 
+    from schemas.scene import SceneRequest
     from solver.linalg import damped_pseudo_inverse
     from solver.plan import plan  # the planner's imports: only the planning workers need them
+    from solver.scene import build_scene
 
     warm_kinematics()
     for request in _warm_plans():
-        plan(request)
+        trajectory = plan(request)
+    # The viewer's scene of the last: its closest approaches, of every kind.
+    body = {
+        "request": request.model_dump(mode="json"),
+        "trajectory": trajectory.model_dump(mode="json"),
+    }
+    build_scene(SceneRequest.model_validate(body))
     # The singular fallback (an SVD), which regular plans rarely reach.
     damped_pseudo_inverse(np.zeros((6, 12)))
     _WARMED.add("plan")

@@ -1,7 +1,7 @@
 """The warm-up (service.warmup) compiles every kernel signature the requests use: after it,
 the examples in every mode, backend and self-motion, with and without their secondary
 criteria, a keep-speed move, every other example (meshes, parts, self-clearance, a carry) in
-both modes and the two-tip waist model, compile nothing new. A compile at request time would stall
+both modes and the two-tip waist model, and the viewer's scenes of them, compile nothing new. A compile at request time would stall
 the request and, where numba's cache is read-only (the image), fail it."""
 
 from __future__ import annotations
@@ -46,6 +46,12 @@ for mode in ("pinv", "hqp"):
 keep_speed = example("square_two_ur5")
 keep_speed["tasks"][0]["keep_speed"] = True
 run(keep_speed)
+import json
+from schemas.scene import SceneRequest
+from solver.scene import build_scene
+for body in [example(name) for name in ("square_two_ur5", "carry_box_two_ur5", "folded_arm_two_ur5")] + [_torso_screw("pinv")]:
+    trajectory = json.loads(run(body).model_dump_json())
+    build_scene(SceneRequest.model_validate({"request": body, "trajectory": trajectory}))
 after = signatures()
 print({name: (before.get(name, 0), count) for name, count in after.items() if count != before.get(name, 0)})
 """
