@@ -1,6 +1,7 @@
 """Hostile input against a live `make run PORT=8130` (loopback, bounded): oversize, deep and
 huge-array bodies, 20 parallel 4 MB bodies, a half-sent body, a big compare, a flat and a
-600k-face part mesh, two 64-link arms with self-clearance, long allowed-pair names, far carries; then memory and a plan. Run from the repository root: .venv/bin/python scripts/hostile_live.py"""
+600k-face part mesh, two 64-link arms with self-clearance, long allowed-pair names, far carries, the viewer's
+scene of a long trajectory, of 10,000 segments and of the 64-link arms; then memory and a plan. Run from the repository root: .venv/bin/python scripts/hostile_live.py"""
 import base64, json, socket, struct, subprocess, sys, time, concurrent.futures as cf
 import httpx
 sys.path.insert(0, "tests")
@@ -63,6 +64,20 @@ print("1,024 allowed pairs of 256-char names: %d in %.2f s" % (r.status_code, ti
 far = [{"position": {"x": 0.5 + 9.0 * (k % 2), "y": 0.0, "z": 0.5}} for k in range(1000)]
 t = time.monotonic(); r = post(dict(sq, tasks=[{"type": "carry", "waypoints": far}] * 8))
 print("8 carries of 1,000 waypoints 9 m apart: %d in %.2f s" % (r.status_code, time.monotonic() - t), r.json()["errors"][0]["loc"])
+# The viewer's scene: a long trajectory, too many segments, 64-link arms with self-clearance.
+names12 = ["left/" + j for j in ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")]
+names12 += [n.replace("left/", "right/") for n in names12]
+wiggle = [{"positions": [q + 0.001 * (k % 50) for q in sq["start"]], "time_from_start": 0.001 * k} for k in range(40_000)]
+long_trajectory = {"joint_names": names12, "points": wiggle, "segments": [{"task": 0, "type": "move", "start_index": 0, "end_index": 39_999}]}
+t = time.monotonic(); r = post({"request": sq, "trajectory": long_trajectory}, path="/v1/scene", timeout=120)
+print("scene of a 40,000-point trajectory (%.1f MB): %d in %.1f s, %.2f MB back" % (len(json.dumps(long_trajectory)) / 1e6, r.status_code, time.monotonic() - t, len(r.content) / 1e6))
+many = dict(long_trajectory, points=wiggle[:10], segments=[{"task": 0, "type": "move", "start_index": 0, "end_index": 9}] * 10_000)
+t = time.monotonic(); r = post({"request": sq, "trajectory": many}, path="/v1/scene")
+print("scene with 10,000 segments: %d in %.2f s" % (r.status_code, time.monotonic() - t), r.json()["errors"][0]["loc"])
+snake_names = [f"{a}/joint{k + 1}" for a in ("l", "r") for k in range(64)]
+snake_points = [{"positions": [0.01 * k] * 128, "time_from_start": 0.01 * k} for k in range(300)]
+t = time.monotonic(); r = post({"request": snakes, "trajectory": {"joint_names": snake_names, "points": snake_points}}, path="/v1/scene", timeout=120)
+print("scene of two 64-link arms with self-clearance, 300 points: %d in %.1f s" % (r.status_code, time.monotonic() - t))
 own = rss_kib(pid); total = own + sum(rss_kib(c) for c in descendants(pid))
 print("peak RSS: server %d MiB, with workers %d MiB; alive:" % (own / 1024, total / 1024), httpx.get(URL + "/healthz").status_code)
 print("a plan afterwards:", post(sq).json()["status"])

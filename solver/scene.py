@@ -49,7 +49,8 @@ PAIR_KINDS: tuple[PairKind, PairKind, PairKind] = ("obstacle", "arm", "self")  #
 NEAR_LIMIT = 0.05  # a joint within 5% of its range of a limit is marked
 MAX_TOOL_PATH = 2000  # drawn positions per tool
 CLOSEST_PROBES = 400  # samples measured for the closest approach before the window around it
-PATH_SAMPLES = 24  # drawn points per move piece
+PATH_SAMPLES = 24  # drawn points per move piece (fewer on a long move: see MAX_PATH_POINTS)
+MAX_PATH_POINTS = 20_000  # drawn commanded points in all
 SCREW_SAMPLES = 48  # drawn points per screw turn
 AXES_EVERY = 4  # an orientation frame every this many drawn points
 
@@ -224,9 +225,16 @@ def _shared_robot(model: schemas.SharedModel, workcell: Workcell) -> SceneRobot:
     )
 
 
-def _positions(trajectory: SceneTrajectory, workcell: Workcell) -> tuple[np.ndarray, np.ndarray]:
-    """The trajectory's samples as arrays, checked against the workcell (422s name the
-    field)."""
+def _positions(
+    trajectory: SceneTrajectory, workcell: Workcell, tasks: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The trajectory's samples as arrays, checked against the workcell and the request's
+    tasks (a segment per task, and a recovery before them; 422s name the field)."""
+    if len(trajectory.segments) > tasks + 1:
+        raise InvalidInput(
+            ("trajectory", "segments"),
+            f"more segments than the request's {tasks} tasks and a recovery",
+        )
     if trajectory.joint_names != workcell.joint_names:
         raise InvalidInput(
             ("trajectory", "joint_names"),
@@ -251,20 +259,23 @@ def _path_frames(rotations: np.ndarray) -> list[list[list[float]]]:
     return [R.T.tolist() for R in rotations[::AXES_EVERY]]  # rows: the x, y, z axes
 
 
-def sample_commanded(commanded) -> tuple[np.ndarray, np.ndarray]:
-    """Poses along a commanded path, to draw: (positions n x 3, rotations n x 3 x 3)."""
+def sample_commanded(commanded, budget: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    """Poses along a commanded path, to draw: (positions n x 3, rotations n x 3 x 3), about
+    `budget` of them at most (at least two per move piece)."""
     if isinstance(commanded, CommandedCarry):
         commanded = commanded.path
     if isinstance(commanded, CommandedGoal):
         return commanded.end.translation[None], commanded.end.rotation[None]
     if isinstance(commanded, CommandedScrew):
         count = max(2, int(abs(commanded.total) / (2 * math.pi) * SCREW_SAMPLES) + 2)
+        count = min(count, max(budget, 2))
         poses = [commanded.pose(theta) for theta in np.linspace(0.0, commanded.total, count)]
         return np.array([T.translation for T in poses]), np.array([T.rotation for T in poses])
     assert isinstance(commanded, CommandedMove)
     positions, rotations = [], []
+    per_piece = max(2, min(PATH_SAMPLES, budget // max(len(commanded.pieces), 1)))
     for start, step, rotation, axis, angle in commanded.pieces:
-        for s in np.linspace(0.0, 1.0, PATH_SAMPLES):
+        for s in np.linspace(0.0, 1.0, per_piece):
             positions.append(start + s * step)
             turn = np.eye(3) if axis is None else pin.AngleAxis(s * angle, axis).matrix()
             rotations.append(rotation @ turn)
@@ -279,12 +290,13 @@ def _commanded(
 ) -> list[ScenePath]:
     specs = task_specs(request)
     paths = []
+    budget = MAX_PATH_POINTS // max(len(trajectory.segments), 1)
     for index, segment in enumerate(trajectory.segments):
         if not 0 <= segment.task < len(specs):
             continue
         state = KinematicState(workcell, positions[segment.start_index])
         commanded = commanded_path(specs[segment.task], state)
-        points, rotations = sample_commanded(commanded)
+        points, rotations = sample_commanded(commanded, budget)
         carry = isinstance(commanded, CommandedCarry)
         if isinstance(commanded, CommandedGoal):  # the way there is free: start to goal
             start = state.relative_pose
@@ -418,7 +430,7 @@ def build_scene(
     closest: list[SceneApproach] = []
     limit_marks: list[SceneLimitMark] = []
     if scene.trajectory is not None and clearance is not None:
-        times, positions = _positions(scene.trajectory, workcell)
+        times, positions = _positions(scene.trajectory, workcell, len(request.tasks))
         commanded = _commanded(request, workcell, scene.trajectory, positions)
         tool_paths = _tool_paths(workcell, positions)
         closest = _closest(workcell, clearance, times, positions, deadline)
