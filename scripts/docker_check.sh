@@ -63,6 +63,18 @@ for example in examples/square_two_ur5.json examples/screw_nut_bolt.json example
   echo "plan $(basename "$example"): $status"
   case "$status" in succeeded*) ;; *) docker logs "$name" | tail -5; fail "plan $example did not succeed";; esac
 done
+# The viewer: its page, its vendored bundle, a catalog mesh, and a scene of the carry (built
+# in the kinematics pool, on the image's read-only cache).
+for path in /viewer /viewer/assets/tandem-three.js /viewer/assets/viewer.js \
+    /viewer/meshes/example-robot-data/robots/ur_description/meshes/ur5/collision/base.stl; do
+  curl -sf -o /dev/null "http://127.0.0.1:$port$path" || fail "GET $path"
+done
+curl -sf -X POST "http://127.0.0.1:$port/v1/plan" -H 'content-type: application/json' \
+  -d @examples/carry_box_two_ur5.json > /tmp/tandem-carry.json || fail "plan the carry"
+python3 -c 'import json; print(json.dumps({"request": json.load(open("examples/carry_box_two_ur5.json")), "trajectory": json.load(open("/tmp/tandem-carry.json"))}))' \
+  | curl -sf -X POST "http://127.0.0.1:$port/v1/scene" -H 'content-type: application/json' -d @- \
+  | python3 -c 'import json,sys; s=json.load(sys.stdin); print("scene:", [c["kind"] for c in s["closest"]], len(s["robots"]), "robots")' \
+  || fail "POST /v1/scene"
 [ "$(docker exec "$name" id -u)" = "10001" ] || fail "the process does not run as 10001"
 docker exec "$name" sh -c 'touch /opt/x' 2>/dev/null && fail "the root filesystem is writable"
 
