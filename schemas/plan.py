@@ -4,7 +4,14 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, get_args
 
-from pydantic import BaseModel, Field, NonNegativeFloat, PositiveFloat, model_validator
+from pydantic import (
+    BaseModel,
+    Field,
+    NonNegativeFloat,
+    PositiveFloat,
+    StringConstraints,
+    model_validator,
+)
 
 from .bounds import MAX_DISTANCE, MIN_ANGULAR_SPEED, MIN_LINEAR_SPEED, MIN_SCALE, MIN_TOLERANCE
 from .geometry import Point, Pose, Quaternion, Strict, UnitVector3
@@ -177,6 +184,18 @@ class JointLimitOverride(Strict):
     acceleration: JointAcceleration | None = None
 
 
+Ros2Name = Annotated[
+    str, StringConstraints(min_length=1, max_length=256, pattern=r"^[^\x00-\x1f\x7f]+$")
+]
+
+
+class Ros2Time(Strict):
+    """builtin_interfaces/msg/Time."""
+
+    sec: int = Field(ge=0, le=2**31 - 1, description="Seconds (int32), s.")
+    nanosec: int = Field(ge=0, le=999_999_999, description="Nanoseconds past sec (uint32), ns.")
+
+
 class Timing(Strict):
     sample_period: PositiveFloat = Field(
         default=0.01,
@@ -199,7 +218,21 @@ class Timing(Strict):
     )
     ros2: bool = Field(
         default=False,
-        description="Also return the trajectory as a ROS 2 trajectory_msgs/JointTrajectory.",
+        description="Also return the trajectory as ROS 2 trajectory_msgs/JointTrajectory "
+        "messages: one of all the joints (ros2_joint_trajectory) and one per arm "
+        "(ros2_per_arm), for one joint_trajectory_controller per arm.",
+    )
+    ros2_joint_names: dict[Ros2Name, Ros2Name] = Field(
+        default_factory=dict,
+        max_length=1024,
+        description='Joint names as the controllers know them, e.g. {"left/shoulder_pan_joint": '
+        "\"shoulder_pan_joint\"}: Tandem's name -> the message's. Joints not named keep "
+        "Tandem's name. Names within one message must stay unique.",
+    )
+    ros2_stamp: Ros2Time | None = Field(
+        default=None,
+        description="header.stamp of every message: the common time both arms start at "
+        "(builtin_interfaces/Time). Null: stamp 0, each controller starts on receipt.",
     )
 
 
@@ -393,6 +426,12 @@ class Trajectory(BaseModel):
     metrics: Metrics
     warnings: list[str] = Field(default_factory=list)
     ros2_joint_trajectory: Ros2JointTrajectory | None = None
+    ros2_per_arm: list[Ros2JointTrajectory] | None = Field(
+        default=None,
+        description="With timing.ros2: one message per arm, in the workcell's order, each with "
+        "that arm's joints only and the same time_from_start grid (a shared torso's joints "
+        "come as a third message); null otherwise.",
+    )
 
 
 class ComparisonRow(BaseModel):

@@ -12,10 +12,17 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from starlette.middleware.cors import CORSMiddleware
 
+from .jobs.runner import JobRunner, Jobs
+from .jobs.store import JobStore
 from .middleware import BearerAuth, BodyLimit, BodyTimeout, RequestContext, ServerErrors
 from .observability import configure_logging
-from .problems import PROBLEM_MEDIA_TYPE, install_problem_handlers, use_problem_media_type
-from .routers import health, kinematics, plan, robots, viewer
+from .problems import (
+    PROBLEM_MEDIA_TYPE,
+    install_problem_handlers,
+    problem_of,
+    use_problem_media_type,
+)
+from .routers import health, jobs, kinematics, plan, robots, viewer
 from .runner import WorkPool
 from .settings import Settings
 
@@ -48,9 +55,15 @@ def _require_bearer(schema: dict) -> dict:
 SWITCH_INTERVAL = 0.0005
 
 
-def _work_pools(settings: Settings) -> tuple[WorkPool, WorkPool, WorkPool]:
-    """Planning, kinematics, and the checks before the planning queue (service.runner)."""
+def _work_pools(settings: Settings) -> tuple[WorkPool, ...]:
+    """Planning, kinematics, the checks before the planning queue (service.runner), and the
+    stored jobs' planning when they are on."""
     level = settings.log_level
+    job_pool = (
+        (WorkPool(settings.job_workers, 0, settings.job_deadline, "jobs", "plan", level),)
+        if settings.job_workers
+        else ()
+    )
     return (
         WorkPool(
             settings.plan_threads, settings.queue_size, settings.deadline, "plan", "plan", level
@@ -59,21 +72,37 @@ def _work_pools(settings: Settings) -> tuple[WorkPool, WorkPool, WorkPool]:
             settings.kinematics_threads, 16, settings.deadline, "kinematics", "kinematics", level
         ),
         WorkPool(settings.parse_threads, 16, settings.deadline, "check", "check", level),
+        *job_pool,
     )
+
+
+def _jobs(settings: Settings, pool: WorkPool) -> Jobs:
+    """The store (TANDEM_JOBS_DB) and the runner that plans its queued jobs in `pool`."""
+    store = JobStore(settings.jobs_db, settings.jobs_max, settings.jobs_max_age)
+    limits = plan.limits_of(settings)
+    runner = JobRunner(store, pool, limits, settings.job_workers, plan.record_plan, problem_of)
+    return Jobs(store, runner)
 
 
 @asynccontextmanager
 async def _lifespan(app: FastAPI):
-    pools = _work_pools(app.state.settings)
-    app.state.runner, app.state.kinematics, app.state.checker = pools
+    settings = app.state.settings
+    pools = _work_pools(settings)
+    app.state.runner, app.state.kinematics, app.state.checker = pools[:3]
     for pool in pools:  # the workers warm up in parallel
         pool.wait_ready()
+    app.state.jobs = _jobs(settings, pools[3]) if settings.job_workers else None
+    if app.state.jobs:
+        app.state.jobs.runner.start()
     # What start-up built lives as long as the process: keep it out of every collection.
     gc.collect()
     gc.freeze()
     app.state.ready = True
     yield
     app.state.ready = False
+    if app.state.jobs:
+        await app.state.jobs.runner.stop()
+        app.state.jobs.store.close()
     for pool in pools:
         pool.shutdown()
 
@@ -125,6 +154,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_problem_handlers(app)
     for module in (health, robots, kinematics, plan):
         app.include_router(module.router)
+    app.include_router(jobs.submit)
+    app.include_router(jobs.router)
     app.include_router(viewer.api)
     app.include_router(viewer.page)
     _use_own_openapi(app, settings)

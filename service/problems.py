@@ -124,6 +124,23 @@ async def _body_timed_out(request: Request, exc: BodyTimedOut) -> JSONResponse:
     return problem_response(408, str(exc), headers={"Connection": "close"})
 
 
+def problem_of(error: BaseException) -> Problem:
+    """The problem /v1/plan would answer for this error (a stored job's `problem`)."""
+    status, errors = 500, None
+    detail = "the worker process stopped while planning; see the server log"
+    if isinstance(error, RequestValidationError):
+        status, errors = 422, _field_errors(error.errors())
+        first = errors[0] if errors else None
+        detail = f"invalid input at {'.'.join(map(str, first.loc))}: {first.msg}" if first else ""
+    elif isinstance(error, InvalidInput):
+        loc = ["body", *error.loc]
+        status, errors = 422, [FieldError(loc=loc, msg=error.msg)]
+        detail = f"invalid input at {'.'.join(map(str, loc))}: {error.msg}"
+    elif isinstance(error, DeadlineExceeded):
+        status, detail = 504, f"{error}; the work was stopped"
+    return Problem(title=HTTPStatus(status).phrase, status=status, detail=detail, errors=errors)
+
+
 def install_problem_handlers(app: FastAPI) -> None:
     """Handlers for the errors routes raise. Anything else is middleware.ServerErrors' (a
     handler for Exception here would sit in Starlette's ServerErrorMiddleware, which

@@ -22,6 +22,7 @@ import asyncio
 import multiprocessing
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -30,6 +31,7 @@ from solver.errors import DeadlineExceeded
 from . import worker
 
 GRACE = 0.5  # s past a job's deadline before its worker is killed
+HEARTBEAT = 1.0  # s between two calls of a job's message callback when the worker is silent
 START_TIMEOUT = 120.0  # s a new worker may take to import and warm up
 
 
@@ -39,6 +41,15 @@ class QueueFull(RuntimeError):
 
 class WorkerStopped(RuntimeError):
     """The worker process died during the job (it was replaced)."""
+
+
+class Cancelled(RuntimeError):
+    """The job's message callback asked to stop it: its worker was replaced."""
+
+
+# (payload | None) -> stop?: called with each message a job sends on the way, and with None
+# every HEARTBEAT s of silence.
+MessageCallback = Callable[[Any], bool]
 
 
 # Workers fork from one fork server (a fresh interpreter, sharing no state with the server)
@@ -101,7 +112,14 @@ class Worker:
         self.connection.close()
         self._start()
 
-    def call(self, job: str, expires: float | None, seconds: float | None, arguments: tuple) -> Any:
+    def call(
+        self,
+        job: str,
+        expires: float | None,
+        seconds: float | None,
+        arguments: tuple,
+        on_message: MessageCallback | None = None,
+    ) -> Any:
         """job(deadline, *arguments) in the process; its exception re-raised here."""
         if not self.process.is_alive():  # it died between jobs: this job goes to its replacement
             self.replace()
@@ -115,19 +133,35 @@ class Worker:
                 raise WorkerStopped(
                     f"the worker process stopped (exit code {self._reap()})"
                 ) from None
-            outcome, value = self._receive(
-                None if expires is None else max(expires - time.monotonic(), 0.0) + GRACE
-            )
+            outcome, value = self._reply(expires, on_message)
         except TimeoutError:
             self.replace()
             raise DeadlineExceeded(f"the {seconds:g} s deadline was exceeded") from None
-        except WorkerStopped:
+        except (WorkerStopped, Cancelled):
             self.replace()
             raise
         if outcome == "error":
             error, remote_traceback = value
             raise error from worker.RemoteTraceback(remote_traceback)
         return value
+
+    def _reply(self, expires: float | None, on_message: MessageCallback | None) -> Any:
+        """The job's answer; its messages on the way go to on_message."""
+        while True:
+            remaining = None if expires is None else max(expires - time.monotonic(), 0.0) + GRACE
+            if on_message is None:
+                return self._receive(remaining)
+            wait = HEARTBEAT if remaining is None else min(remaining, HEARTBEAT)
+            try:
+                message = self._receive(wait)
+            except TimeoutError:
+                if remaining is not None and remaining <= wait:
+                    raise
+                message = None
+            if message is not None and message[0] != "progress":
+                return message
+            if on_message(None if message is None else message[1]):
+                raise Cancelled("cancelled")
 
     def stop(self) -> None:
         self.connection.close()  # the worker's next read ends its loop
@@ -181,7 +215,7 @@ class WorkPool:
         """Requests running or queued."""
         return self._in_flight
 
-    async def run(self, job: str, *arguments) -> Any:
+    async def run(self, job: str, *arguments, on_message: MessageCallback | None = None) -> Any:
         """service.work's <job>(deadline, *arguments) in a worker; QueueFull when the pool is full,
         DeadlineExceeded when the budget (queueing included) runs out."""
         if not self.capacity.acquire(blocking=False):
@@ -196,7 +230,7 @@ class WorkPool:
             self.capacity.release()
 
         future = self.pool.submit(
-            lambda: self._local.worker.call(job, expires, self.deadline, arguments)
+            lambda: self._local.worker.call(job, expires, self.deadline, arguments, on_message)
         )
         future.add_done_callback(done)
         return await asyncio.wrap_future(future)

@@ -8,11 +8,16 @@ from __future__ import annotations
 import asyncio
 import functools
 import json
+import threading
 
 import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from .problems import PROBLEM_MEDIA_TYPE
+
+# Set when uvicorn begins its graceful shutdown (it shuts every connection down first): open
+# event streams end then, instead of holding the shutdown up to its timeout.
+SHUTTING_DOWN = threading.Event()
 
 
 def _problem_bytes(status: int, title: str, detail: str) -> bytes:
@@ -31,6 +36,10 @@ class ProblemH11Protocol(H11Protocol):
     def with_header_timeout(cls, seconds: float):
         """The protocol factory for uvicorn's `http=` option (picklable, for several workers)."""
         return functools.partial(cls, header_timeout=seconds)
+
+    def shutdown(self) -> None:
+        SHUTTING_DOWN.set()
+        super().shutdown()
 
     def connection_made(self, transport) -> None:
         super().connection_made(transport)

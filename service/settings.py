@@ -3,6 +3,7 @@ stops the process with a message naming the variable, instead of failing later."
 
 from __future__ import annotations
 
+import os
 import re
 from typing import Annotated, Literal
 
@@ -10,6 +11,12 @@ from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from solver.urdf import URDFLimits
+
+
+def _state_home() -> str:
+    """$XDG_STATE_HOME, else ~/.local/state."""
+    return os.environ.get("XDG_STATE_HOME") or os.path.expanduser("~/.local/state")
+
 
 KEY_HASH = re.compile(r"sha256:([0-9a-f]{64})")
 
@@ -67,6 +74,20 @@ class Settings(BaseSettings):
         default=URDFLimits.max_depth,
         ge=1,
         description="joints from a URDF's root to its deepest link",
+    )
+    jobs_db: str = Field(
+        default_factory=lambda: _state_home() + "/tandem/jobs.sqlite",
+        description="SQLite file of the stored jobs (':memory:': kept in the process only)",
+    )
+    job_workers: int = Field(
+        default=1, ge=0, description="worker processes that plan stored jobs (0: no jobs)"
+    )
+    job_deadline: float = Field(default=600.0, gt=0, description="s one stored job may plan")
+    jobs_max: int = Field(
+        default=1000, ge=1, description="jobs stored at most (the oldest finished ones go first)"
+    )
+    jobs_max_age: float = Field(
+        default=7 * 24 * 3600.0, gt=0, description="s a finished job is kept"
     )
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
     api_keys: Annotated[tuple[str, ...], NoDecode] = Field(

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import gc
 import pickle
+import time
 import traceback
+import zlib
 from collections.abc import Callable
 from typing import Any
 
@@ -27,9 +29,11 @@ from schemas.scene import SceneRequest
 from solver.admission import PlanLimits, prepare
 from solver.errors import Deadline
 from solver.kinematics import evaluate_kinematics
+from solver.planner import Progress
 from solver.urdf import URDFLimits
 
 from .body import validate_body
+from .jobs import COMPRESSION
 from .warmup import warm_kinematics, warm_up
 from .worker import PlanRecord
 
@@ -54,15 +58,24 @@ def _ros2_json(message: Ros2JointTrajectory, deadline: Deadline) -> bytes:
 
 
 def trajectory_json(trajectory: Trajectory, deadline: Deadline) -> bytes:
-    head = trajectory.model_dump_json(exclude={"points", "ros2_joint_trajectory"}).encode()
+    head = trajectory.model_dump_json(
+        exclude={"points", "ros2_joint_trajectory", "ros2_per_arm"}
+    ).encode()
     ros2 = trajectory.ros2_joint_trajectory
-    ros2_json = b"null" if ros2 is None else _ros2_json(ros2, deadline)
+    per_arm = trajectory.ros2_per_arm
+    per_arm_json = (
+        b"null"
+        if per_arm is None
+        else b"[" + b",".join(_ros2_json(message, deadline) for message in per_arm) + b"]"
+    )
     return (
         head[:-1]
         + b',"points":'
         + _points_json(trajectory.points, _POINTS, deadline)
         + b',"ros2_joint_trajectory":'
-        + ros2_json
+        + (b"null" if ros2 is None else _ros2_json(ros2, deadline))
+        + b',"ros2_per_arm":'
+        + per_arm_json
         + b"}"
     )
 
@@ -102,6 +115,53 @@ def plan(deadline: Deadline, raw: bytes, limits: PlanLimits) -> tuple[bytes, lis
     return trajectory_json(trajectory, deadline), [_record(trajectory)]
 
 
+PROGRESS_PERIOD = 0.25  # s between two progress messages within one task
+
+
+class ProgressSender:
+    """The planner's progress to the server, as ("progress", (stage, tasks_done, task_count,
+    steps, fraction)) messages: on every task finished or stage begun, else at most every
+    PROGRESS_PERIOD s. The fraction gives planning 0.9 of the way, by tasks done."""
+
+    def __init__(self, send: Callable[[Any], None]):
+        self.send, self.last_time = send, 0.0
+        self.last_key: tuple[str, int] | None = None
+
+    def __call__(self, progress: Progress) -> None:
+        key, now = (progress.stage, progress.tasks_done), time.monotonic()
+        if key == self.last_key and now - self.last_time < PROGRESS_PERIOD:
+            return
+        self.last_key, self.last_time = key, now
+        fraction = 0.9 * (progress.tasks_done / progress.task_count if progress.task_count else 1)
+        self.send(
+            (
+                "progress",
+                (
+                    progress.stage,
+                    progress.tasks_done,
+                    progress.task_count,
+                    progress.steps,
+                    fraction,
+                ),
+            )
+        )
+
+
+def plan_job(
+    deadline: Deadline, raw: bytes, limits: PlanLimits, send: Callable[[Any], None]
+) -> tuple[bytes, str, list[PlanRecord]]:
+    """A stored job's plan: the trajectory JSON compressed for the store, its status, and the
+    record for the metrics; progress messages on the way."""
+    from solver.plan import plan as plan_trajectory
+
+    trajectory = plan_trajectory(
+        validate_body(PlanRequest, raw), deadline, limits, ProgressSender(send)
+    )
+    deadline.check()
+    payload = zlib.compress(trajectory_json(trajectory, deadline), COMPRESSION)
+    return payload, trajectory.status, [_record(trajectory)]
+
+
 def compare(deadline: Deadline, raw: bytes, limits: PlanLimits) -> tuple[bytes, list[PlanRecord]]:
     from solver.plan import compare as compare_modes
 
@@ -134,6 +194,8 @@ JOBS: dict[str, Callable] = {
     "kinematics": kinematics,
     "scene": scene,
 }
+# Jobs that send messages on the way: they get the send function as their last argument.
+REPORTING_JOBS: dict[str, Callable] = {"plan_job": plan_job}
 WARM_UP: dict[str, Callable[[], None]] = {
     "plan": warm_up,
     "kinematics": warm_kinematics,
@@ -163,7 +225,11 @@ def serve(connection, warm: str) -> None:
         except (EOFError, OSError):
             return
         try:
-            reply = ("ok", JOBS[job](Deadline.until(expires, seconds), *arguments))
+            deadline = Deadline.until(expires, seconds)
+            if job in REPORTING_JOBS:
+                reply = ("ok", REPORTING_JOBS[job](deadline, *arguments, connection.send))
+            else:
+                reply = ("ok", JOBS[job](deadline, *arguments))
         except Exception as error:
             reply = ("error", (_portable(error), traceback.format_exc()))
         connection.send(reply)

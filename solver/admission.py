@@ -15,6 +15,7 @@ from .convert import vector_from_schema, workcell_from_schema
 from .errors import InvalidInput
 from .jacobians import KinematicState
 from .request_limits import PlanLimits
+from .ros2 import check_joint_names
 from .workcell import Workcell
 
 
@@ -109,6 +110,7 @@ def prepare(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell,
         raise error.under("workcell") from None
     q0 = workcell.check_positions(request.start, ("start",))
     _apply_limit_overrides(workcell, request.timing.limits)
+    check_joint_names(request.timing, workcell)
     _check_size(request, workcell, q0, limits)
     return workcell, q0
 

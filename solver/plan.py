@@ -31,6 +31,7 @@ from .planner import (
 )
 from .resolve.hqp import HQPResolver
 from .resolve.pinv import PinvResolver
+from .ros2 import ros2_messages
 from .self_pairs import check_allowed
 from .step import Resolver
 from .tasks import (
@@ -45,7 +46,6 @@ from .tasks import (
     SelfClearance,
     Task,
 )
-from .timing import Timed
 from .verify import LIMIT_ROUNDING
 from .workcell import Workcell
 
@@ -241,23 +241,6 @@ def compare(
     return schemas.Comparison(pinv=runs["pinv"], hqp=runs["hqp"], table=table)
 
 
-def _ros2(joint_names: list[str], timed: Timed) -> schemas.Ros2JointTrajectory:
-    points = []
-    for t, q, v, a in zip(timed.times, timed.positions, timed.velocities, timed.accelerations):
-        nanoseconds = int(round(t * 1e9))
-        points.append(
-            schemas.Ros2TrajectoryPoint(
-                positions=q.tolist(),
-                velocities=v.tolist(),
-                accelerations=a.tolist(),
-                time_from_start=schemas.Ros2Duration(
-                    sec=nanoseconds // 10**9, nanosec=nanoseconds % 10**9
-                ),
-            )
-        )
-    return schemas.Ros2JointTrajectory(joint_names=joint_names, points=points)
-
-
 def _trajectory(
     request: schemas.PlanRequest,
     workcell: Workcell,
@@ -266,6 +249,9 @@ def _trajectory(
     warnings: list[str],
 ) -> schemas.Trajectory:
     timed, failure = delivered.timed, delivered.failure
+    every, per_arm = (
+        ros2_messages(request.timing, workcell, timed) if request.timing.ros2 else (None, None)
+    )
     return schemas.Trajectory(
         status="failed" if failure else "succeeded",
         reason=failure.detail if failure else None,
@@ -290,7 +276,8 @@ def _trajectory(
         segments=[_segment(segment) for segment in delivered.segments],
         metrics=metrics,
         warnings=warnings,
-        ros2_joint_trajectory=_ros2(workcell.joint_names, timed) if request.timing.ros2 else None,
+        ros2_joint_trajectory=every,
+        ros2_per_arm=per_arm,
     )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -11,6 +12,10 @@ import pytest
 
 import schemas
 from solver.convert import workcell_from_schema
+
+# Services started by the tests (in process or live) keep their jobs in memory, not in the
+# user's state directory; the jobs' own tests give a file.
+os.environ.setdefault("TANDEM_JOBS_DB", ":memory:")
 
 
 def example_robot_data_dir() -> Path:

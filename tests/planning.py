@@ -21,9 +21,9 @@ def example(name: str) -> dict:
 
 
 def long_plan() -> dict:
-    """A plan that keeps a worker busy for seconds (the screw sampled at 1 ms: ~3 s here), for
+    """A plan that keeps a worker busy for seconds (the screw sampled at 3 ms: ~2.5 s here), for
     tests that need one in flight."""
-    return {**example("screw_nut_bolt"), "timing": {"sample_period": 0.001}}
+    return {**example("screw_nut_bolt"), "timing": {"sample_period": 0.003}}
 
 
 def run(body: dict) -> schemas.Trajectory:

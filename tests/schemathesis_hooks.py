@@ -67,7 +67,7 @@ def _tetrahedron_stl() -> str:
 
 TETRAHEDRON_STL = _tetrahedron_stl()
 ARM_JOINTS = [f"j{i}" for i in range(6)]
-BODY_OPERATIONS = {"/v1/plan", "/v1/compare", "/v1/kinematics", "/v1/scene"}
+BODY_OPERATIONS = {"/v1/plan", "/v1/compare", "/v1/kinematics", "/v1/scene", "/v1/jobs"}
 COUNTS: Counter = Counter()
 
 
@@ -188,6 +188,15 @@ def _fix(body: dict, path: str) -> list[str]:
     if path == "/v1/scene":
         _fix_scene(body)
         return []
+    joints = _fix_workcell(body, path)
+    timing = body.get("timing")
+    if isinstance(timing, dict) and timing.get("ros2_joint_names") and joints:
+        # one renamed joint, named as none of the others
+        timing["ros2_joint_names"] = {joints[0]: "renamed/" + next(iter(timing["ros2_joint_names"].values()))[:200]}
+    return joints
+
+
+def _fix_workcell(body: dict, path: str) -> list[str]:
     workcell = body.get("workcell", {})
     for key in ("robots", "model"):  # null says nothing: the other one decides
         if key in workcell and workcell[key] is None:
@@ -277,11 +286,12 @@ def _fix_scene(body: dict) -> None:
         point["time_from_start"] = 0.1 * k
     trajectory["points"] = points
     tasks = len(body["request"]["tasks"])
-    for segment in trajectory.get("segments", [])[:4]:
+    kept = min(4, tasks + 1)  # a segment per task and one recovery at most
+    for segment in trajectory.get("segments", [])[:kept]:
         segment["start_index"] = min(segment["start_index"], len(points) - 1)
         segment["end_index"] = min(max(segment["end_index"], segment["start_index"]), len(points) - 1)
         segment["task"] = min(segment["task"], tasks - 1)
-    trajectory["segments"] = trajectory.get("segments", [])[:4]
+    trajectory["segments"] = trajectory.get("segments", [])[:kept]
 
 
 @schemathesis.hook

@@ -29,7 +29,7 @@ def test_schemathesis_all_checks_and_plans_reach_the_solver(tmp_path):
     rejected_file = tmp_path / "rejected.jsonl"
     env = {**os.environ, "SCHEMATHESIS_HOOKS": "schemathesis_hooks", "PYTHONPATH": str(TESTS),
            "TANDEM_SCHEMATHESIS_COUNTS": str(counts_file), "TANDEM_SCHEMATHESIS_REJECTED": str(rejected_file)}
-    with live_server(deadline="8") as server:
+    with live_server(deadline="8", jobs_max="20") as server:
         result = subprocess.run(
             [schemathesis, "run", f"{server.url}/openapi.json", "--max-examples", "30", "--seed", "7",
              "--checks", "all", "--request-timeout", "20"],

@@ -19,7 +19,11 @@ RESPONSES = problem_responses(400, 408, 413, 415, 422, 503, 504)
 
 
 def plan_limits(request: Request) -> PlanLimits:
-    settings = request.app.state.settings
+    return limits_of(request.app.state.settings)
+
+
+def limits_of(settings) -> PlanLimits:
+    """The plan limits the settings give (TANDEM_MAX_STEPS, ...)."""
     return PlanLimits(
         max_steps=settings.max_steps,
         max_path_length=settings.max_path_length,
@@ -34,11 +38,12 @@ async def _planned(job: str, body: RawBody, request: Request) -> Response:
     await request.app.state.checker.run("check_plan", body, limits)  # never behind plans
     payload, records = await request.app.state.runner.run(job, body, limits)
     for record in records:
-        _record(record)
+        record_plan(record)
     return Response(payload, media_type="application/json")
 
 
-def _record(record: PlanRecord) -> None:
+def record_plan(record: PlanRecord) -> None:
+    """A plan's figures into the metrics (tandem_plan_seconds, tandem_plan_failures_total)."""
     mode, compute_time, failure_kind = record
     PLAN_SECONDS.labels(mode).observe(compute_time)
     if failure_kind is not None:

@@ -1,0 +1,113 @@
+"""The jobs' background runner, in each server process: as many slots as job worker
+processes, each claiming the oldest queued job from the store, planning it in the jobs' own
+pool (so stored jobs never wait behind, or hold up, /v1/plan) and writing its progress,
+heartbeat and result back. A job cancelled while running has its worker replaced."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections.abc import Callable
+
+from schemas import Problem
+from solver.request_limits import PlanLimits
+
+from ..runner import Cancelled, WorkPool
+from .store import JobStore, Report
+
+POLL = 1.0  # s between two looks at the queue when nobody says a job was queued
+STALE = 10.0  # s without a heartbeat before another process's running job is requeued
+log = logging.getLogger("tandem.jobs")
+
+
+class JobRunner:
+    def __init__(
+        self,
+        store: JobStore,
+        pool: WorkPool,
+        limits: PlanLimits,
+        slots: int,
+        record: Callable[[tuple], None],
+        problem_of: Callable[[BaseException], Problem],
+    ):
+        self.store, self.pool, self.limits, self.slots = store, pool, limits, slots
+        self.record, self.problem_of = record, problem_of
+        self._queued = asyncio.Event()
+        self._tasks: list[asyncio.Task] = []
+        self._last_sweep = 0.0
+
+    def start(self) -> None:
+        self._tasks = [asyncio.create_task(self._slot()) for _ in range(self.slots)]
+
+    def queued(self) -> None:
+        """A job was queued here: a free slot takes it now."""
+        self._queued.set()
+
+    async def stop(self) -> None:
+        """Slots stopped; this process's running jobs go back to the queue (a restart plans
+        them again: the same request gives the same trajectory)."""
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        moved = await asyncio.to_thread(self.store.requeue)
+        if moved:
+            log.info("requeued %d running jobs at shutdown", moved)
+
+    async def _slot(self) -> None:
+        while True:
+            await self._sweep()
+            claimed = await asyncio.to_thread(self.store.claim)
+            if claimed is None:
+                try:
+                    await asyncio.wait_for(self._queued.wait(), POLL)
+                except TimeoutError:
+                    pass
+                self._queued.clear()
+                continue
+            await self._run(claimed.id, claimed.request)
+
+    async def _sweep(self) -> None:
+        """Retention, and the running jobs of processes that died, at most every POLL s."""
+        if time.monotonic() - self._last_sweep < POLL:
+            return
+        self._last_sweep = time.monotonic()
+        await asyncio.to_thread(self.store.prune)
+        moved = await asyncio.to_thread(self.store.requeue, STALE)
+        if moved:
+            log.info("requeued %d jobs whose process stopped", moved)
+
+    async def _run(self, job_id: str, request: bytes) -> None:
+        def on_message(payload) -> bool:  # on the pool's thread
+            return self.store.report(job_id, None if payload is None else Report(*payload))
+
+        try:
+            result, status, records = await self.pool.run(
+                "plan_job", request, self.limits, on_message=on_message
+            )
+        except Cancelled:
+            await asyncio.to_thread(self.store.finish, job_id, "cancelled")
+            return
+        except Exception as error:
+            problem = self.problem_of(error)
+            if problem.status == 500:
+                log.error("job %s: %s", job_id, error, exc_info=error)
+            await asyncio.to_thread(
+                self.store.finish,
+                job_id,
+                "failed",
+                None,
+                problem.model_dump_json(exclude_none=True),
+            )
+            return
+        for record in records:
+            self.record(record)
+        await asyncio.to_thread(self.store.finish, job_id, status, result)
+
+
+class Jobs:
+    """What the jobs' routes use: the store, the runner, and the count of open event
+    streams (this process's)."""
+
+    def __init__(self, store: JobStore, runner: JobRunner):
+        self.store, self.runner, self.streams = store, runner, 0

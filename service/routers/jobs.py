@@ -1,0 +1,186 @@
+"""Stored jobs (API.md, "Long work: jobs"): POST queues a plan request (refused with the
+same 422 as /v1/plan when it is bad), GET reads it back with its result, the event stream
+follows its progress, DELETE cancels it. Everything is read from the store, so any server
+process sharing its file answers for any job."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from collections.abc import AsyncIterator
+
+from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request
+from fastapi.sse import EventSourceResponse, ServerSentEvent
+from starlette.responses import Response
+
+from schemas import PlanRequest
+from schemas.jobs import Job, JobCreated, JobProgress
+
+from ..body import OffLoopRoute, RawBody, raw
+from ..jobs.store import JobState, JobStoreFull
+from ..problems import problem_responses
+from ..server import SHUTTING_DOWN
+from .plan import plan_limits
+
+submit = APIRouter(prefix="/v1", tags=["jobs"], route_class=OffLoopRoute)
+router = APIRouter(prefix="/v1", tags=["jobs"])
+
+EVENT_POLL = 0.1  # s between two reads of a followed job's state
+EVENT_PERIOD = 1.0  # s between two progress events while no task finishes
+MAX_STREAMS = 64  # event streams open at once per server process
+JOB_ID = Path(pattern=r"^[0-9a-f]{32}$", description="The job's id, as POST /v1/jobs gave it.")
+
+
+def _jobs(request: Request):
+    jobs = getattr(request.app.state, "jobs", None)
+    if jobs is None:
+        raise HTTPException(503, "stored jobs are off (TANDEM_JOB_WORKERS=0)")
+    return jobs
+
+
+def _progress(state: JobState) -> JobProgress:
+    return JobProgress(
+        id=state.id,
+        status=state.status,  # type: ignore[arg-type]  # the store writes only these
+        stage=state.stage,  # type: ignore[arg-type]
+        progress=state.progress,
+        tasks_done=state.tasks_done,
+        task_count=state.task_count,
+        steps=state.steps,
+        created=state.created,
+        started=state.started,
+        finished=state.finished,
+    )
+
+
+async def _state(request: Request, job_id: str) -> JobState:
+    state = await asyncio.to_thread(_jobs(request).store.state, job_id)
+    if state is None:
+        raise HTTPException(404, f"no job {job_id} (never created, or past retention)")
+    return state
+
+
+@submit.post(
+    "/jobs",
+    status_code=202,
+    response_model=JobCreated,
+    responses=problem_responses(400, 408, 413, 415, 422, 503),
+)
+async def create_job(body: PlanRequest, request: Request) -> Response:
+    """Queue a plan request as a stored job: 202 and its id at once, the trajectory later at
+    GET /v1/jobs/{id}. A bad request is refused here, with the 422 /v1/plan gives."""
+    jobs = _jobs(request)
+    raw_body: RawBody = raw(body)
+    await request.app.state.checker.run("check_plan", raw_body, plan_limits(request))
+    try:
+        job_id = await asyncio.to_thread(jobs.store.create, bytes(raw_body))
+    except JobStoreFull as error:
+        raise HTTPException(503, f"{error}; retry later", headers={"Retry-After": "5"}) from None
+    jobs.runner.queued()
+    return Response(
+        JobCreated(id=job_id, status="queued").model_dump_json(),
+        status_code=202,
+        media_type="application/json",
+        headers={"Location": f"/v1/jobs/{job_id}"},
+    )
+
+
+@router.get("/jobs/{job_id}", response_model=Job, responses=problem_responses(404, 503))
+async def get_job(
+    request: Request,
+    job_id: str = JOB_ID,
+    include_request: bool = Query(
+        False, alias="request", description="Also return the plan request the job was made of."
+    ),
+) -> Response:
+    """A job's state, progress, and its trajectory once planned (or the problem that ended
+    it)."""
+    store = _jobs(request).store
+    state = await _state(request, job_id)
+    result = await asyncio.to_thread(store.result, job_id) if state.done else None
+    plan_request = await asyncio.to_thread(store.request, job_id) if include_request else None
+    head = _progress(state).model_dump_json().encode()
+    parts = [
+        head[:-1],
+        b',"result":' + (result or b"null"),
+        b',"problem":' + (state.problem.encode() if state.problem else b"null"),
+        b',"request":' + (plan_request or b"null"),
+        b"}",
+    ]
+    return Response(b"".join(parts), media_type="application/json")
+
+
+@router.delete("/jobs/{job_id}", response_model=JobProgress, responses=problem_responses(404, 503))
+async def cancel_job(request: Request, job_id: str = JOB_ID) -> Response:
+    """Cancel a job: a queued one at once, a running one within a second (its worker is
+    stopped). A finished job is left as it is. Answers the job's state."""
+    await _state(request, job_id)
+    state = await asyncio.to_thread(_jobs(request).store.cancel, job_id)
+    if state is None:
+        raise HTTPException(404, f"no job {job_id}")
+    return Response(_progress(state).model_dump_json(), media_type="application/json")
+
+
+async def _followed(request: Request, job_id: str = JOB_ID) -> JobState:
+    """The job an event stream follows (404 before the stream starts), within the cap on
+    streams per process."""
+    jobs = _jobs(request)
+    if jobs.streams >= MAX_STREAMS:
+        raise HTTPException(
+            503, f"{jobs.streams} event streams open; retry later", headers={"Retry-After": "5"}
+        )
+    return await _state(request, job_id)
+
+
+async def _events(request: Request, first: JobState) -> AsyncIterator[ServerSentEvent]:
+    jobs = _jobs(request)
+    jobs.streams += 1
+    try:
+        async for event in _follow(jobs.store, first):
+            yield event
+    finally:
+        jobs.streams -= 1
+
+
+async def _follow(store, first: JobState) -> AsyncIterator[ServerSentEvent]:
+    state, number, job_id = first, 0, first.id
+    last_key, last_time = None, 0.0
+    while True:
+        key = (state.status, state.stage, state.tasks_done)
+        if key != last_key or time.monotonic() - last_time >= EVENT_PERIOD:
+            number += 1
+            last_key, last_time = key, time.monotonic()
+            yield ServerSentEvent(
+                event="progress", id=str(number), data=_progress(state).model_dump(mode="json")
+            )
+        if state.done:
+            problem = json.loads(state.problem) if state.problem else None
+            yield ServerSentEvent(
+                event="done",
+                id=str(number + 1),
+                data={"id": job_id, "status": state.status, "problem": problem},
+            )
+            return
+        if SHUTTING_DOWN.is_set():  # the client reconnects to another (or the next) process
+            yield ServerSentEvent(event="closing", retry=1000, data={"id": job_id})
+            return
+        await asyncio.sleep(EVENT_POLL)
+        state = await asyncio.to_thread(store.state, job_id) or state
+
+
+@router.get(
+    "/jobs/{job_id}/events",
+    response_class=EventSourceResponse,
+    responses={
+        200: {"description": "progress events, then one done event"},
+        **problem_responses(404, 503),
+    },
+)
+async def job_events(
+    request: Request, first: JobState = Depends(_followed)
+) -> AsyncIterator[ServerSentEvent]:
+    """Server-Sent Events: a `progress` event (the job's state) on each change of task or
+    stage, and every second meanwhile; then one `done` event with the final status."""
+    async for event in _events(request, first):
+        yield event

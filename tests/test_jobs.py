@@ -1,0 +1,178 @@
+"""Stored jobs (API.md, "Long work: jobs") against a live server: progress events in order,
+a result equal to /v1/plan's, cancelling, and a restart with the results still there and the
+queue resumed. The store's retention, on its own."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import httpx
+import pytest
+
+from live import LiveServer
+from planning import example, long_plan
+from service.jobs.store import JobStore, JobStoreFull
+
+FINISHED = ("succeeded", "failed", "cancelled")
+
+
+@pytest.fixture(scope="module")
+def server():
+    with LiveServer() as live:  # jobs in memory (conftest)
+        yield live
+
+
+def _without_compute_time(trajectory: dict) -> dict:
+    trajectory = json.loads(json.dumps(trajectory))
+    trajectory["metrics"].pop("compute_time")
+    return trajectory
+
+
+def _events(url: str, job_id: str, timeout: float = 120) -> list[tuple[str, dict, float]]:
+    """(event, data, arrival time) of a job's event stream, to its end."""
+    events, event, started = [], None, time.monotonic()
+    with httpx.stream("GET", f"{url}/v1/jobs/{job_id}/events", timeout=timeout) as stream:
+        assert stream.status_code == 200 and stream.headers["content-type"].startswith("text/event-stream")
+        for line in stream.iter_lines():
+            if line.startswith("event: "):
+                event = line[len("event: "):]
+            elif line.startswith("data: "):
+                events.append((event, json.loads(line[len("data: "):]), time.monotonic() - started))
+    return events
+
+
+def _wait(url: str, job_id: str, statuses=FINISHED, timeout: float = 120) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = httpx.get(f"{url}/v1/jobs/{job_id}", timeout=10).json()
+        if job["status"] in statuses:
+            return job
+        time.sleep(0.05)
+    raise AssertionError(f"job {job_id} still {job['status']} after {timeout} s")
+
+
+def _create(url: str, body: dict) -> str:
+    created = httpx.post(f"{url}/v1/jobs", json=body, timeout=30)
+    assert created.status_code == 202, created.text
+    assert created.headers["location"] == f"/v1/jobs/{created.json()['id']}"
+    assert created.json()["status"] == "queued"
+    return created.json()["id"]
+
+
+def test_a_job_reports_progress_in_order_and_ends_with_the_plan_of_v1_plan(tmp_path):
+    body = example("screw_nut_bolt")
+    with LiveServer(TANDEM_JOBS_DB=str(tmp_path / "jobs.sqlite")) as live:
+        started = time.monotonic()
+        direct = httpx.post(live.url + "/v1/plan", json=body, timeout=60)
+        plan_seconds = time.monotonic() - started
+        started = time.monotonic()
+        job_id = _create(live.url, body)
+        events = _events(live.url, job_id)
+        job_seconds = time.monotonic() - started
+        job = httpx.get(f"{live.url}/v1/jobs/{job_id}", timeout=10).json()
+    names = [name for name, _, _ in events]
+    assert names[-1] == "done" and set(names[:-1]) == {"progress"}, names
+    progress = [data for name, data, _ in events if name == "progress"]
+    assert [p["progress"] for p in progress] == sorted(p["progress"] for p in progress)
+    assert [p["tasks_done"] for p in progress] == sorted(p["tasks_done"] for p in progress)
+    assert progress[-1]["status"] == "succeeded" and progress[-1]["progress"] == 1.0
+    task_count = len(body["tasks"])
+    seen = {p["tasks_done"] for p in progress if p["task_count"] == task_count}
+    assert seen >= set(range(1, task_count + 1)), seen  # one event per task at least
+    gaps = [later - earlier for (_, _, earlier), (_, _, later) in zip(events, events[1:])]
+    assert max(gaps) < 1.5  # one a second at least while nothing changes
+    assert events[-1][1] == {"id": job_id, "status": "succeeded", "problem": None}
+    assert job["status"] == "succeeded" and job["problem"] is None and job["request"] is None
+    assert direct.status_code == 200
+    assert _without_compute_time(job["result"]) == _without_compute_time(direct.json())
+    print(f"\n[figure] screw as a job: {job_seconds:.2f} s to its done event against "
+          f"{plan_seconds:.2f} s for /v1/plan ({job_seconds - plan_seconds:+.2f} s); "
+          f"{len(events)} events, {len(events) / job_seconds:.1f} per s")
+
+
+def test_cancel_a_running_and_a_queued_job_then_plan_again(tmp_path):
+    with LiveServer(TANDEM_JOBS_DB=str(tmp_path / "jobs.sqlite")) as live:
+        running = _create(live.url, long_plan())
+        queued = _create(live.url, long_plan())
+        _wait(live.url, running, ("running",))
+        assert httpx.get(f"{live.url}/v1/jobs/{queued}", timeout=10).json()["status"] == "queued"
+        cancelled = httpx.delete(f"{live.url}/v1/jobs/{queued}", timeout=10)
+        assert cancelled.status_code == 200 and cancelled.json()["status"] == "cancelled"
+        started = time.monotonic()
+        assert httpx.delete(f"{live.url}/v1/jobs/{running}", timeout=10).json()["status"] == "running"
+        stopped = _wait(live.url, running, timeout=10)
+        stop_seconds = time.monotonic() - started
+        assert stopped["status"] == "cancelled" and stopped["result"] is None
+        # a finished job stays as it is; an unknown one is a 404
+        assert httpx.delete(f"{live.url}/v1/jobs/{running}", timeout=10).json()["status"] == "cancelled"
+        assert httpx.delete(f"{live.url}/v1/jobs/{'0' * 32}", timeout=10).status_code == 404
+        # the worker that was stopped is replaced: the next job plans
+        after = _wait(live.url, _create(live.url, example("square_two_ur5")), timeout=60)
+        assert after["status"] == "succeeded", after
+        events = _events(live.url, queued)
+        assert events[-1][0] == "done" and events[-1][1]["status"] == "cancelled"
+    print(f"\n[figure] a running job cancelled in {stop_seconds:.2f} s")
+
+
+def test_a_restart_keeps_finished_results_and_resumes_the_queue(tmp_path):
+    database = str(tmp_path / "jobs.sqlite")
+    with LiveServer(TANDEM_JOBS_DB=database) as first:
+        finished = _create(first.url, example("square_two_ur5"))
+        before = _wait(first.url, finished)
+        interrupted = _create(first.url, long_plan())
+        waiting = _create(first.url, example("carry_box_two_ur5"))
+        _wait(first.url, interrupted, ("running",))
+        first.terminate()  # SIGTERM while one job runs and another waits
+        first.process.wait(timeout=40)
+    assert before["status"] == "succeeded"
+    with LiveServer(TANDEM_JOBS_DB=database) as second:
+        after = httpx.get(f"{second.url}/v1/jobs/{finished}?request=true", timeout=10).json()
+        assert after["result"] == before["result"]
+        assert after["request"] == example("square_two_ur5")
+        resumed = _wait(second.url, interrupted)
+        carried = _wait(second.url, waiting)
+        direct = httpx.post(second.url + "/v1/plan", json=long_plan(), timeout=60).json()
+    assert resumed["status"] == "succeeded" and carried["status"] == "succeeded", (resumed, carried)
+    assert _without_compute_time(resumed["result"]) == _without_compute_time(direct)
+
+
+def test_bad_requests_are_refused_at_creation_and_bad_ids_named(server):
+    wrong = {**example("square_two_ur5"), "start": [0.0]}
+    refused = httpx.post(server.url + "/v1/jobs", json=wrong, timeout=10)
+    assert refused.status_code == 422 and refused.json()["errors"][0]["loc"] == ["body", "start"]
+    for path in ("/v1/jobs/nope", "/v1/jobs/nope/events"):
+        assert httpx.get(server.url + path, timeout=10).status_code == 422
+    for path in (f"/v1/jobs/{'a' * 32}", f"/v1/jobs/{'a' * 32}/events"):
+        missing = httpx.get(server.url + path, timeout=10)
+        assert missing.status_code == 404 and missing.headers["content-type"] == "application/problem+json"
+
+
+def test_retention_by_count_and_age(tmp_path):
+    store = JobStore(str(tmp_path / "jobs.sqlite"), max_jobs=3, max_age=3600.0)
+    ids = [store.create(b"{}") for _ in range(3)]
+    with pytest.raises(JobStoreFull):  # all three queued: nothing may go
+        store.create(b"{}")
+    for _ in ids:
+        claimed = store.claim()
+        store.finish(claimed.id, "succeeded", b"x")
+    newest = store.create(b"{}")  # the oldest finished one made room
+    assert store.state(ids[0]) is None and store.state(ids[1]) is not None
+    assert store.state(newest).status == "queued"
+    old = JobStore(str(tmp_path / "jobs.sqlite"), max_jobs=3, max_age=1e-3)
+    time.sleep(0.01)
+    old.prune()
+    assert old.state(ids[1]) is None and old.state(ids[2]) is None  # finished and too old
+    assert old.state(newest) is not None  # queued jobs are never pruned
+
+
+def test_running_jobs_of_a_stopped_process_are_requeued(tmp_path):
+    database = str(tmp_path / "jobs.sqlite")
+    dead, alive = JobStore(database, 10, 3600.0), JobStore(database, 10, 3600.0)
+    job_id = dead.create(b"{}")
+    assert dead.claim().id == job_id and alive.claim() is None  # claimed once only
+    assert alive.requeue(stale_after=60.0) == 0  # its heartbeat is fresh
+    time.sleep(0.02)
+    assert alive.requeue(stale_after=0.01) == 1
+    assert alive.claim().id == job_id
+    assert dead.report(job_id, None)  # the first process, if it comes back, is told to stop
