@@ -19,7 +19,8 @@ if TYPE_CHECKING:
 
 
 def check_joint_names(timing: schemas.Timing, workcell: Workcell) -> None:
-    """ros2_joint_names renames joints that exist, and leaves each message's names unique."""
+    """ros2_joint_names renames joints that exist, and leaves each per-arm message's names
+    unique (both arms' controllers may well call their joints alike)."""
     for name in timing.ros2_joint_names:
         if name not in workcell.joint_names:
             raise InvalidInput(
@@ -36,13 +37,6 @@ def check_joint_names(timing: schemas.Timing, workcell: Workcell) -> None:
                     ("timing", "ros2_joint_names", clashing[-1]),
                     f"{' and '.join(clashing)} would both be named {name!r} in one message",
                 )
-    # the message of every joint, too
-    for index, name in enumerate(renamed):
-        if name in renamed[:index]:
-            raise InvalidInput(
-                ("timing", "ros2_joint_names", workcell.joint_names[index]),
-                f"{name!r} names two joints of the workcell",
-            )
 
 
 def _parts(workcell: Workcell) -> list[slice]:
@@ -77,7 +71,8 @@ def _message(
 def ros2_messages(
     timing: schemas.Timing, workcell: Workcell, timed: Timed
 ) -> tuple[schemas.Ros2JointTrajectory, list[schemas.Ros2JointTrajectory]]:
-    """(the message of every joint, the per-arm messages)."""
+    """(the message of every joint, under Tandem's names, which stay unique; the per-arm
+    messages, under ros2_joint_names)."""
     nanoseconds = np.rint(timed.times * 1e9).astype(np.int64).tolist()
     times = [
         schemas.Ros2Duration.model_construct(sec=ns // 10**9, nanosec=ns % 10**9)
@@ -88,6 +83,6 @@ def ros2_messages(
         sec=given.sec if given else 0, nanosec=given.nanosec if given else 0
     )
     names = [timing.ros2_joint_names.get(name, name) for name in workcell.joint_names]
-    every = _message(names, times, timed, slice(None), stamp)
+    every = _message(list(workcell.joint_names), times, timed, slice(None), stamp)
     per_arm = [_message(names[part], times, timed, part, stamp) for part in _parts(workcell)]
     return every, per_arm
