@@ -1,7 +1,7 @@
 # Tandem service image.
 #   docker build -t tandem .                       (BASE_IMAGE defaults to python:3.11-slim)
 #   docker build --build-arg BASE_IMAGE=tandem-base:bookworm -t tandem .   (local base, no registry)
-#   docker run --read-only --tmpfs /tmp --cap-drop ALL -p 8000:8000 tandem
+#   docker run --read-only --tmpfs /tmp --cap-drop ALL -v tandem-jobs:/var/lib/tandem -p 8000:8000 tandem
 # Any Debian-like base with python3 (3.11) and venv works: scripts/make_base_image.sh makes one.
 ARG BASE_IMAGE=python:3.11-slim
 
@@ -31,12 +31,16 @@ RUN pip install --no-deps --no-build-isolation . \
 # The image: the base, the OpenMP runtime, /opt from the build stage; nothing else.
 FROM ${BASE_IMAGE}
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PATH=/opt/venv/bin:$PATH \
-    TANDEM_HOST=0.0.0.0 TANDEM_PORT=8000 \
+    TANDEM_HOST=0.0.0.0 TANDEM_PORT=8000 TANDEM_JOBS_DB=/var/lib/tandem/jobs.sqlite \
     NUMBA_CACHE_DIR=/opt/numba-cache NUMBA_CACHE_LOCATOR_CLASSES=service.numba_cache.ReadOnlyCacheLocator \
     MPLCONFIGDIR=/tmp/matplotlib
 RUN if ! ldconfig -p | grep -q libgomp.so.1; then \
       apt-get update && apt-get install -y --no-install-recommends libgomp1 && rm -rf /var/lib/apt/lists/*; fi
 COPY --from=build /opt /opt
+# The jobs' store: a volume (anonymous unless one is named), writable under --read-only; mount
+# a named volume there to keep jobs across containers.
+RUN mkdir -p /var/lib/tandem && chown 10001:10001 /var/lib/tandem
+VOLUME /var/lib/tandem
 WORKDIR /tmp
 # Numeric, so Kubernetes' runAsNonRoot can check it; owns nothing: the root stays read-only.
 USER 10001:10001

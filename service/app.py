@@ -10,6 +10,7 @@ from http import HTTPStatus
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from sqlalchemy.exc import SQLAlchemyError
 from starlette.middleware.cors import CORSMiddleware
 
 from .jobs.runner import JobRunner, Jobs
@@ -22,7 +23,7 @@ from .problems import (
     problem_of,
     use_problem_media_type,
 )
-from .routers import health, jobs, kinematics, plan, robots, viewer
+from .routers import docs, health, jobs, kinematics, plan, robots, viewer
 from .runner import WorkPool
 from .settings import Settings
 
@@ -78,7 +79,13 @@ def _work_pools(settings: Settings) -> tuple[WorkPool, ...]:
 
 def _jobs(settings: Settings, pool: WorkPool) -> Jobs:
     """The store (TANDEM_JOBS_DB) and the runner that plans its queued jobs in `pool`."""
-    store = JobStore(settings.jobs_db, settings.jobs_max, settings.jobs_max_age)
+    try:
+        store = JobStore(settings.jobs_db, settings.jobs_max, settings.jobs_max_age)
+    except (OSError, SQLAlchemyError) as error:
+        raise RuntimeError(
+            f"TANDEM_JOBS_DB={settings.jobs_db}: cannot open the jobs' store ({error}); give a "
+            "writable file, or ':memory:'"
+        ) from None
     limits = plan.limits_of(settings)
     runner = JobRunner(store, pool, limits, settings.job_workers, plan.record_plan, problem_of)
     return Jobs(store, runner)
@@ -149,6 +156,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Relative-motion trajectories for two cooperating robot arms (Lewis's relative "
         "Jacobian).",
         lifespan=_lifespan,
+        docs_url=None,  # routers.docs serves /docs from vendored assets (no CDN)
+        redoc_url=None,
     )
     app.state.settings = settings
     install_problem_handlers(app)
@@ -158,6 +167,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router)
     app.include_router(viewer.api)
     app.include_router(viewer.page)
+    app.include_router(docs.router)
     _use_own_openapi(app, settings)
     _add_middleware(app, settings)
     return app

@@ -175,6 +175,27 @@ def test_square_planned_from_the_page(server, browser, rng):
     assert page.errors == []
 
 
+def test_a_stored_job_opened_by_its_id(server, browser, rng):
+    import httpx
+    import time
+
+    request = example("carry_box_two_ur5")
+    job_id = httpx.post(f"{server.url}/v1/jobs", json=request, timeout=30).json()["id"]
+    deadline = time.monotonic() + 60
+    while (job := httpx.get(f"{server.url}/v1/jobs/{job_id}", timeout=10).json())["status"] in ("queued", "running"):
+        assert time.monotonic() < deadline, job
+        time.sleep(0.1)
+    page = Page(browser, f"{server.url}/viewer?job={job_id}")
+    page.wait_ready()
+    assert json.loads(page.page.input_value("#request")) == request
+    _check_drawn(page)
+    _check_against_model(page, request, job["result"], _times(job["result"], rng))
+    assert page.errors == []
+    missing = Page(browser, f"{server.url}/viewer?job={'0' * 32}")
+    missing.page.wait_for_function("window.tandem.errors.length > 0", timeout=20_000)
+    assert "404" in " ".join(missing.page.evaluate("window.tandem.errors"))
+
+
 def _inline_meshes(xml: str) -> dict[str, str]:
     """The URDF's collision meshes from example-robot-data, base64, by their URI."""
     robots = example_robot_data_dir()

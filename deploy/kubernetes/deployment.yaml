@@ -1,4 +1,4 @@
-# Tandem: one container per pod, stateless; replicas behind the Service share the load
+# Tandem: one container per pod; replicas behind the Service share the load
 # (each pod plans on its own; see README "Access" and "Docker").
 apiVersion: apps/v1
 kind: Deployment
@@ -59,6 +59,11 @@ spec:
             failureThreshold: 3
           volumeMounts:
             - {name: tmp, mountPath: /tmp}
+            - {name: jobs, mountPath: /var/lib/tandem}
       volumes:
         - name: tmp
           emptyDir: {medium: Memory, sizeLimit: 64Mi}
+        # Each pod's stored jobs (TANDEM_JOBS_DB): they outlive the container, not the pod. The
+        # Service keeps a client on one pod (sessionAffinity) so it finds the jobs it made.
+        - name: jobs
+          emptyDir: {sizeLimit: 2Gi}

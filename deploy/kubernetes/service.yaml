@@ -5,5 +5,6 @@ metadata:
   labels: {app.kubernetes.io/name: tandem}
 spec:
   selector: {app.kubernetes.io/name: tandem}
+  sessionAffinity: ClientIP  # stored jobs live in the pod that took them
   ports:
     - {name: http, port: 80, targetPort: http}

@@ -12,14 +12,14 @@ router = APIRouter(tags=["health"])
 
 
 @router.head("/healthz", include_in_schema=False)  # HEAD wherever GET is (RFC 9110)
-@router.get("/healthz")
+@router.get("/healthz", operation_id="health")
 async def healthz() -> dict:  # on the event loop: its latency is the loop's
     """200 while the process lives."""
     return {"status": "ok"}
 
 
 @router.head("/readyz", include_in_schema=False)
-@router.get("/readyz", responses=problem_responses(503))
+@router.get("/readyz", operation_id="ready", responses=problem_responses(503))
 async def readyz(request: Request) -> JSONResponse:
     """200 once the solver has been warmed up and can plan."""
     if getattr(request.app.state, "ready", False):

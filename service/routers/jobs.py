@@ -9,8 +9,9 @@ import asyncio
 import json
 import time
 from collections.abc import AsyncIterator
+from typing import Annotated
 
-from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request
+from fastapi import APIRouter, Body, Depends, HTTPException, Path, Query, Request
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from starlette.responses import Response
 
@@ -19,6 +20,7 @@ from schemas.jobs import Job, JobCreated, JobProgress
 
 from ..body import OffLoopRoute, RawBody, raw
 from ..jobs.store import JobState, JobStoreFull
+from ..openapi_examples import JOB_ID_EXAMPLES, plan_examples
 from ..problems import problem_responses
 from ..server import SHUTTING_DOWN
 from .plan import plan_limits
@@ -29,7 +31,11 @@ router = APIRouter(prefix="/v1", tags=["jobs"])
 EVENT_POLL = 0.1  # s between two reads of a followed job's state
 EVENT_PERIOD = 1.0  # s between two progress events while no task finishes
 MAX_STREAMS = 64  # event streams open at once per server process
-JOB_ID = Path(pattern=r"^[0-9a-f]{32}$", description="The job's id, as POST /v1/jobs gave it.")
+JOB_ID = Path(
+    pattern=r"^[0-9a-f]{32}$",
+    description="The job's id, as POST /v1/jobs gave it.",
+    openapi_examples=JOB_ID_EXAMPLES,
+)
 
 
 def _jobs(request: Request):
@@ -63,11 +69,14 @@ async def _state(request: Request, job_id: str) -> JobState:
 
 @submit.post(
     "/jobs",
+    operation_id="createJob",
     status_code=202,
     response_model=JobCreated,
     responses=problem_responses(400, 408, 413, 415, 422, 503),
 )
-async def create_job(body: PlanRequest, request: Request) -> Response:
+async def create_job(
+    body: Annotated[PlanRequest, Body(openapi_examples=plan_examples())], request: Request
+) -> Response:
     """Queue a plan request as a stored job: 202 and its id at once, the trajectory later at
     GET /v1/jobs/{id}. A bad request is refused here, with the 422 /v1/plan gives."""
     jobs = _jobs(request)
@@ -86,12 +95,20 @@ async def create_job(body: PlanRequest, request: Request) -> Response:
     )
 
 
-@router.get("/jobs/{job_id}", response_model=Job, responses=problem_responses(404, 503))
+@router.get(
+    "/jobs/{job_id}",
+    operation_id="getJob",
+    response_model=Job,
+    responses=problem_responses(404, 503),
+)
 async def get_job(
     request: Request,
     job_id: str = JOB_ID,
     include_request: bool = Query(
-        False, alias="request", description="Also return the plan request the job was made of."
+        False,
+        alias="request",
+        description="Also return the plan request the job was made of.",
+        openapi_examples={"with the request": {"summary": "For the viewer", "value": True}},
     ),
 ) -> Response:
     """A job's state, progress, and its trajectory once planned (or the problem that ended
@@ -111,7 +128,12 @@ async def get_job(
     return Response(b"".join(parts), media_type="application/json")
 
 
-@router.delete("/jobs/{job_id}", response_model=JobProgress, responses=problem_responses(404, 503))
+@router.delete(
+    "/jobs/{job_id}",
+    operation_id="cancelJob",
+    response_model=JobProgress,
+    responses=problem_responses(404, 503),
+)
 async def cancel_job(request: Request, job_id: str = JOB_ID) -> Response:
     """Cancel a job: a queued one at once, a running one within a second (its worker is
     stopped). A finished job is left as it is. Answers the job's state."""
@@ -171,6 +193,7 @@ async def _follow(store, first: JobState) -> AsyncIterator[ServerSentEvent]:
 
 @router.get(
     "/jobs/{job_id}/events",
+    operation_id="jobEvents",
     response_class=EventSourceResponse,
     responses={
         200: {"description": "progress events, then one done event"},

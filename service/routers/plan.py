@@ -3,7 +3,9 @@ then planning in a worker process under the deadline (service.runner, service.wo
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
+from typing import Annotated
+
+from fastapi import APIRouter, Body, Request
 from starlette.responses import Response
 
 from schemas import Comparison, PlanRequest, Trajectory
@@ -11,11 +13,13 @@ from solver.request_limits import PlanLimits
 
 from ..body import OffLoopRoute, RawBody, raw
 from ..observability import PLAN_FAILURES, PLAN_SECONDS
+from ..openapi_examples import plan_examples
 from ..problems import problem_responses
 from ..worker import PlanRecord
 
 router = APIRouter(prefix="/v1", tags=["plan"], route_class=OffLoopRoute)
 RESPONSES = problem_responses(400, 408, 413, 415, 422, 503, 504)
+PLAN_BODY = Body(openapi_examples=plan_examples())
 
 
 def plan_limits(request: Request) -> PlanLimits:
@@ -50,15 +54,15 @@ def record_plan(record: PlanRecord) -> None:
         PLAN_FAILURES.labels(mode, failure_kind).inc()
 
 
-@router.post("/plan", response_model=Trajectory, responses=RESPONSES)
-async def plan(body: PlanRequest, request: Request) -> Response:
+@router.post("/plan", operation_id="plan", response_model=Trajectory, responses=RESPONSES)
+async def plan(body: Annotated[PlanRequest, PLAN_BODY], request: Request) -> Response:
     """A relative task sequence -> a timed joint trajectory for both arms. An unreachable
     task is a 200 with `status: failed` and a `reason`, not an HTTP error."""
     return await _planned("plan", raw(body), request)
 
 
-@router.post("/compare", response_model=Comparison, responses=RESPONSES)
-async def compare(body: PlanRequest, request: Request) -> Response:
+@router.post("/compare", operation_id="compare", response_model=Comparison, responses=RESPONSES)
+async def compare(body: Annotated[PlanRequest, PLAN_BODY], request: Request) -> Response:
     """The same request in both modes (`mode` is ignored): both trajectories and a table of
     their metrics side by side (task error, joint-limit violation, clearances, joint path
     length, duration, compute time)."""

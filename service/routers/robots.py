@@ -17,7 +17,7 @@ def _finite_or_none(value: float) -> float | None:
 
 
 @router.head("/robots", include_in_schema=False)  # HEAD wherever GET is (RFC 9110)
-@router.get("/robots")
+@router.get("/robots", operation_id="listRobots")
 def list_robots() -> list[CatalogEntry]:
     """The catalog: usable as {"catalog": name} in a robot's description."""
     entries = []

@@ -6,14 +6,16 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Request
+from fastapi import APIRouter, Body, HTTPException, Request
 from starlette.responses import FileResponse, Response
 
 from schemas.scene import Scene, SceneRequest
 
 from ..body import OffLoopRoute, raw
 from ..embed import viewer_folder
+from ..openapi_examples import scene_examples
 from ..problems import problem_responses
 from .plan import plan_limits
 
@@ -33,7 +35,12 @@ def _asset(name: str) -> Path:
     return folder / "vendor" / name if name == "tandem-three.js" else folder / name
 
 
-@page.get("/viewer", response_class=Response, responses={200: {"content": {"text/html": {}}}})
+@page.get(
+    "/viewer",
+    operation_id="viewer",
+    response_class=Response,
+    responses={200: {"content": {"text/html": {}}}},
+)
 def viewer() -> Response:
     """The viewer: paste or open a plan request (and a trajectory, or plan it here), then
     play it in 3D. Needs no network beyond this service."""
@@ -61,9 +68,14 @@ def mesh(path: str) -> FileResponse:
 
 
 @api.post(
-    "/scene", response_model=Scene, responses=problem_responses(400, 408, 413, 415, 422, 503, 504)
+    "/scene",
+    operation_id="scene",
+    response_model=Scene,
+    responses=problem_responses(400, 408, 413, 415, 422, 503, 504),
 )
-async def scene(body: SceneRequest, request: Request) -> Response:
+async def scene(
+    body: Annotated[SceneRequest, Body(openapi_examples=scene_examples())], request: Request
+) -> Response:
     """What the viewer draws: the robots as URDF documents with their joints mapped, the
     obstacles and parts, the commanded paths, the closest approaches and the joints that
     come near a limit, for a plan request and (optionally) its trajectory."""

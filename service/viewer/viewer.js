@@ -408,7 +408,7 @@
     const payload = await response.json().catch(() => null);
     if (!response.ok) {
       const detail = payload && (payload.detail || payload.title);
-      const fields = payload && payload.errors ? '\n' + payload.errors.map((e) => `${e.field}: ${e.message}`).join('\n') : '';
+      const fields = payload && payload.errors ? '\n' + payload.errors.map((e) => `${(e.loc || []).join(".")}: ${e.msg}`).join('\n') : '';
       throw new Error(`${path}: ${response.status} ${detail || ''}${fields}`);
     }
     return payload;
@@ -442,7 +442,7 @@
   }
   async function showJob(id) {
     setStatus(`Loading job ${id}…`);
-    const job = await call('v1/jobs/' + encodeURIComponent(id));
+    const job = await call('v1/jobs/' + encodeURIComponent(id) + '?request=true');
     if (!job.result) throw new Error(`job ${id} is ${job.status}: no trajectory yet`);
     const request = job.request || parsed('request', 'The request');
     if (!request) throw new Error(`job ${id} carries no request: paste it to draw the workcell`);
