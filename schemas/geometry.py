@@ -42,9 +42,9 @@ def _unit(values: tuple[float, ...]) -> tuple[float, ...] | None:
 
 
 class Vector3(Strict):
-    x: Coordinate = 0.0
-    y: Coordinate = 0.0
-    z: Coordinate = 0.0
+    x: Coordinate = Field(default=0.0, description="x component, m (within 1 km).")
+    y: Coordinate = Field(default=0.0, description="y component, m (within 1 km).")
+    z: Coordinate = Field(default=0.0, description="z component, m (within 1 km).")
 
     def as_list(self) -> list[float]:
         return [self.x, self.y, self.z]
@@ -58,6 +58,16 @@ class UnitVector3(Vector3):
     """A direction; must be non-zero and is normalised on input."""
 
     model_config = ConfigDict(json_schema_extra={"not": _all_zero("x", "y", "z")})
+
+    x: Coordinate = Field(
+        default=0.0, description="x component of the direction, unitless (normalised on input)."
+    )
+    y: Coordinate = Field(
+        default=0.0, description="y component of the direction, unitless (normalised on input)."
+    )
+    z: Coordinate = Field(
+        default=0.0, description="z component of the direction, unitless (normalised on input)."
+    )
 
     @model_validator(mode="after")
     def _normalise(self) -> UnitVector3:
@@ -76,10 +86,10 @@ class Quaternion(Strict):
         json_schema_extra={"not": _all_zero("x", "y", "z", "w", required=("w",))}
     )
 
-    x: float = 0.0
-    y: float = 0.0
-    z: float = 0.0
-    w: float = 1.0
+    x: float = Field(default=0.0, description="x component of the vector part (unit quaternion).")
+    y: float = Field(default=0.0, description="y component of the vector part (unit quaternion).")
+    z: float = Field(default=0.0, description="z component of the vector part (unit quaternion).")
+    w: float = Field(default=1.0, description="w, the scalar part (unit quaternion).")
 
     @model_validator(mode="after")
     def _normalise(self) -> Quaternion:
@@ -93,28 +103,32 @@ class Quaternion(Strict):
 
 
 class Pose(Strict):
-    position: Point = Field(default_factory=Point)
-    orientation: Quaternion = Field(default_factory=Quaternion)
+    position: Point = Field(
+        default_factory=Point, description="Position of the frame's origin, m; default the origin."
+    )
+    orientation: Quaternion = Field(
+        default_factory=Quaternion, description="Orientation of the frame; default identity."
+    )
 
 
 class PointOutput(BaseModel):
     """A computed position (a response): not held to the input bounds (a tool may reach past
     1 km)."""
 
-    x: float
-    y: float
-    z: float
+    x: float = Field(description="x coordinate, m.")
+    y: float = Field(description="y coordinate, m.")
+    z: float = Field(description="z coordinate, m.")
 
 
 class QuaternionOutput(BaseModel):
     """A computed unit quaternion, ROS order."""
 
-    x: float
-    y: float
-    z: float
-    w: float
+    x: float = Field(description="x component of the vector part (unit quaternion).")
+    y: float = Field(description="y component of the vector part (unit quaternion).")
+    z: float = Field(description="z component of the vector part (unit quaternion).")
+    w: float = Field(description="w, the scalar part (unit quaternion).")
 
 
 class PoseOutput(BaseModel):
-    position: PointOutput
-    orientation: QuaternionOutput
+    position: PointOutput = Field(description="Position of the frame's origin, m.")
+    orientation: QuaternionOutput = Field(description="Orientation of the frame.")

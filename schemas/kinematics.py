@@ -9,7 +9,7 @@ from .robot import JointPosition, Workcell
 
 
 class KinematicsRequest(Strict):
-    workcell: Workcell
+    workcell: Workcell = Field(description="The two arms (or one two-tip model) and obstacles.")
     positions: list[JointPosition] | None = Field(
         default=None,
         max_length=128,
@@ -26,8 +26,12 @@ class Jacobians(BaseModel):
 
 
 class KinematicsResponse(BaseModel):
-    joint_names: list[str]
+    joint_names: list[str] = Field(
+        description="Joints of the combined system in `positions` order and the Jacobians' "
+        "column order, as '<robot name>/<joint name>' (a shared model's shared joints: "
+        "'shared/<joint name>')."
+    )
     tool_poses: list[PoseOutput] = Field(description="World poses of tool 1 and tool 2.")
     relative_pose: PoseOutput = Field(description="T_R = T_tool1^-1 T_tool2.")
-    jacobians: Jacobians
+    jacobians: Jacobians = Field(description="The relative Jacobians at `positions`.")
     singular_values: list[float] = Field(description="Singular values of J_R, descending.")

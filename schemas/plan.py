@@ -45,24 +45,32 @@ class SpeedFields(Strict):
 class ApproachTask(SpeedFields):
     """Bring T_R to `target` through the relative distance Jacobian (eq. 10)."""
 
-    type: Literal["approach"]
-    target: Pose
+    type: Literal["approach"] = Field(description="Task type: 'approach'.")
+    target: Pose = Field(description="The goal T_R: tool 2's pose in tool 1's frame.")
 
 
 class MoveTask(SpeedFields):
     """Follow relative waypoints: straight lines in position, slerp in orientation (eq. 9)."""
 
-    type: Literal["move"]
-    waypoints: list[Pose] = Field(min_length=1, max_length=1000)
+    type: Literal["move"] = Field(description="Task type: 'move'.")
+    waypoints: list[Pose] = Field(
+        min_length=1,
+        max_length=1000,
+        description="Successive T_R goals (tool 2's pose in tool 1's frame), joined by straight "
+        "lines and slerps from the current T_R.",
+    )
 
 
 class ScrewTask(Strict):
     """Helical relative motion about `axis` through `point` (tool 1's frame): right-handed,
     advancing `pitch` metres per turn along `axis` (eq. 9)."""
 
-    type: Literal["screw"]
-    axis: UnitVector3
-    point: Point = Field(default_factory=Point)
+    type: Literal["screw"] = Field(description="Task type: 'screw'.")
+    axis: UnitVector3 = Field(description="Screw axis direction in tool 1's frame (unit).")
+    point: Point = Field(
+        default_factory=Point,
+        description="A point on the screw axis in tool 1's frame, m; default the origin.",
+    )
     pitch: float = Field(
         ge=-1.0, le=1.0, description="Metres per turn; negative for a left-hand thread."
     )
@@ -98,7 +106,7 @@ class CarryTask(SpeedFields):
     frame (`object`, in tool 1's frame) follows world waypoints, straight lines in position
     and slerp in orientation (eq. 16's absolute Jacobian made the next task)."""
 
-    type: Literal["carry"]
+    type: Literal["carry"] = Field(description="Task type: 'carry'.")
     waypoints: list[Pose] = Field(
         min_length=1, max_length=1000, description="The object frame's world poses."
     )
@@ -115,24 +123,28 @@ class _OnOneArm(Strict):
 class AbsolutePoseConstraint(_OnOneArm):
     """Eq. 16, six rows: the arm's tool at a world pose."""
 
-    type: Literal["pose"]
-    target: Pose
+    type: Literal["pose"] = Field(description="Constraint type: 'pose'.")
+    target: Pose = Field(description="The arm's tool pose to keep, in the world frame.")
 
 
 class AbsoluteOrientationConstraint(_OnOneArm):
     """Eq. 16, the three angular rows: the arm's tool at a world orientation."""
 
-    type: Literal["orientation"]
-    target: Quaternion
+    type: Literal["orientation"] = Field(description="Constraint type: 'orientation'.")
+    target: Quaternion = Field(
+        description="The arm's tool orientation to keep, in the world frame."
+    )
 
 
 class PointingConstraint(_OnOneArm):
     """Eq. 16, two rows: keep `axis` (in the tool frame) parallel to `world_axis` (a washer
     kept upright)."""
 
-    type: Literal["pointing"]
-    axis: UnitVector3
-    world_axis: UnitVector3
+    type: Literal["pointing"] = Field(description="Constraint type: 'pointing'.")
+    axis: UnitVector3 = Field(description="A direction fixed in the arm's tool frame (unit).")
+    world_axis: UnitVector3 = Field(
+        description="The world-frame direction `axis` is kept parallel to (unit)."
+    )
 
 
 AbsoluteConstraint = Annotated[
@@ -155,8 +167,15 @@ ABSOLUTE_TYPES = union_tags(AbsoluteConstraint)
 class Secondary(Strict):
     """Self-motion criteria (section 4), in the null space of the relative task."""
 
-    joint_limit_avoidance: bool = False
-    obstacle_avoidance: bool = False
+    joint_limit_avoidance: bool = Field(
+        default=False,
+        description="Self-motion criterion: keep the joints away from their position limits.",
+    )
+    obstacle_avoidance: bool = Field(
+        default=False,
+        description="Self-motion criterion: move away from nearby obstacles (collisions are "
+        "checked either way).",
+    )
     arm_clearance: bool | Annotated[NonNegativeFloat, Field(le=MAX_DISTANCE)] = Field(
         default=False, description="Keep the arms apart: true, or the clearance to keep in metres."
     )
@@ -166,7 +185,11 @@ class Secondary(Strict):
         "workcell.allowed_collisions excepted): true, or the clearance to keep in metres. "
         "Off: self pairs are neither avoided nor checked, and min_self_distance is null.",
     )
-    absolute: list[AbsoluteConstraint] = Field(default_factory=list, max_length=8)
+    absolute: list[AbsoluteConstraint] = Field(
+        default_factory=list,
+        max_length=8,
+        description="World-frame constraints on one arm's tool (eq. 16), below the relative task.",
+    )
     posture: bool = Field(
         default=False, description="Return towards the start configuration (closed paths)."
     )
@@ -180,8 +203,13 @@ class Secondary(Strict):
 
 class JointLimitOverride(Strict):
     joint: str = Field(description="A name from joint_names, e.g. 'left/elbow_joint'.")
-    velocity: JointVelocity | None = None
-    acceleration: JointAcceleration | None = None
+    velocity: JointVelocity | None = Field(
+        default=None, description="The joint's velocity limit, rad/s or m/s; null: unchanged."
+    )
+    acceleration: JointAcceleration | None = Field(
+        default=None,
+        description="The joint's acceleration limit, rad/s^2 or m/s^2; null: unchanged.",
+    )
 
 
 Ros2Name = Annotated[
@@ -203,8 +231,18 @@ class Timing(Strict):
         le=1.0,
         description="Output sampling period, s; also the planner's integration step.",
     )
-    velocity_scale: float = Field(default=1.0, ge=MIN_SCALE, le=1.0)
-    acceleration_scale: float = Field(default=1.0, ge=MIN_SCALE, le=1.0)
+    velocity_scale: float = Field(
+        default=1.0,
+        ge=MIN_SCALE,
+        le=1.0,
+        description="Fraction of every joint's velocity limit the trajectory may use, 0..1.",
+    )
+    acceleration_scale: float = Field(
+        default=1.0,
+        ge=MIN_SCALE,
+        le=1.0,
+        description="Fraction of every joint's acceleration limit the trajectory may use, 0..1.",
+    )
     parameterization: Literal["time_optimal", "integration"] = Field(
         default="time_optimal",
         description="'time_optimal': TOPP-RA over the whole 2-arm path under the limits (screws "
@@ -267,7 +305,7 @@ class Tolerances(Strict):
 
 
 class PlanRequest(Strict):
-    workcell: Workcell
+    workcell: Workcell = Field(description="The two arms (or one two-tip model) and obstacles.")
     start: list[JointPosition] | None = Field(
         default=None,
         max_length=128,
@@ -275,32 +313,64 @@ class PlanRequest(Strict):
         "(each joint at 0, "
         "or at the middle of its range where 0 is outside it).",
     )
-    tasks: list[Task] = Field(min_length=1, max_length=100)
-    secondary: Secondary = Field(default_factory=Secondary)
-    mode: Literal["pinv", "hqp"] = "pinv"
-    solver: Literal["proxqp", "osqp", "daqp"] = "proxqp"
-    timing: Timing = Field(default_factory=Timing)
-    tolerances: Tolerances = Field(default_factory=Tolerances)
+    tasks: list[Task] = Field(
+        min_length=1, max_length=100, description="The relative tasks, carried out in order."
+    )
+    secondary: Secondary = Field(
+        default_factory=Secondary,
+        description="Self-motion criteria and absolute constraints; default none.",
+    )
+    mode: Literal["pinv", "hqp"] = Field(
+        default="pinv",
+        description="'pinv': the paper's pseudo-inverse null-space chain; 'hqp': hierarchical "
+        "QP with hard joint limits.",
+    )
+    solver: Literal["proxqp", "osqp", "daqp"] = Field(
+        default="proxqp", description="The QP backend in hqp mode (unused in pinv mode)."
+    )
+    timing: Timing = Field(
+        default_factory=Timing, description="Sampling, speed scales and output options."
+    )
+    tolerances: Tolerances = Field(
+        default_factory=Tolerances, description="Convergence and path tolerances."
+    )
 
 
 class TrajectoryPoint(BaseModel):
-    positions: list[float]
-    velocities: list[float]
-    accelerations: list[float]
-    time_from_start: float
+    positions: list[float] = Field(description="Joint positions in joint_names order, rad or m.")
+    velocities: list[float] = Field(
+        description="Joint velocities in joint_names order, rad/s or m/s."
+    )
+    accelerations: list[float] = Field(
+        description="Joint accelerations in joint_names order, rad/s^2 or m/s^2."
+    )
+    time_from_start: float = Field(
+        description="Time of this sample from the trajectory's start, s (strictly increasing)."
+    )
 
 
 class SegmentError(BaseModel):
-    position: float
-    orientation: float
+    position: float = Field(
+        description="Distance of T_R from the segment's goal where the segment ended, m (a "
+        "carry: the object's, or T_R's drift from its hold, whichever is larger)."
+    )
+    orientation: float = Field(
+        description="Angle of T_R from the segment's goal orientation where the segment ended, "
+        "rad (a carry: as for position)."
+    )
 
 
 class LevelDiagnostics(BaseModel):
-    name: str
+    name: str = Field(
+        description="The level: its primary task's name (e.g. 'relative', 'relative_distance', "
+        "'object'), or 'absolute' / 'clearance_limits_posture' for the secondary levels."
+    )
     max_residual: float = Field(
         description="Largest ||A_k qdot - b_k|| this level was left with over the segment."
     )
-    final_residual: float
+    final_residual: float = Field(
+        description="||A_k qdot - b_k|| of this level at the segment's last step."
+    )
 
 
 class ActiveConstraint(BaseModel):
@@ -311,8 +381,12 @@ class ActiveConstraint(BaseModel):
 class SegmentDiagnostics(BaseModel):
     """hqp mode: which level gave way, and which hard constraints bound."""
 
-    levels: list[LevelDiagnostics]
-    active_constraints: list[ActiveConstraint]
+    levels: list[LevelDiagnostics] = Field(
+        description="One entry per level of the hierarchy (the last, damping level excluded)."
+    )
+    active_constraints: list[ActiveConstraint] = Field(
+        description="The hard constraints that were active during the segment, most steps first."
+    )
 
 
 class Segment(BaseModel):
@@ -320,21 +394,31 @@ class Segment(BaseModel):
         description="Index into tasks; -1 for the recovery motion that brings a start outside its "
         "limits back inside (hqp)."
     )
-    type: str
-    start_index: int
-    end_index: int
-    converged: bool
-    final_error: SegmentError
-    diagnostics: SegmentDiagnostics | None = None
+    type: str = Field(description="The task's type, or 'recovery'.")
+    start_index: int = Field(description="Index into points of the segment's first sample.")
+    end_index: int = Field(
+        description="Index into points of the segment's last sample (for a task that "
+        "completed: at rest at its goal)."
+    )
+    converged: bool = Field(description="Whether the segment reached its goal without failing.")
+    final_error: SegmentError = Field(description="How far from its goal the segment ended.")
+    diagnostics: SegmentDiagnostics | None = Field(
+        default=None,
+        description="hqp mode: per-level residuals and active constraints; null in pinv mode.",
+    )
 
 
 class PathDeviation(BaseModel):
-    position: float
-    orientation: float
+    position: float = Field(
+        description="Largest distance of T_R's position from the commanded path, m."
+    )
+    orientation: float = Field(
+        description="Largest angle of T_R's orientation from the commanded path, rad."
+    )
 
 
 class Metrics(BaseModel):
-    duration: float
+    duration: float = Field(description="time_from_start of the last point, s.")
     max_position_error: float | None = Field(
         description="Max tracking error of move/screw segments against their reference, m."
     )
@@ -351,8 +435,14 @@ class Metrics(BaseModel):
         description="Min distance between two bodies of one arm over the pairs "
         "self_clearance checks, m; null when self_clearance is off.",
     )
-    max_joint_limit_violation: float
-    compute_time: float
+    max_joint_limit_violation: float = Field(
+        description="Largest amount by which a sample's joint position is past its limit, rad "
+        "or m; 0 when every sample is within the limits."
+    )
+    compute_time: float = Field(
+        description="Wall-clock time spent computing this trajectory (planning, timing, "
+        "checking), s."
+    )
     max_path_deviation: PathDeviation | None = Field(
         default=None,
         description="Largest distance of T_R from the commanded relative path over the samples and "
@@ -363,29 +453,55 @@ class Metrics(BaseModel):
 
 
 class Ros2Duration(BaseModel):
-    sec: int
-    nanosec: int
+    sec: int = Field(description="builtin_interfaces/Duration sec: whole seconds, s.")
+    nanosec: int = Field(
+        description="builtin_interfaces/Duration nanosec: nanoseconds past sec, ns (0..999999999)."
+    )
 
 
 class Ros2TrajectoryPoint(BaseModel):
-    positions: list[float]
-    velocities: list[float]
-    accelerations: list[float]
-    effort: list[float] = Field(default_factory=list)
-    time_from_start: Ros2Duration
+    positions: list[float] = Field(
+        description="trajectory_msgs/JointTrajectoryPoint positions, in the message's "
+        "joint_names order, rad or m."
+    )
+    velocities: list[float] = Field(
+        description="trajectory_msgs/JointTrajectoryPoint velocities, rad/s or m/s."
+    )
+    accelerations: list[float] = Field(
+        description="trajectory_msgs/JointTrajectoryPoint accelerations, rad/s^2 or m/s^2."
+    )
+    effort: list[float] = Field(
+        default_factory=list,
+        description="trajectory_msgs/JointTrajectoryPoint effort: always empty (not planned).",
+    )
+    time_from_start: Ros2Duration = Field(
+        description="trajectory_msgs/JointTrajectoryPoint time_from_start "
+        "(builtin_interfaces/Duration)."
+    )
 
 
 class Ros2Header(BaseModel):
-    stamp: Ros2Duration = Field(default_factory=lambda: Ros2Duration(sec=0, nanosec=0))
-    frame_id: str = ""
+    stamp: Ros2Duration = Field(
+        default_factory=lambda: Ros2Duration(sec=0, nanosec=0),
+        description="std_msgs/Header stamp (builtin_interfaces/Time: sec, nanosec): "
+        "timing.ros2_stamp, or 0 (start on receipt).",
+    )
+    frame_id: str = Field(default="", description="std_msgs/Header frame_id: always empty.")
 
 
 class Ros2JointTrajectory(BaseModel):
     """trajectory_msgs/msg/JointTrajectory, field for field (stamp 0: start on receipt)."""
 
-    header: Ros2Header = Field(default_factory=Ros2Header)
-    joint_names: list[str]
-    points: list[Ros2TrajectoryPoint]
+    header: Ros2Header = Field(
+        default_factory=Ros2Header, description="trajectory_msgs/JointTrajectory header."
+    )
+    joint_names: list[str] = Field(
+        description="trajectory_msgs/JointTrajectory joint_names: Tandem's names in the "
+        "message of all joints, renamed by timing.ros2_joint_names in the per-arm messages."
+    )
+    points: list[Ros2TrajectoryPoint] = Field(
+        description="trajectory_msgs/JointTrajectory points, one per trajectory point."
+    )
 
 
 FailureKind = Literal[
@@ -405,27 +521,50 @@ FailureKind = Literal[
 class Failure(BaseModel):
     """Why a plan failed, as a record: the returned points are the checked prefix, at rest."""
 
-    kind: FailureKind
+    kind: FailureKind = Field(description="What kind of failure it was.")
     task: int | None = Field(
         description="Index into tasks (-1: the recovery motion); null when no task is to blame."
     )
     time: float = Field(
         description="time_from_start where the returned trajectory stops because of it, s."
     )
-    detail: str
+    detail: str = Field(description="What failed and why, in plain English (as in reason).")
 
 
 class Trajectory(BaseModel):
-    status: Literal["succeeded", "failed"]
-    reason: str | None = None
-    failure: Failure | None = None
-    mode: Literal["pinv", "hqp"]
-    joint_names: list[str]
-    points: list[TrajectoryPoint]
-    segments: list[Segment]
-    metrics: Metrics
-    warnings: list[str] = Field(default_factory=list)
-    ros2_joint_trajectory: Ros2JointTrajectory | None = None
+    status: Literal["succeeded", "failed"] = Field(
+        description="'succeeded' when every check held; 'failed' otherwise (see reason)."
+    )
+    reason: str | None = Field(
+        default=None, description="Which task failed and why; null when succeeded."
+    )
+    failure: Failure | None = Field(
+        default=None, description="The failure as a record; null when succeeded."
+    )
+    mode: Literal["pinv", "hqp"] = Field(
+        description="The mode the plan was made in (the request's)."
+    )
+    joint_names: list[str] = Field(
+        description="Joints of the combined system in the points' order, as "
+        "'<robot name>/<joint name>' (a shared model's shared joints: 'shared/<joint name>')."
+    )
+    points: list[TrajectoryPoint] = Field(
+        description="The timed samples (for a failed plan: the checked prefix, brought to rest)."
+    )
+    segments: list[Segment] = Field(
+        description="One per task planned, in order (after the recovery motion, if any)."
+    )
+    metrics: Metrics = Field(description="Measurements of the returned trajectory.")
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="Notes on the result that do not fail it (e.g. pinv mode exceeding joint "
+        "limits), in plain English.",
+    )
+    ros2_joint_trajectory: Ros2JointTrajectory | None = Field(
+        default=None,
+        description="With timing.ros2: the trajectory of all joints as one ROS 2 message, "
+        "under Tandem's joint names; null otherwise.",
+    )
     ros2_per_arm: list[Ros2JointTrajectory] | None = Field(
         default=None,
         description="With timing.ros2: one message per arm, in the workcell's order, each with "
@@ -435,12 +574,19 @@ class Trajectory(BaseModel):
 
 
 class ComparisonRow(BaseModel):
-    metric: str
-    pinv: float | None
-    hqp: float | None
+    metric: str = Field(
+        description="The metric's name, e.g. 'duration' (s), 'min_arm_distance' (m), "
+        "'succeeded' (1 or 0)."
+    )
+    pinv: float | None = Field(
+        description="Its value in pinv mode, in the metric's unit; null where it does not apply."
+    )
+    hqp: float | None = Field(
+        description="Its value in hqp mode, in the metric's unit; null where it does not apply."
+    )
 
 
 class Comparison(BaseModel):
-    pinv: Trajectory
-    hqp: Trajectory
-    table: list[ComparisonRow]
+    pinv: Trajectory = Field(description="The request planned in pinv mode.")
+    hqp: Trajectory = Field(description="The request planned in hqp mode.")
+    table: list[ComparisonRow] = Field(description="The two runs' metrics side by side.")

@@ -44,15 +44,26 @@ class DHLink(Strict):
     Modified (Craig): A = Rx(alpha) Tx(a) Rz(theta) Tz(d), with a and alpha of the previous link.
     theta = theta_offset + q for a revolute joint; d = d + q for a prismatic one."""
 
-    a: Coordinate
-    alpha: DHAngle
-    d: Coordinate
-    theta_offset: DHAngle = 0.0
-    joint_type: Literal["revolute", "prismatic"] = "revolute"
-    lower: JointPosition
-    upper: JointPosition
-    velocity: JointVelocity
-    acceleration: JointAcceleration
+    a: Coordinate = Field(description="Link length a (along x), m.")
+    alpha: DHAngle = Field(description="Link twist alpha (about x), rad.")
+    d: Coordinate = Field(
+        description="Link offset d (along z), m; a prismatic joint's variable is added to it."
+    )
+    theta_offset: DHAngle = Field(
+        default=0.0,
+        description="Joint angle theta at q = 0 (about z), rad; a revolute joint's variable is "
+        "added to it.",
+    )
+    joint_type: Literal["revolute", "prismatic"] = Field(
+        default="revolute",
+        description="'revolute': q turns theta (rad); 'prismatic': q extends d (m).",
+    )
+    lower: JointPosition = Field(description="Lower position limit of q, rad or m.")
+    upper: JointPosition = Field(description="Upper position limit of q, rad or m.")
+    velocity: JointVelocity = Field(description="Velocity limit of q, rad/s or m/s.")
+    acceleration: JointAcceleration = Field(
+        description="Acceleration limit of q, rad/s^2 or m/s^2."
+    )
 
     @model_validator(mode="after")
     def _ordered_limits(self) -> DHLink:
@@ -62,14 +73,24 @@ class DHLink(Strict):
 
 
 class DHChain(Strict):
-    convention: Literal["standard", "modified"]
-    links: list[DHLink] = Field(min_length=1, max_length=64)
+    convention: Literal["standard", "modified"] = Field(
+        description="'standard' DH, or 'modified' (Craig) DH, where a and alpha are the "
+        "previous link's."
+    )
+    links: list[DHLink] = Field(
+        min_length=1, max_length=64, description="One DH row per joint, from base to tip."
+    )
 
 
 class URDFChain(Strict):
-    xml: str = Field(min_length=1, max_length=2_000_000)
-    base_link: str = Field(min_length=1)
-    tip_link: str = Field(min_length=1)
+    xml: str = Field(min_length=1, max_length=2_000_000, description="The URDF document (XML).")
+    base_link: str = Field(
+        min_length=1, description="The URDF link the arm's chain starts at (its base frame)."
+    )
+    tip_link: str = Field(
+        min_length=1,
+        description="The URDF link the chain ends at: the arm's last frame, that `tool` is in.",
+    )
     acceleration: JointAcceleration | list[JointAcceleration] | None = Field(
         default=None,
         description="Acceleration limit(s), which URDF cannot express: one value for every "
@@ -87,11 +108,14 @@ class URDFChain(Strict):
 
 
 class DHDescription(Strict):
-    dh: DHChain
+    dh: DHChain = Field(description="The arm as a Denavit-Hartenberg table.")
 
 
 class URDFDescription(Strict):
-    urdf: URDFChain
+    urdf: URDFChain = Field(
+        description="The arm as the chain of a URDF from base_link to tip_link; limits come "
+        "from the URDF."
+    )
 
 
 class CatalogDescription(Strict):
@@ -135,36 +159,42 @@ class Size(Vector3):
 
 
 class PartSphere(Strict):
-    type: Literal["sphere"]
-    center: Point = Field(default_factory=Point)
+    type: Literal["sphere"] = Field(description="Shape type: 'sphere'.")
+    center: Point = Field(
+        default_factory=Point, description="Sphere centre in the tool frame, m; default origin."
+    )
     radius: Length
 
 
 class PartBox(Strict):
-    type: Literal["box"]
-    pose: Pose = Field(default_factory=Pose)
-    size: Size
+    type: Literal["box"] = Field(description="Shape type: 'box'.")
+    pose: Pose = Field(
+        default_factory=Pose, description="The box's centre and orientation in the tool frame."
+    )
+    size: Size = Field(description="Full edge lengths along the box's own x, y, z, m.")
 
 
 class PartCylinder(Strict):
-    type: Literal["cylinder"]
+    type: Literal["cylinder"] = Field(description="Shape type: 'cylinder'.")
     pose: Pose = Field(default_factory=Pose, description="The axis is the pose's z.")
     radius: Length
     length: Length
 
 
 class PartCapsule(Strict):
-    type: Literal["capsule"]
-    a: Point
-    b: Point
+    type: Literal["capsule"] = Field(description="Shape type: 'capsule'.")
+    a: Point = Field(description="One end of the capsule's axis segment in the tool frame, m.")
+    b: Point = Field(description="The other end of the axis segment in the tool frame, m.")
     radius: Length
 
 
 class PartMesh(Strict):
-    type: Literal["mesh"]
-    pose: Pose = Field(default_factory=Pose)
+    type: Literal["mesh"] = Field(description="Shape type: 'mesh'.")
+    pose: Pose = Field(default_factory=Pose, description="The mesh's frame in the tool frame.")
     data: str = Field(max_length=MAX_MESH_BASE64, description="The file, base64.")
-    format: Literal["stl", "obj", "dae"] = "stl"
+    format: Literal["stl", "obj", "dae"] = Field(
+        default="stl", description="The file's format: STL, OBJ or DAE (COLLADA)."
+    )
 
 
 PartShape = Annotated[
@@ -190,7 +220,9 @@ class Robot(Strict):
         max_length=64,
         description="Prefix of the joint names; default robot1 / robot2.",
     )
-    description: RobotDescription
+    description: RobotDescription = Field(
+        description="The arm's kinematic model: exactly one of 'dh', 'urdf' or 'catalog'."
+    )
     base: Pose = Field(default_factory=Pose, description="Base pose in the world (B1, B2).")
     tool: Tool = Field(
         default_factory=Tool, description="Held part's frame in the arm's last frame (Tl1, Tl2)."
@@ -207,22 +239,24 @@ class Robot(Strict):
 
 
 class Sphere(Strict):
-    type: Literal["sphere"]
-    center: Point
+    type: Literal["sphere"] = Field(description="Obstacle type: 'sphere'.")
+    center: Point = Field(description="Sphere centre in the world frame, m.")
     radius: Length
 
 
 class Capsule(Strict):
-    type: Literal["capsule"]
-    a: Point
-    b: Point
+    type: Literal["capsule"] = Field(description="Obstacle type: 'capsule'.")
+    a: Point = Field(description="One end of the capsule's axis segment in the world frame, m.")
+    b: Point = Field(description="The other end of the axis segment in the world frame, m.")
     radius: Length
 
 
 class Box(Strict):
-    type: Literal["box"]
-    pose: Pose = Field(default_factory=Pose)
-    size: Size
+    type: Literal["box"] = Field(description="Obstacle type: 'box'.")
+    pose: Pose = Field(
+        default_factory=Pose, description="The box's centre and orientation in the world."
+    )
+    size: Size = Field(description="Full edge lengths along the box's own x, y, z, m.")
 
 
 Obstacle = Annotated[Sphere | Capsule | Box, Field(discriminator="type")]
@@ -232,20 +266,28 @@ BodyName = Annotated[str, Field(min_length=3, max_length=256)]
 
 
 class SharedModelURDF(Strict):
-    xml: str = Field(min_length=1, max_length=2_000_000)
-    base_link: str = Field(min_length=1)
+    xml: str = Field(min_length=1, max_length=2_000_000, description="The URDF document (XML).")
+    base_link: str = Field(
+        min_length=1, description="The URDF link both arms' chains start at (the model's base)."
+    )
     acceleration: JointAcceleration | None = Field(
         default=None, description="Every joint's acceleration limit; default 10 rad/s^2 (m/s^2)."
     )
 
 
 class SharedModelDescription(Strict):
-    urdf: SharedModelURDF
+    urdf: SharedModelURDF = Field(description="The model as a URDF; limits come from the URDF.")
 
 
 class SharedArm(Strict):
-    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", max_length=64)
-    tip_link: str = Field(min_length=1)
+    name: str = Field(
+        pattern=r"^[A-Za-z0-9_.-]+$",
+        max_length=64,
+        description="The arm's name: prefix of its own joints' names ('<name>/<joint>').",
+    )
+    tip_link: str = Field(
+        min_length=1, description="The URDF link this arm's chain ends at (its last frame)."
+    )
     tool: Tool = Field(default_factory=Tool, description="Held part's frame in the tip link.")
 
 
@@ -253,20 +295,31 @@ class SharedModel(Strict):
     """One robot with two arms (a torso, a waist): the joints on the way to both tips are
     shared, named shared/<joint>, and come first."""
 
-    description: SharedModelDescription
+    description: SharedModelDescription = Field(description="The model: one URDF.")
     base: Pose = Field(default_factory=Pose, description="The base link's pose in the world.")
-    arms: list[SharedArm] = Field(min_length=2, max_length=2)
+    arms: list[SharedArm] = Field(
+        min_length=2, max_length=2, description="The two arms, arm 1 (tool 1) first."
+    )
     link_radius: Length = Field(default=0.05, description="Capsule radius of every link.")
 
 
 class Workcell(Strict):
     """Two robots, or one model with two tips (exactly one of them)."""
 
-    robots: list[Robot] | None = Field(default=None, min_length=2, max_length=2)
+    robots: list[Robot] | None = Field(
+        default=None,
+        min_length=2,
+        max_length=2,
+        description="The two arms, robot 1 first (or give model instead).",
+    )
     model: SharedModel | None = Field(
         default=None, description="Instead of robots: one model with two tips."
     )
-    obstacles: list[Obstacle] = Field(default_factory=list, max_length=256)
+    obstacles: list[Obstacle] = Field(
+        default_factory=list,
+        max_length=256,
+        description="Fixed obstacles, in the world frame.",
+    )
     allowed_collisions: list[tuple[BodyName, BodyName]] = Field(
         default_factory=list,
         max_length=1024,
@@ -283,15 +336,21 @@ class Workcell(Strict):
 
 
 class JointLimits(Strict):
-    lower: float | None = Field(description="null for a continuous joint")
-    upper: float | None = Field(description="null for a continuous joint")
-    velocity: float
-    acceleration: float
+    lower: float | None = Field(
+        description="Lower position limit, rad or m; null for a continuous joint."
+    )
+    upper: float | None = Field(
+        description="Upper position limit, rad or m; null for a continuous joint."
+    )
+    velocity: float = Field(description="Velocity limit, rad/s or m/s.")
+    acceleration: float = Field(description="Acceleration limit, rad/s^2 or m/s^2.")
 
 
 class CatalogEntry(Strict):
-    name: str
-    description: str
-    joint_count: int
-    joint_names: list[str]
-    limits: list[JointLimits]
+    name: str = Field(description='The model\'s name, as used in {"catalog": name}.')
+    description: str = Field(description="What the model is and where it comes from.")
+    joint_count: int = Field(description="Number of joints of the arm, count.")
+    joint_names: list[str] = Field(
+        description="The arm's joint names from base to tip, without the robot-name prefix."
+    )
+    limits: list[JointLimits] = Field(description="Each joint's limits, in joint_names order.")

@@ -25,23 +25,41 @@ class _Read(BaseModel):
 
 
 class SceneTrajectoryPoint(_Read):
-    positions: list[float] = Field(max_length=256)
-    velocities: list[float] = Field(default_factory=list, max_length=256)
-    accelerations: list[float] = Field(default_factory=list, max_length=256)
+    positions: list[float] = Field(
+        max_length=256, description="Joint positions in joint_names order, rad or m."
+    )
+    velocities: list[float] = Field(
+        default_factory=list,
+        max_length=256,
+        description="Joint velocities in joint_names order, rad/s or m/s (optional).",
+    )
+    accelerations: list[float] = Field(
+        default_factory=list,
+        max_length=256,
+        description="Joint accelerations in joint_names order, rad/s^2 or m/s^2 (optional).",
+    )
     time_from_start: float = Field(ge=0.0, le=1e6, description="s")
 
 
 class SceneSegment(_Read):
     task: int = Field(ge=-1, le=100, description="The task's index in tasks; -1 a recovery.")
-    type: str = Field(max_length=32)
-    start_index: int = Field(ge=0)
-    end_index: int = Field(ge=0)
+    type: str = Field(max_length=32, description="The segment's type: its task's, or 'recovery'.")
+    start_index: int = Field(ge=0, description="Index into points of the segment's first sample.")
+    end_index: int = Field(ge=0, description="Index into points of the segment's last sample.")
 
 
 class SceneTrajectory(_Read):
-    joint_names: list[str] = Field(max_length=256)
-    points: list[SceneTrajectoryPoint] = Field(min_length=1, max_length=MAX_SCENE_POINTS)
-    segments: list[SceneSegment] = Field(default_factory=list, max_length=10_000)
+    joint_names: list[str] = Field(
+        max_length=256, description="The trajectory's joint names, in its points' order."
+    )
+    points: list[SceneTrajectoryPoint] = Field(
+        min_length=1, max_length=MAX_SCENE_POINTS, description="The timed samples."
+    )
+    segments: list[SceneSegment] = Field(
+        default_factory=list,
+        max_length=10_000,
+        description="The trajectory's segments (their commanded paths are drawn).",
+    )
 
 
 class SceneRequest(BaseModel):
@@ -73,7 +91,7 @@ class SceneMesh(BaseModel):
         description="Relative to the service root (viewer/meshes/...), or a data: URL (a "
         "request's own mesh)."
     )
-    format: MeshFormat
+    format: MeshFormat = Field(description="The mesh file's format, from its URI's extension.")
 
 
 class SceneTool(BaseModel):
@@ -85,23 +103,27 @@ class SceneTool(BaseModel):
 
 
 class SceneRobot(BaseModel):
-    name: str
+    name: str = Field(description="The arm's name, or 'model' for a shared model.")
     urdf: str = Field(description="The URDF document the page loads.")
-    base_link: str
+    base_link: str = Field(description="The URDF link `base` places in the world.")
     base: PoseOutput = Field(description="base_link's pose in the world.")
-    joints: list[SceneJoint]
+    joints: list[SceneJoint] = Field(
+        description="The URDF joints the trajectory drives, each with its column."
+    )
     geometry: Literal["urdf", "capsules"] = Field(
         description="What the planner checks: the URDF's <collision> elements, or capsules."
     )
     capsules: list[SceneCapsule] = Field(description="With geometry 'capsules'.")
     meshes: dict[str, SceneMesh] = Field(description="Each mesh URI of the URDF, to load.")
-    tools: list[SceneTool]
+    tools: list[SceneTool] = Field(
+        description="The tools this robot carries: one, or two for a shared model."
+    )
 
 
 class ScenePath(BaseModel):
-    segment: int
-    task: int
-    type: str
+    segment: int = Field(description="Index into the trajectory's segments.")
+    task: int = Field(description="Index into the request's tasks.")
+    type: str = Field(description="The task's type.")
     frame: Literal["tool1", "world"] = Field(
         description="tool1: tool 2's commanded path in tool 1's frame (it moves with tool 1); "
         "world: a carried object's."
@@ -113,32 +135,45 @@ class ScenePath(BaseModel):
 
 
 class SceneApproach(BaseModel):
-    kind: PairKind
+    kind: PairKind = Field(
+        description="The kind of pair: 'obstacle' (a body and an obstacle), 'arm' (bodies of "
+        "the two arms), 'self' (two bodies of one arm)."
+    )
     distance: float = Field(description="m; negative: overlapping")
     time: float = Field(description="s")
-    sample: int
+    sample: int = Field(description="Index into the trajectory's points where it occurs.")
     between: tuple[str, str] = Field(description="The two bodies' names.")
     points: tuple[list[float], list[float]] = Field(description="The witness points, world m.")
 
 
 class SceneLimitMark(BaseModel):
-    joint: str
+    joint: str = Field(description="The joint's name, from joint_names.")
     time: float = Field(description="s, where it comes closest")
     margin: float = Field(description="rad or m to the nearer limit (negative: past it)")
-    side: Literal["lower", "upper"]
+    side: Literal["lower", "upper"] = Field(description="Which limit it comes near.")
 
 
 class Scene(BaseModel):
     robots: list[SceneRobot] = Field(description="Two robots, or one model with two tools.")
     obstacles: list[dict[str, Any]] = Field(description="As in the request, world frame.")
-    joint_names: list[str]
-    lower: list[float | None] = Field(description="Position limits; null: continuous.")
-    upper: list[float | None]
+    joint_names: list[str] = Field(
+        description="Joints of the combined system ('<robot name>/<joint name>'), the order of "
+        "start and of the limit lists."
+    )
+    lower: list[float | None] = Field(
+        description="Lower position limits, rad or m, in joint_names order; null: continuous."
+    )
+    upper: list[float | None] = Field(
+        description="Upper position limits, rad or m, in joint_names order; null: continuous."
+    )
     velocity: list[float] = Field(description="rad/s or m/s")
     acceleration: list[float] = Field(description="rad/s^2 or m/s^2")
     near_limit: float = Field(description="A joint is marked within this share of its range.")
     start: list[float] = Field(description="The request's start configuration.")
-    commanded: list[ScenePath]
+    commanded: list[ScenePath] = Field(
+        description="The commanded path of each task's segment (an approach's: from "
+        "its start to its goal)."
+    )
     tool_paths: list[list[list[float]]] = Field(
         description="The two tools' world positions along the trajectory (at most 2,000 each)."
     )
