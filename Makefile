@@ -35,7 +35,7 @@ test: $(BIN)/.dev
 	$(BIN)/ruff check solver schemas service
 	$(BIN)/ruff format --check solver schemas service
 	$(BIN)/mypy
-	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest
+	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest -n 2 --dist loadfile
 
 bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_jacobian.py
@@ -45,6 +45,7 @@ bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_whole.py
 	$(BIN)/python bench/bench_geometry.py
 	$(BIN)/python bench/bench_carry.py
+	$(BIN)/python bench/bench_jobs.py
 
 # Every runtime wheel the lock pins, on Linux x86-64 and aarch64 and macOS arm64, for CPython
 # 3.11, 3.12 and 3.13 (pip download --only-binary=:all: per platform; needs the index).

@@ -6,15 +6,28 @@ from __future__ import annotations
 import math
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import Strict as StrictType
 
 from .bounds import MAX_DISTANCE
 
 
 class Strict(BaseModel):
-    """Base of every wire model: unknown fields and non-finite numbers are rejected."""
+    """Base of every request model: unknown fields and non-finite numbers are rejected, and
+    no value changes its JSON type (`false` is not 0.0, `0` is not false, "1" is not 1)."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
+
+
+def _not_a_bool(value: object) -> object:
+    if isinstance(value, bool):
+        raise ValueError("Input should be a valid integer, not a boolean")
+    return value
+
+
+# A JSON integer: 3 or 3.0 (JSON Schema's "integer" is any number without a fraction), never
+# true/false or "3".
+Integer = Annotated[int, StrictType(False), BeforeValidator(_not_a_bool)]
 
 
 Coordinate = Annotated[

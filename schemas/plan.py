@@ -14,7 +14,7 @@ from pydantic import (
 )
 
 from .bounds import MAX_DISTANCE, MIN_ANGULAR_SPEED, MIN_LINEAR_SPEED, MIN_SCALE, MIN_TOLERANCE
-from .geometry import Point, Pose, Quaternion, Strict, UnitVector3
+from .geometry import Integer, Point, Pose, Quaternion, Strict, UnitVector3
 from .robot import JointAcceleration, JointPosition, JointVelocity, Workcell
 
 DEFAULT_LINEAR_SPEED = 0.1  # m/s of the relative motion
@@ -212,16 +212,14 @@ class JointLimitOverride(Strict):
     )
 
 
-Ros2Name = Annotated[
-    str, StringConstraints(min_length=1, max_length=256, pattern=r"^[^\x00-\x1f\x7f]+$")
-]
+Ros2Name = Annotated[str, StringConstraints(min_length=1, max_length=256)]
 
 
 class Ros2Time(Strict):
     """builtin_interfaces/msg/Time."""
 
-    sec: int = Field(ge=0, le=2**31 - 1, description="Seconds (int32), s.")
-    nanosec: int = Field(ge=0, le=999_999_999, description="Nanoseconds past sec (uint32), ns.")
+    sec: Integer = Field(ge=0, le=2**31 - 1, description="Seconds (int32), s.")
+    nanosec: Integer = Field(ge=0, le=999_999_999, description="Nanoseconds past sec (uint32), ns.")
 
 
 class Timing(Strict):

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal, get_args
 
 from pydantic import Discriminator, Field, Tag, model_validator
+from pydantic import Strict as StrictType
 
 from .bounds import (
     MAX_DH_ANGLE,
@@ -303,6 +304,10 @@ class SharedModel(Strict):
     link_radius: Length = Field(default=0.05, description="Capsule radius of every link.")
 
 
+# A JSON array read as a pair (strict mode takes only Python tuples).
+BodyPair = Annotated[tuple[BodyName, BodyName], StrictType(False)]
+
+
 class Workcell(Strict):
     """Two robots, or one model with two tips (exactly one of them)."""
 
@@ -320,7 +325,7 @@ class Workcell(Strict):
         max_length=256,
         description="Fixed obstacles, in the world frame.",
     )
-    allowed_collisions: list[tuple[BodyName, BodyName]] = Field(
+    allowed_collisions: list[BodyPair] = Field(
         default_factory=list,
         max_length=1024,
         description="Pairs of one arm's bodies self_clearance leaves alone, as "

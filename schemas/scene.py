@@ -9,7 +9,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from .geometry import PoseOutput
+from .geometry import Integer, PoseOutput
 from .plan import PlanRequest
 
 MeshFormat = Literal["stl", "obj", "dae"]
@@ -21,7 +21,7 @@ class _Read(BaseModel):
     """Input read from a trajectory as /v1/plan returned it: other fields are ignored, so a
     pasted trajectory works as it is; numbers must be finite."""
 
-    model_config = ConfigDict(extra="ignore", allow_inf_nan=False)
+    model_config = ConfigDict(extra="ignore", allow_inf_nan=False, strict=True)
 
 
 class SceneTrajectoryPoint(_Read):
@@ -42,10 +42,12 @@ class SceneTrajectoryPoint(_Read):
 
 
 class SceneSegment(_Read):
-    task: int = Field(ge=-1, le=100, description="The task's index in tasks; -1 a recovery.")
+    task: Integer = Field(ge=-1, le=100, description="The task's index in tasks; -1 a recovery.")
     type: str = Field(max_length=32, description="The segment's type: its task's, or 'recovery'.")
-    start_index: int = Field(ge=0, description="Index into points of the segment's first sample.")
-    end_index: int = Field(ge=0, description="Index into points of the segment's last sample.")
+    start_index: Integer = Field(
+        ge=0, description="Index into points of the segment's first sample."
+    )
+    end_index: Integer = Field(ge=0, description="Index into points of the segment's last sample.")
 
 
 class SceneTrajectory(_Read):
@@ -63,7 +65,7 @@ class SceneTrajectory(_Read):
 
 
 class SceneRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
     request: PlanRequest = Field(description="The plan request: its workcell and tasks.")
     trajectory: SceneTrajectory | None = Field(

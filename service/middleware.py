@@ -114,7 +114,8 @@ class BodyLimit:
 
 class BodyTimeout:
     """A request's body must arrive within `seconds` of its headers: past that, the route's
-    next read raises BodyTimedOut (answered 408, connection closed)."""
+    next read raises BodyTimedOut (answered 408, connection closed). Reads after the whole
+    body (an event stream waiting for the client to leave) are not timed."""
 
     def __init__(self, app, seconds: float):
         self.app = app
@@ -124,16 +125,22 @@ class BodyTimeout:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
         expires = asyncio.get_running_loop().time() + self.seconds
+        body_complete = False
 
         async def timed_receive():
+            nonlocal body_complete
+            if body_complete:  # a read past the body waits for the disconnect (a stream's)
+                return await receive()
             try:
                 async with asyncio.timeout_at(expires):
-                    return await receive()
+                    message = await receive()
             except TimeoutError:
                 REJECTIONS.labels("body_timeout").inc()
                 raise BodyTimedOut(
                     f"the request body did not arrive within {self.seconds:g} s"
                 ) from None
+            body_complete = message["type"] != "http.request" or not message.get("more_body")
+            return message
 
         await self.app(scope, timed_receive, send)
 

@@ -12,7 +12,7 @@ import time
 import traceback
 import zlib
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import TypeAdapter
 
@@ -29,13 +29,15 @@ from schemas.scene import SceneRequest
 from solver.admission import PlanLimits, prepare
 from solver.errors import Deadline
 from solver.kinematics import evaluate_kinematics
-from solver.planner import Progress
 from solver.urdf import URDFLimits
 
 from .body import validate_body
 from .jobs import COMPRESSION
 from .warmup import warm_kinematics, warm_up
 from .worker import PlanRecord
+
+if TYPE_CHECKING:  # the checking workers import no planner (tests/test_layout.py)
+    from solver.planner import Progress
 
 POINTS_PER_SLICE = 2_000
 

@@ -87,7 +87,7 @@ def _fix_robot(robot: dict) -> None:
         for link in description["dh"]["links"]:
             link["velocity"], link["acceleration"] = max(link["velocity"], 0.5), max(link["acceleration"], 1.0)
             link["a"], link["d"] = link["a"] / 1000.0, link["d"] / 1000.0
-            low, high = sorted((link["lower"] * 3.0 / 1000.0, link["upper"] * 3.0 / 1000.0))
+            low, high = sorted((link["lower"] / 1000.0 * 3.0, link["upper"] / 1000.0 * 3.0))
             if high - low < 1e-3:  # schemas.bounds.MIN_JOINT_RANGE
                 low, high = (low - 1.0, high) if high > 0 else (low, high + 1.0)
             link["lower"], link["upper"] = low, high
@@ -190,9 +190,9 @@ def _fix(body: dict, path: str) -> list[str]:
         return []
     joints = _fix_workcell(body, path)
     timing = body.get("timing")
-    if isinstance(timing, dict) and timing.get("ros2_joint_names") and joints:
-        # one renamed joint, named as none of the others
-        timing["ros2_joint_names"] = {joints[0]: "renamed/" + next(iter(timing["ros2_joint_names"].values()))[:200]}
+    if isinstance(timing, dict) and timing.get("ros2_joint_names"):
+        # one renamed joint, named as none of the others (the keys must be joints)
+        timing["ros2_joint_names"] = {joints[0]: "renamed/joint"} if joints else {}
     return joints
 
 
@@ -209,7 +209,7 @@ def _fix_workcell(body: dict, path: str) -> list[str]:
         joints = _fix_model(body["workcell"])
         key = "positions" if path == "/v1/kinematics" else "start"
         if body.get(key) is not None:
-            body[key] = [q * 3.0 / 1000.0 for q in _fit(body[key], len(joints))]
+            body[key] = [q / 1000.0 * 3.0 for q in _fit(body[key], len(joints))]
         if path != "/v1/kinematics":
             body["tasks"] = body["tasks"][:2]
             for task in body["tasks"]:
@@ -230,7 +230,7 @@ def _fix_workcell(body: dict, path: str) -> list[str]:
     joints = [f"{name}/{joint}" for name, robot in zip(names, robots) for joint in _joint_names(robot)]
     key = "positions" if path == "/v1/kinematics" else "start"
     if body.get(key) is not None:
-        body[key] = [q * 3.0 / 1000.0 for q in _fit(body[key], len(joints))]
+        body[key] = [q / 1000.0 * 3.0 for q in _fit(body[key], len(joints))]
     if path == "/v1/kinematics":
         return joints
     body["tasks"] = body["tasks"][:2]
@@ -279,7 +279,7 @@ def _fix_scene(body: dict) -> None:
     trajectory["joint_names"] = joints
     points = trajectory["points"][:4]
     for k, point in enumerate(points):
-        point["positions"] = [q * 3.0 / 1000.0 for q in _fit(point["positions"], len(joints))]
+        point["positions"] = [q / 1000.0 * 3.0 for q in _fit(point["positions"], len(joints))]
         for key in ("velocities", "accelerations"):
             if key in point:
                 point[key] = _fit(point[key], len(joints)) if point[key] else []
@@ -317,4 +317,17 @@ def after_call(ctx, case, response):
     if rejected and mode == "positive" and response.status_code >= 400:
         with open(rejected, "a") as out:
             out.write(json.dumps({"path": case.operation.path, "status": response.status_code,
-                                  "response": response.text[:1000], "body": case.body}) + "\n")
+                                  "response": response.text[:1000],
+                                  "body": case.body if isinstance(case.body, (dict, list)) else None}) + "\n")
+
+
+@schemathesis.hook
+def before_load_schema(ctx, raw_schema):
+    """The operations' examples left out: the coverage phase would vary the full example plans
+    (seconds each, hundreds of them). tests/test_api_docs.py validates the examples."""
+    for operations in raw_schema.get("paths", {}).values():
+        for operation in operations.values():
+            for content in operation.get("requestBody", {}).get("content", {}).values():
+                content.pop("examples", None)
+            for parameter in operation.get("parameters", []):
+                parameter.pop("examples", None)

@@ -176,3 +176,14 @@ def test_running_jobs_of_a_stopped_process_are_requeued(tmp_path):
     assert alive.requeue(stale_after=0.01) == 1
     assert alive.claim().id == job_id
     assert dead.report(job_id, None)  # the first process, if it comes back, is told to stop
+
+
+def test_an_event_stream_outlives_the_body_timeout():
+    # The stream waits for the client to leave after its (empty) body: that wait is not the
+    # body's, so TANDEM_BODY_TIMEOUT does not cut it.
+    with LiveServer(TANDEM_BODY_TIMEOUT="1") as live:
+        job_id = _create(live.url, long_plan())
+        events = _events(live.url, job_id)
+        assert events[-1][0] == "done" and events[-1][1]["status"] == "succeeded", events[-3:]
+        assert events[-1][2] > 1.5  # longer than the body timeout
+        assert "unhandled error" not in live.output()

@@ -32,7 +32,11 @@ def test_schemathesis_all_checks_and_plans_reach_the_solver(tmp_path):
     with live_server(deadline="8", jobs_max="20") as server:
         result = subprocess.run(
             [schemathesis, "run", f"{server.url}/openapi.json", "--max-examples", "30", "--seed", "7",
-             "--checks", "all", "--request-timeout", "20"],
+             "--checks", "all", "--request-timeout", "20",
+             # an event stream lasts as long as its job (tests/test_jobs.py follows them)
+             "--exclude-operation-id", "jobEvents",
+             # DELETE /v1/jobs/{id} cancels and keeps the job (API.md): a GET after it is a 200
+             "--exclude-checks", "use_after_free"],
             capture_output=True, text=True, timeout=600, cwd=TESTS, env=env,
         )
     counts = Counter(json.loads(counts_file.read_text()))

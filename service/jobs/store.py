@@ -8,6 +8,7 @@ Requests and results are stored zlib-compressed: trajectory JSON is mostly digit
 from __future__ import annotations
 
 import os
+import threading
 import time
 import uuid
 import zlib
@@ -127,6 +128,9 @@ class JobStore:
     def __init__(self, path: str, max_jobs: int, max_age: float):
         self.path, self.max_jobs, self.max_age = path, max_jobs, max_age
         self.engine = _engine(path)
+        # One operation at a time in this process (':memory:' is one shared connection;
+        # other processes are SQLite's to order).
+        self._lock = threading.Lock()
         metadata.create_all(self.engine)
         self.owner = f"{os.uname().nodename}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
 
@@ -134,7 +138,7 @@ class JobStore:
         """A queued job for the raw request body; JobStoreFull when retention cannot make
         room."""
         job_id = uuid.uuid4().hex
-        with self.engine.begin() as db:
+        with self._lock, self.engine.begin() as db:
             self._prune(db, room_for=1)
             stored = db.execute(select(func.count()).select_from(jobs)).scalar_one()
             if stored >= self.max_jobs:
@@ -164,11 +168,11 @@ class JobStore:
             db.execute(delete(jobs).where(jobs.c.id.in_(oldest.scalar_subquery())))
 
     def prune(self) -> None:
-        with self.engine.begin() as db:
+        with self._lock, self.engine.begin() as db:
             self._prune(db)
 
     def state(self, job_id: str) -> JobState | None:
-        with self.engine.connect() as db:
+        with self._lock, self.engine.connect() as db:
             row = db.execute(select(*STATE_COLUMNS).where(jobs.c.id == job_id)).one_or_none()
         if row is None:
             return None
@@ -176,13 +180,13 @@ class JobStore:
         return JobState(**{name: fields[name] for name in JobState.__dataclass_fields__})
 
     def request(self, job_id: str) -> bytes | None:
-        with self.engine.connect() as db:
+        with self._lock, self.engine.connect() as db:
             blob = db.execute(select(jobs.c.request).where(jobs.c.id == job_id)).scalar()
         return None if blob is None else zlib.decompress(blob)
 
     def result(self, job_id: str) -> bytes | None:
         """The stored trajectory JSON, decompressed."""
-        with self.engine.connect() as db:
+        with self._lock, self.engine.connect() as db:
             blob = db.execute(select(jobs.c.result).where(jobs.c.id == job_id)).scalar()
         return None if blob is None else zlib.decompress(blob)
 
@@ -197,7 +201,7 @@ class JobStore:
             .limit(1)
             .scalar_subquery()
         )
-        with self.engine.begin() as db:
+        with self._lock, self.engine.begin() as db:
             row = db.execute(
                 update(jobs)
                 .where(jobs.c.id == oldest, jobs.c.status == "queued")
@@ -220,7 +224,7 @@ class JobStore:
                 steps=report.steps,
                 progress=report.progress,
             )
-        with self.engine.begin() as db:
+        with self._lock, self.engine.begin() as db:
             cancel = db.execute(
                 update(jobs)
                 .where(jobs.c.id == job_id, jobs.c.owner == self.owner)
@@ -233,7 +237,7 @@ class JobStore:
         self, job_id: str, status: str, result: bytes | None = None, problem: str | None = None
     ) -> None:
         """result: the trajectory JSON, already compressed (the worker does it)."""
-        with self.engine.begin() as db:
+        with self._lock, self.engine.begin() as db:
             db.execute(
                 update(jobs)
                 .where(jobs.c.id == job_id, jobs.c.owner == self.owner)
@@ -250,7 +254,7 @@ class JobStore:
     def cancel(self, job_id: str) -> JobState | None:
         """A queued job is cancelled now; a running one is flagged for the process running
         it; a finished one is left as it is."""
-        with self.engine.begin() as db:
+        with self._lock, self.engine.begin() as db:
             db.execute(
                 update(jobs)
                 .where(jobs.c.id == job_id, jobs.c.status == "queued")
@@ -271,7 +275,7 @@ class JobStore:
             running = (jobs.c.status == "running", jobs.c.owner == self.owner)
         else:
             running = (jobs.c.status == "running", jobs.c.heartbeat < time.time() - stale_after)
-        with self.engine.begin() as db:
+        with self._lock, self.engine.begin() as db:
             db.execute(
                 update(jobs)
                 .where(*running, jobs.c.cancel_requested)
