@@ -97,9 +97,14 @@ def _allowed_methods(request: Request) -> str:
     """Every method some route of this path takes (Starlette's 405 names only the first
     route's, and GET and DELETE /v1/jobs/{id} are two routes)."""
     methods: set[str] = set()
-    for route in request.app.routes:
+    pending = list(request.app.routes)
+    while pending:
+        route = pending.pop()
         if isinstance(route, Route) and route.matches(request.scope)[0] != Match.NONE:
             methods |= route.methods or set()
+        router = getattr(route, "original_router", None)  # FastAPI's included routers
+        if router is not None:
+            pending.extend(router.routes)
     return ", ".join(sorted(methods))
 
 
@@ -107,7 +112,8 @@ async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResp
     detail = exc.detail if isinstance(exc.detail, str) else HTTPStatus(exc.status_code).description
     headers = getattr(exc, "headers", None)
     if exc.status_code == 405:
-        headers = {**(headers or {}), "Allow": _allowed_methods(request)}
+        headers = dict(headers or {})
+        headers["Allow"] = _allowed_methods(request) or headers.get("Allow", "")
     return problem_response(exc.status_code, detail, headers=headers)
 
 
