@@ -144,23 +144,17 @@ async def cancel_job(request: Request, job_id: str = JOB_ID) -> Response:
     return Response(_progress(state).model_dump_json(), media_type="application/json")
 
 
-async def _followed(request: Request, job_id: str = JOB_ID) -> JobState:
+async def _followed(request: Request, job_id: str = JOB_ID) -> AsyncIterator[JobState]:
     """The job an event stream follows (404 before the stream starts), within the cap on
-    streams per process."""
+    streams per process: the place is taken here, before the stream, and given back after."""
     jobs = _jobs(request)
     if jobs.streams >= MAX_STREAMS:
         raise HTTPException(
             503, f"{jobs.streams} event streams open; retry later", headers={"Retry-After": "5"}
         )
-    return await _state(request, job_id)
-
-
-async def _events(request: Request, first: JobState) -> AsyncIterator[ServerSentEvent]:
-    jobs = _jobs(request)
     jobs.streams += 1
     try:
-        async for event in _follow(jobs.store, first):
-            yield event
+        yield await _state(request, job_id)
     finally:
         jobs.streams -= 1
 
@@ -205,5 +199,5 @@ async def job_events(
 ) -> AsyncIterator[ServerSentEvent]:
     """Server-Sent Events: a `progress` event (the job's state) on each change of task or
     stage, and every second meanwhile; then one `done` event with the final status."""
-    async for event in _events(request, first):
+    async for event in _follow(_jobs(request).store, first):
         yield event
