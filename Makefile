@@ -22,7 +22,7 @@ $(BIN)/.runtime: pyproject.toml constraints.txt | $(BIN)/python
 	touch $@
 
 $(BIN)/.dev: pyproject.toml constraints.txt | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test,bench,plot]'
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test,bench,plot,sweep]'
 	$(WARM_UP)
 	touch $@ $(BIN)/.runtime
 
@@ -56,7 +56,7 @@ wheels-check: $(BIN)/.runtime
 lock:
 	rm -rf /tmp/tandem-lock && $(PYTHON) -m venv /tmp/tandem-lock
 	/tmp/tandem-lock/bin/python -m pip install --quiet --upgrade pip
-	/tmp/tandem-lock/bin/python -m pip install --quiet -e '.[test,bench,plot]'
+	/tmp/tandem-lock/bin/python -m pip install --quiet -e '.[test,bench,plot,sweep]'
 	/tmp/tandem-lock/bin/python -m pip freeze --exclude-editable | grep -v '^-e' > constraints.txt
 
 clean:

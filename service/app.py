@@ -86,7 +86,7 @@ def _jobs(settings: Settings, pool: WorkPool) -> Jobs:
             f"TANDEM_JOBS_DB={settings.jobs_db}: cannot open the jobs' store ({error}); give a "
             "writable file, or ':memory:'"
         ) from None
-    limits = plan.limits_of(settings)
+    limits = settings.plan_limits()
     runner = JobRunner(store, pool, limits, settings.job_workers, plan.record_plan, problem_of)
     return Jobs(store, runner)
 

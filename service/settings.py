@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from solver.request_limits import PlanLimits
 from solver.urdf import URDFLimits
 
 
@@ -132,6 +133,16 @@ class Settings(BaseSettings):
             max_links=self.urdf_max_links,
             max_joints=self.urdf_max_joints,
             max_depth=self.urdf_max_depth,
+        )
+
+    def plan_limits(self) -> PlanLimits:
+        """What one plan request may ask for (TANDEM_MAX_STEPS, ...)."""
+        return PlanLimits(
+            max_steps=self.max_steps,
+            max_path_length=self.max_path_length,
+            max_step_joints=self.max_step_joints,
+            max_points=self.max_points,
+            urdf=self.urdf_limits(),
         )
 
     @classmethod

@@ -257,3 +257,40 @@ def test_the_cli_page_opens_from_disk(browser, rng, tmp_path):
     _check_against_model(page, example("carry_box_two_ur5"), trajectory, _times(trajectory, rng))
     assert page.page.evaluate("tandem.scene.closest.map(c => c.kind)") == ["obstacle", "arm"]
     assert page.errors == []
+
+
+def test_a_sweep_map_cell_opens_its_variant_in_the_viewer(server, browser, rng, tmp_path):
+    """tandem-sweep --html: a cell's link carries its variant's request to /viewer, which
+    plans and draws it."""
+    from service.settings import Settings
+    from service.sweep.figure import write_map_page
+    from service.sweep.results import Results
+    from service.sweep.spec import check_spec
+    from service.sweep.variant import plan_variant
+    from schemas.sweep import SweepSpec
+
+    path = "workcell.robots.right.base.position.x"
+    spec = {"request": example("square_two_ur5"), "vary": [{"path": path, "values": [0.9, 1.1]}],
+            "modes": ["hqp"]}
+    limits = Settings().plan_limits()
+    sweep = check_spec(SweepSpec.model_validate_json(json.dumps(spec)), limits)
+    results = Results(tmp_path / "map.parquet", sweep, resume=False)
+    for variant in sweep.variants():
+        row = plan_variant(sweep.spec.request, sweep.paths, variant.values, variant.mode, limits, 30)
+        results.add(variant, row)
+    write_map_page(results.finish(), sweep, tmp_path / "map.html", viewer=f"{server.url}/viewer")
+    map_page = browser.new_page()
+    map_page.goto((tmp_path / "map.html").as_uri())
+    cells = map_page.locator("td a")
+    assert cells.count() == 2
+    href = cells.nth(1).get_attribute("href")
+    page = Page(browser, href)
+    page.wait_ready()
+    expected = sweep.request(sweep.variant(1))
+    assert json.loads(page.page.input_value("#request")) == expected
+    assert expected["workcell"]["robots"][1]["base"]["position"]["x"] == 1.1
+    trajectory = json.loads(page.page.input_value("#trajectory"))
+    assert trajectory["status"] == "succeeded" and trajectory["mode"] == "hqp"
+    _check_drawn(page)
+    _check_against_model(page, expected, trajectory, _times(trajectory, rng))
+    assert page.errors == []

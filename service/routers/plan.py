@@ -23,18 +23,7 @@ PLAN_BODY = Body(openapi_examples=plan_examples())
 
 
 def plan_limits(request: Request) -> PlanLimits:
-    return limits_of(request.app.state.settings)
-
-
-def limits_of(settings) -> PlanLimits:
-    """The plan limits the settings give (TANDEM_MAX_STEPS, ...)."""
-    return PlanLimits(
-        max_steps=settings.max_steps,
-        max_path_length=settings.max_path_length,
-        max_step_joints=settings.max_step_joints,
-        max_points=settings.max_points,
-        urdf=settings.urdf_limits(),
-    )
+    return request.app.state.settings.plan_limits()
 
 
 async def _planned(job: str, body: RawBody, request: Request) -> Response:

@@ -524,7 +524,8 @@
   state.showFromService = showFromService;
   state.interpolate = interpolate;
 
-  // An embedded page (tandem-plan --html) carries its scene; /viewer?job=<id> loads a job.
+  // An embedded page (tandem-plan --html) carries its scene; /viewer?job=<id> loads a job,
+  // /viewer#request=<request> plans one.
   const embedded = window.TANDEM_EMBEDDED;
   if (embedded) {
     $('request').value = JSON.stringify(embedded.request, null, 1);
@@ -535,6 +536,13 @@
       .catch((error) => setStatus(error.message, 'error'));
   } else {
     const job = new URLSearchParams(window.location.search).get('job');
+    // A sweep's map page links each variant as /viewer#request=<its request, URI-encoded>.
+    const linked = new URLSearchParams(window.location.hash.slice(1)).get('request');
     if (job) guarded(() => showJob(job))();
+    else if (linked) {
+      $('request').value = linked;
+      $('mode').value = '';
+      guarded(planAndShow)();
+    }
   }
 })();
