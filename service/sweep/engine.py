@@ -17,6 +17,7 @@ from .results import Results
 from .spec import Variant
 from .variant import SweepRun, outcome_row, plan_variant
 
+QUEUED = 2  # variants waiting in Ray's queue beyond the running ones: no worker waits on us
 TASK_RETRIES = 3  # tries after the first, for a variant whose worker dies (Ray's max_retries)
 
 plan_variant_task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(plan_variant)
@@ -70,7 +71,7 @@ def run_variants(
                     base, sweep.paths, variant.values, variant.mode, limits, deadline
                 )
                 in_flight[ref] = variant
-                if len(in_flight) >= concurrency:
+                if len(in_flight) >= concurrency + QUEUED:
                     break
             if not in_flight:
                 break

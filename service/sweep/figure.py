@@ -185,7 +185,7 @@ def _page_cell(cell: Cell, sweep: Sweep, colour: str, href: str) -> str:
     text = html.escape(cell.label()) or "&#8203;"
     inner = f'<a href="{html.escape(href)}" target="_blank">{text}</a>' if href else text
     title = html.escape(_cell_title(cell, sweep))
-    return f'<td style="background:{colour}" title="{title}">{inner}</td>'
+    return f'<td style="{colour}" title="{title}">{inner}</td>'
 
 
 def _page_panel(mode: str, grid: list[list[Cell]], sweep: Sweep, colour, link) -> str:
@@ -213,7 +213,10 @@ def write_map_page(table: pa.Table, sweep: Sweep, path: Path, viewer: str = VIEW
     linked = sum(len(line) for grid in grids.values() for line in grid) <= MAX_LINKED_CELLS
 
     def colour(cell: Cell) -> str:
-        return FAILED_GREY if cell.margin is None else _hex(cmap, (cell.margin - lo) / (hi - lo))
+        if cell.margin is None:
+            return f"background:{FAILED_GREY}"
+        fraction = (cell.margin - lo) / (hi - lo)
+        return f"background:{_hex(cmap, fraction)};color:{'#000' if fraction > 0.5 else '#fff'}"
 
     def link(cell: Cell) -> str:
         return _link(cell, sweep, viewer, linked)
