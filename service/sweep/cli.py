@@ -61,7 +61,14 @@ def _plan_missing(args: argparse.Namespace, results: Results, settings: Settings
         return SweepRun(skipped=results.sweep.count, statuses={})
     from .engine import run_variants, start_ray
 
-    concurrency = start_ray(args.address, args.workers)
+    try:
+        concurrency = start_ray(args.address, args.workers)
+    except ConnectionError as error:
+        raise SystemExit(
+            f"tandem-sweep: {error}. A cluster started by `ray start` asks for its token "
+            "(Ray's default): set RAY_AUTH_MODE=token, with the head's ~/.ray/auth_token "
+            "here too (or RAY_AUTH_TOKEN)"
+        ) from None
     return run_variants(results, settings.plan_limits(), settings.deadline, concurrency)
 
 
