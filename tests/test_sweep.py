@@ -268,6 +268,13 @@ def test_the_base_request_and_the_spec_fields_are_checked(tmp_path):
             load_spec(write_spec(tmp_path, spec), LIMITS)
     with pytest.raises(SpecError, match="No such file"):
         load_spec(tmp_path / "missing.json", LIMITS)
+    for text, named in [
+        ('{"request": {}, ', "spec.json: Invalid JSON: EOF while parsing"),
+        ('{"request": ' + "[" * 100_000 + "]" * 100_000 + "}", "recursion limit exceeded"),
+    ]:
+        (tmp_path / "spec.json").write_text(text)
+        with pytest.raises(SpecError, match=named):
+            load_spec(tmp_path / "spec.json", LIMITS)
 
 
 def test_the_cli_refuses_before_starting_ray(tmp_path):

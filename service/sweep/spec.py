@@ -24,6 +24,7 @@ from solver.admission import PlanLimits, prepare
 from solver.errors import InvalidInput
 
 MAX_VARIANTS = 100_000
+MAX_SPEC_BYTES = 64 * 2**20
 ANGLES = {"roll": 0, "pitch": 1, "yaw": 2}  # R = Rz(yaw) Ry(pitch) Rx(roll), as ROS's RPY
 
 
@@ -167,7 +168,7 @@ def _validation_message(error: pydantic.ValidationError) -> str:
     first = error.errors(include_url=False)[0]
     where = ".".join(str(part) for part in first["loc"])
     more = f" (and {error.error_count() - 1} more)" if error.error_count() > 1 else ""
-    return f"{where}: {first['msg']}{more}"
+    return f"{where + ': ' if where else ''}{first['msg']}{more}"
 
 
 def _check_values(spec: SweepSpec, axis_values: tuple[tuple[Any, ...], ...]) -> None:
@@ -214,9 +215,12 @@ def check_spec(spec: SweepSpec, limits: PlanLimits, max_variants: int = MAX_VARI
 
 def load_spec(path: Path, limits: PlanLimits, max_variants: int = MAX_VARIANTS) -> Sweep:
     try:
-        text = path.read_text()
+        with path.open("rb") as file:
+            text = file.read(MAX_SPEC_BYTES + 1)
     except OSError as error:
         raise SpecError(f"{path}: {error.strerror}") from None
+    if len(text) > MAX_SPEC_BYTES:
+        raise SpecError(f"{path}: over {MAX_SPEC_BYTES // 2**20} MiB; a spec is a request and axes")
     try:
         spec = SweepSpec.model_validate_json(text)
     except pydantic.ValidationError as error:
