@@ -24,7 +24,7 @@ from service.sweep.results import Results, ResultsError
 from service.sweep.spec import SpecError, assign, check_spec, load_spec
 from solver.errors import Deadline
 from solver.plan import plan
-from tests.planning import example
+from tests.planning import example, long_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMITS = Settings().plan_limits()
@@ -142,6 +142,22 @@ def test_a_worker_killed_mid_sweep_loses_no_variant(tmp_path, local_ray):
     pids = [int(row["worker"].rsplit(":", 1)[1]) for row in rows]
     replacement = set(pids) - {killed[0]}
     assert len(replacement) >= 2, "no worker took over from the killed one"
+
+
+def test_a_variant_with_no_answer_is_stopped_and_stored_as_a_timeout(tmp_path, local_ray):
+    """The backstop past the deadlines (a plan that never checked its deadline): here a
+    2.5 s plan against 0.05 s."""
+    from service.sweep.engine import run_variants
+
+    spec = {"request": long_plan(), "vary": [{"path": "timing.sample_period", "values": [0.003]}]}
+    sweep = load_spec(write_spec(tmp_path, spec), LIMITS)
+    results = Results(tmp_path / "out.parquet", sweep, resume=False)
+    started = time.monotonic()
+    run = run_variants(results, LIMITS, Settings().deadline, local_ray, hung_after=0.05)
+    (row,) = results.finish().to_pylist()
+    assert time.monotonic() - started < 2.4  # stopped, not waited for
+    assert run.statuses == {"timeout": 1} and row["status"] == "timeout"
+    assert row["failure_kind"] == "deadline" and "its worker was stopped" in row["reason"]
 
 
 def _parts(output: Path) -> list[Path]:

@@ -46,6 +46,10 @@ class SweepRun:
     statuses: dict[str, int] = field(default_factory=dict)
     workers: int = 0
 
+    def count(self, status: str) -> None:
+        self.planned += 1
+        self.statuses[status] = self.statuses.get(status, 0) + 1
+
 
 def worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
