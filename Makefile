@@ -35,7 +35,7 @@ test: $(BIN)/.dev
 	$(BIN)/ruff check solver schemas service
 	$(BIN)/ruff format --check solver schemas service
 	$(BIN)/mypy
-	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest -n 2 --dist loadfile
+	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest -n 3 --dist loadfile
 
 bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_jacobian.py

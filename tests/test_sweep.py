@@ -123,9 +123,15 @@ def test_a_worker_killed_mid_sweep_loses_no_variant(tmp_path, local_ray):
         return int(utime) + int(stime)
 
     def kill_soon(pid: int) -> None:
-        before = cpu_ticks(pid)
-        time.sleep(0.1)  # the worker has taken its next variant (each takes >= 0.15 s)
-        busy.append(cpu_ticks(pid) > before)  # it was planning when killed
+        """Kill the worker once it is planning its next variant (burning CPU: an idle Ray
+        worker takes a tick now and then, a planning one most of them)."""
+        give_up = time.monotonic() + 10
+        while time.monotonic() < give_up:
+            before = cpu_ticks(pid)
+            time.sleep(0.2)
+            if cpu_ticks(pid) - before >= 3:  # of 20 in 0.2 s (the other tests share the cores)
+                busy.append(True)
+                break
         os.kill(pid, signal.SIGKILL)
         killed.append(pid)
 
@@ -165,15 +171,22 @@ def _parts(output: Path) -> list[Path]:
     return sorted(parts.glob("*.parquet")) if parts.is_dir() else []
 
 
-def test_resume_after_a_killed_run_plans_only_the_missing_variants(tmp_path):
+def test_resume_after_a_killed_run_plans_only_the_missing_variants(
+    tmp_path, local_ray, capsys
+):
+    """The first run (its own process, its own Ray) killed once 4 batches are stored; the
+    resumed run (in this process, on the test's Ray) plans the rest and keeps those."""
+    from service.sweep.cli import main
+
     spec = write_spec(tmp_path, square_spec())
     output = tmp_path / "out.parquet"
-    command = [sys.executable, "-m", "service.sweep.cli", str(spec), "-o", str(output)]
+    arguments = [str(spec), "-o", str(output)]
     first = subprocess.Popen(
-        [*command, "--workers", "1", "--batch", "1"], stderr=subprocess.PIPE, text=True,
+        [sys.executable, "-m", "service.sweep.cli", *arguments, "--workers", "1", "--batch", "1"],
+        stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
-    give_up = time.monotonic() + 120
+    give_up = time.monotonic() + 180
     while len(_parts(output)) < 4 and first.poll() is None and time.monotonic() < give_up:
         time.sleep(0.05)
     os.killpg(first.pid, signal.SIGKILL)  # the driver and the Ray it started
@@ -182,22 +195,29 @@ def test_resume_after_a_killed_run_plans_only_the_missing_variants(tmp_path):
         row["variant"]: row for part in _parts(output) for row in pq.read_table(part).to_pylist()
     }
     assert 4 <= len(stored) < 12 and not output.exists()
-    second = subprocess.run(
-        [*command, "--resume"], capture_output=True, text=True, timeout=300, check=True
-    )
-    assert f"planned {12 - len(stored)} (" in second.stderr
-    assert f"{len(stored)} already stored" in second.stderr
+    assert main([*arguments, "--resume"]) == 0
+    printed = capsys.readouterr().err
+    assert f"planned {12 - len(stored)} (" in printed and f"{len(stored)} already stored" in printed
     rows = pq.read_table(output).to_pylist()
     assert [row["variant"] for row in rows] == list(range(12))
     assert not _parts(output)
+    first_run = next(iter(stored.values()))["run"]
     for row in rows:
         if row["variant"] in stored:
             assert row == stored[row["variant"]]  # kept, not planned again
         else:
-            assert row["run"] != next(iter(stored.values()))["run"]
+            assert row["run"] != first_run
     assert len({row["run"] for row in rows}) == 2
-    again = subprocess.run([*command, "--resume"], capture_output=True, text=True, timeout=300)
+    figure = tmp_path / "map.png"
+    again = subprocess.run(
+        [sys.executable, "-m", "service.sweep.cli", *arguments, "--resume", "--map", str(figure)],
+        capture_output=True, text=True, timeout=300,
+    )
     assert again.returncode == 0 and "planned 0 (none), 12 already stored" in again.stderr
+    assert "Ray" not in again.stderr  # nothing missing: Ray is not started
+    from PIL import Image
+
+    assert Image.open(figure).size[0] > 800  # the map, two panels, redrawn from the results
 
 
 def test_an_orientation_angle_sets_that_angle_and_keeps_the_others():

@@ -27,9 +27,11 @@ plan_variant_task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(plan_varian
 
 
 def start_ray(address: str | None, workers: int | None) -> int:
-    """Ray joined (address) or started on this machine; the number of variants to keep in
-    flight (workers, else the cluster's CPUs)."""
-    if address is None:
+    """Ray joined (address) or started on this machine, unless this process has joined one
+    already; the number of variants planned at once (workers, else the cluster's CPUs)."""
+    if ray.is_initialized():  # a Ray this process already joined (a notebook, a test)
+        pass
+    elif address is None:
         ray.init(
             num_cpus=workers or os.cpu_count() or 1,
             include_dashboard=False,
