@@ -7,6 +7,7 @@ import copy
 import json
 import math
 import os
+import pty
 import signal
 import subprocess
 import sys
@@ -166,6 +167,17 @@ def test_a_variant_with_no_answer_is_stopped_and_stored_as_a_timeout(tmp_path, l
     assert row["failure_kind"] == "deadline" and "its worker was stopped" in row["reason"]
 
 
+def _read_all(descriptor: int, into: list[bytes]) -> None:
+    while True:
+        try:
+            chunk = os.read(descriptor, 4096)
+        except OSError:  # the other end closed
+            return
+        if not chunk:
+            return
+        into.append(chunk)
+
+
 def _parts(output: Path) -> list[Path]:
     parts = output.with_name(output.name + ".parts")
     return sorted(parts.glob("*.parquet")) if parts.is_dir() else []
@@ -181,16 +193,25 @@ def test_resume_after_a_killed_run_plans_only_the_missing_variants(
     spec = write_spec(tmp_path, square_spec())
     output = tmp_path / "out.parquet"
     arguments = [str(spec), "-o", str(output)]
+    leader, follower = pty.openpty()  # on a terminal, the progress bar shows
     first = subprocess.Popen(
         [sys.executable, "-m", "service.sweep.cli", *arguments, "--workers", "1", "--batch", "1"],
-        stderr=subprocess.DEVNULL,
+        stderr=follower,
         start_new_session=True,
     )
+    os.close(follower)
+    shown: list[bytes] = []
+    reader = threading.Thread(target=_read_all, args=(leader, shown))
+    reader.start()
     give_up = time.monotonic() + 180
     while len(_parts(output)) < 4 and first.poll() is None and time.monotonic() < give_up:
         time.sleep(0.05)
     os.killpg(first.pid, signal.SIGKILL)  # the driver and the Ray it started
     first.wait()
+    reader.join(timeout=10)
+    os.close(leader)
+    bar = b"".join(shown).decode(errors="replace")
+    assert "/12 [" in bar and "succeeded=" in bar, bar[-2000:]
     stored = {
         row["variant"]: row for part in _parts(output) for row in pq.read_table(part).to_pylist()
     }

@@ -98,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     statuses = ", ".join(f"{n} {status}" for status, n in sorted((run.statuses or {}).items()))
     print(
         f"{sweep.count} variants in {args.output}: planned {run.planned} ({statuses or 'none'}), "
-        f"{run.skipped} already stored; {elapsed:.1f} s on {run.workers} workers",
+        f"{run.skipped} already stored; {elapsed:.1f} s on {run.workers} worker"
+        + ("" if run.workers == 1 else "s"),
         file=sys.stderr,
     )
     _figures(args, table, sweep)

@@ -4,6 +4,7 @@ dies), at most `workers` of them in flight; rows stored as they arrive."""
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 import time
 from collections.abc import Callable
@@ -51,6 +52,9 @@ def _bar(total: int, done: int) -> tqdm:
         disable=not sys.stderr.isatty(),
         file=sys.stderr,
         smoothing=0.1,
+        # A pseudo-terminal may report 0 x 0, where tqdm draws nothing: shutil falls back.
+        ncols=shutil.get_terminal_size().columns,
+        nrows=shutil.get_terminal_size().lines,
     )
 
 
