@@ -6,6 +6,7 @@ tandem-sweep examples/sweep_layout.json -o layout.parquet --map layout.png
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -23,8 +24,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("-o", "--output", type=Path, required=True, help="results (Parquet)")
     parser.add_argument(
         "--address",
-        help="join this Ray cluster (ray start --head prints it); default: "
-        "start Ray on this machine",
+        help="join this Ray cluster (ray start --head prints it; default $RAY_ADDRESS); "
+        "without either, start Ray on this machine",
     )
     parser.add_argument(
         "--workers", type=int, help="variants planned at once (default: every CPU of Ray)"
@@ -59,17 +60,22 @@ def _plan_missing(args: argparse.Namespace, results: Results, settings: Settings
     """The missing variants planned on Ray (not started when none is missing)."""
     if not results.missing():
         return SweepRun(skipped=results.sweep.count, statuses={})
-    from .engine import run_variants, start_ray
+    from .engine import QUEUED, run_variants, start_ray
 
+    address = args.address or os.environ.get("RAY_ADDRESS") or None  # ray.init's own default
     try:
-        concurrency = start_ray(args.address, args.workers)
+        concurrency = start_ray(address, args.workers)
     except ConnectionError as error:
         raise SystemExit(
             f"tandem-sweep: {error}. A cluster started by `ray start` asks for its token "
             "(Ray's default): set RAY_AUTH_MODE=token, with the head's ~/.ray/auth_token "
             "here too (or RAY_AUTH_TOKEN)"
         ) from None
-    return run_variants(results, settings.plan_limits(), settings.deadline, concurrency)
+    # On a cluster with more CPUs than --workers, queued variants would run at once too.
+    queued = 0 if address and args.workers else QUEUED
+    return run_variants(
+        results, settings.plan_limits(), settings.deadline, concurrency, queued=queued
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

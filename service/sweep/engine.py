@@ -1,5 +1,5 @@
 """The sweep on Ray: each missing variant is one Ray task (retried by Ray when its worker
-dies), at most `workers` of them in flight; rows stored as they arrive."""
+dies), `workers` of them running and a few queued; rows stored as they arrive."""
 
 from __future__ import annotations
 
@@ -32,8 +32,9 @@ def start_ray(address: str | None, workers: int | None) -> int:
     already; the number of variants planned at once (workers, else the cluster's CPUs)."""
     if ray.is_initialized():  # a Ray this process already joined (a notebook, a test)
         pass
-    elif address is None:
+    elif address is None:  # a Ray of its own, even beside a local `ray start` cluster
         ray.init(
+            address="local",
             num_cpus=workers or os.cpu_count() or 1,
             include_dashboard=False,
             log_to_driver=False,
@@ -88,14 +89,17 @@ def run_variants(
     concurrency: int,
     on_row: Callable[[Variant, dict[str, Any]], None] | None = None,
     hung_after: float | None = None,
+    queued: int = QUEUED,
 ) -> SweepRun:
-    """Plan every variant the results lack, on the running Ray, and store each row. A variant
+    """Plan every variant the results lack, on the running Ray, and store each row: at most
+    concurrency + queued in flight (queued wait in Ray's queue, where only Ray's CPUs bound
+    how many run: none when --workers caps a bigger cluster). A variant
     with no answer hung_after s after its submission (default: its deadline and those of the
     variants queued before it, plus BACKSTOP) is stopped, and its row is a timeout."""
     sweep = results.sweep
     missing = results.missing()
     run = SweepRun(skipped=sweep.count - len(missing), workers=concurrency)
-    hung_after = (QUEUED + 2) * deadline + BACKSTOP if hung_after is None else hung_after
+    hung_after = (queued + 2) * deadline + BACKSTOP if hung_after is None else hung_after
     base = ray.put(sweep.spec.request)
     queue = iter(missing)
     in_flight: dict[Any, tuple[Variant, float]] = {}
@@ -108,7 +112,7 @@ def run_variants(
                     base, sweep.paths, variant.values, variant.mode, limits, deadline
                 )
                 in_flight[ref] = (variant, time.monotonic())
-                if len(in_flight) >= concurrency + QUEUED:
+                if len(in_flight) >= concurrency + queued:
                     break
             if not in_flight:
                 break
