@@ -91,7 +91,10 @@ def test_rows_equal_the_direct_plan_of_each_variant(tmp_path, local_ray):
     rows = table.to_pylist()
     assert run.planned == 12 and len(rows) == 12
     assert [row["variant"] for row in rows] == list(range(12))
-    assert len({row["worker"] for row in rows}) == 2  # both workers planned
+    workers = {int(row["worker"].rsplit(":", 1)[1]) for row in rows}
+    assert len(workers) == 2  # both workers planned
+    # at the service's own priority: Ray's default nice 15 starves them beside busy work
+    assert {os.getpriority(os.PRIO_PROCESS, pid) for pid in workers} == {0}
     for row in rows:
         request = schemas.PlanRequest.model_validate(
             _expected_request(row[X], row[YAW], row["mode"])

@@ -33,6 +33,9 @@ def start_ray(address: str | None, workers: int | None) -> int:
     if ray.is_initialized():  # a Ray this process already joined (a notebook, a test)
         pass
     elif address is None:  # a Ray of its own, even beside a local `ray start` cluster
+        # Ray runs its workers at nice 15: beside any busy process they would starve and
+        # miss the deadline a plan gets in the service. A sweep is this machine's job.
+        os.environ.setdefault("RAY_worker_niceness", "0")
         ray.init(
             address="local",
             num_cpus=workers or os.cpu_count() or 1,
