@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 from pathlib import Path
 
 import pydantic
-from tqdm import tqdm
 
 import schemas
 from solver.convert import workcell_from_schema
@@ -21,21 +19,18 @@ from solver.errors import InvalidInput
 from solver.plan import plan
 from solver.planner import Progress
 
+from .terminal import terminal_bar
+
 
 class ProgressBar:
     """Tasks done, steps and elapsed time on standard error (tqdm), shown once a plan has
     run half a second; nothing when standard error is not a terminal."""
 
     def __init__(self, task_count: int):
-        self.bar = tqdm(
+        self.bar = terminal_bar(
             total=task_count,
             unit="task",
             delay=0.5,
-            disable=not sys.stderr.isatty(),
-            file=sys.stderr,
-            # A pseudo-terminal may report 0 x 0, where tqdm draws nothing: shutil falls back.
-            ncols=shutil.get_terminal_size().columns,
-            nrows=shutil.get_terminal_size().lines,
             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} tasks{postfix} [{elapsed}]",
         )
 

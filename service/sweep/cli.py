@@ -59,7 +59,7 @@ def _figures(args: argparse.Namespace, table, sweep) -> None:
 def _plan_missing(args: argparse.Namespace, results: Results, settings: Settings) -> SweepRun:
     """The missing variants planned on Ray (not started when none is missing)."""
     if not results.missing():
-        return SweepRun(skipped=results.sweep.count, statuses={})
+        return SweepRun(skipped=results.sweep.count)
     from .engine import QUEUED, run_variants, start_ray
 
     address = args.address or os.environ.get("RAY_ADDRESS") or None  # ray.init's own default
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     table = results.finish()
     elapsed = time.perf_counter() - started
-    statuses = ", ".join(f"{n} {status}" for status, n in sorted((run.statuses or {}).items()))
+    statuses = ", ".join(f"{n} {status}" for status, n in sorted(run.statuses.items()))
     print(
         f"{sweep.count} variants in {args.output}: planned {run.planned} ({statuses or 'none'}), "
         f"{run.skipped} already stored; {elapsed:.1f} s on {run.workers} worker"

@@ -4,8 +4,6 @@ dies), `workers` of them running and a few queued; rows stored as they arrive.""
 from __future__ import annotations
 
 import os
-import shutil
-import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -15,6 +13,7 @@ from tqdm import tqdm
 
 from solver.admission import PlanLimits
 
+from ..terminal import terminal_bar
 from .results import Results
 from .spec import Variant
 from .variant import SweepRun, outcome_row, plan_variant
@@ -49,17 +48,7 @@ def start_ray(address: str | None, workers: int | None) -> int:
 
 
 def _bar(total: int, done: int) -> tqdm:
-    return tqdm(
-        total=total,
-        initial=done,
-        unit="variant",
-        disable=not sys.stderr.isatty(),
-        file=sys.stderr,
-        smoothing=0.1,
-        # A pseudo-terminal may report 0 x 0, where tqdm draws nothing: shutil falls back.
-        ncols=shutil.get_terminal_size().columns,
-        nrows=shutil.get_terminal_size().lines,
-    )
+    return terminal_bar(total=total, initial=done, unit="variant", smoothing=0.1)
 
 
 def _row(ref: Any, stopped: bool, hung_after: float) -> dict[str, Any]:

@@ -35,9 +35,7 @@ def _axis_type(values: tuple[Any, ...]) -> pa.DataType:
         return pa.bool_()
     if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
         return pa.float64()
-    if all(isinstance(v, str) for v in values):
-        return pa.string()
-    return pa.string()  # lists and objects, as JSON
+    return pa.string()  # text as it is; lists and objects as JSON
 
 
 def _axis_cell(value: Any, kind: pa.DataType) -> Any:

@@ -164,7 +164,7 @@ def _check_paths(spec: SweepSpec) -> None:
             raise SpecError(f"vary[{i}].path: {path!r} is varied twice")
 
 
-def _validation_message(error: pydantic.ValidationError) -> str:
+def validation_message(error: pydantic.ValidationError) -> str:
     first = error.errors(include_url=False)[0]
     where = ".".join(str(part) for part in first["loc"])
     more = f" (and {error.error_count() - 1} more)" if error.error_count() > 1 else ""
@@ -185,7 +185,7 @@ def _check_values(spec: SweepSpec, axis_values: tuple[tuple[Any, ...], ...]) -> 
             except pydantic.ValidationError as error:
                 raise SpecError(
                     f"vary[{i}] ({path} = {json.dumps(value)}): the request is invalid at "
-                    f"{_validation_message(error)}"
+                    f"{validation_message(error)}"
                 ) from None
 
 
@@ -195,7 +195,7 @@ def check_spec(spec: SweepSpec, limits: PlanLimits, max_variants: int = MAX_VARI
         base = PlanRequest.model_validate(spec.request)
         prepare(base, limits)
     except pydantic.ValidationError as error:
-        raise SpecError(f"request: invalid at {_validation_message(error)}") from None
+        raise SpecError(f"request: invalid at {validation_message(error)}") from None
     except InvalidInput as error:
         raise SpecError(f"request: {error}") from None
     _check_paths(spec)
@@ -224,5 +224,5 @@ def load_spec(path: Path, limits: PlanLimits, max_variants: int = MAX_VARIANTS) 
     try:
         spec = SweepSpec.model_validate_json(text)
     except pydantic.ValidationError as error:
-        raise SpecError(f"{path}: {_validation_message(error)}") from None
+        raise SpecError(f"{path}: {validation_message(error)}") from None
     return check_spec(spec, limits, max_variants)

@@ -16,7 +16,7 @@ from schemas import PlanRequest, Trajectory
 from solver.admission import PlanLimits
 from solver.errors import Deadline, DeadlineExceeded, InvalidInput
 
-from .spec import SpecError, variant_request
+from .spec import SpecError, validation_message, variant_request
 
 # Row statuses: a trajectory's own (succeeded, failed), or what the service would have answered
 # instead of one: rejected (422), timeout (504), error (the variant's worker died on every try).
@@ -109,13 +109,9 @@ def plan_variant(
     try:
         request = PlanRequest.model_validate(variant_request(base, paths, values, mode))
         row = metrics_row(plan(request, Deadline(deadline), limits))
-    except SpecError as error:
-        row = outcome_row("rejected", str(error))
     except pydantic.ValidationError as error:
-        first = error.errors(include_url=False)[0]
-        where = ".".join(str(part) for part in first["loc"])
-        row = outcome_row("rejected", f"{where}: {first['msg']}")
-    except InvalidInput as error:
+        row = outcome_row("rejected", validation_message(error))
+    except (SpecError, InvalidInput) as error:
         row = outcome_row("rejected", str(error))
     except DeadlineExceeded as error:
         row = outcome_row("timeout", str(error), "deadline")
