@@ -2,7 +2,22 @@
 refactoring of the solver must reproduce (issue 12: "behaviour stays the same").
 
 `python tests/golden.py` records them into tests/data/golden.npz from the code as it is; run it
-only when a change of behaviour is intended, and say so in the commit."""
+only when a change of behaviour is intended, and say so in the commit.
+
+Tolerance. Repeats on one machine are bit for bit (tests/test_repeatable.py); across CPUs
+they are not: numpy's OpenBLAS picks its kernels per CPU, so the last bits of every product
+differ. pinv is a chain of SVDs and products with no decision at a threshold, and stays
+within 3e-12 (rad, s). hqp decides at its solvers' tolerance EPSILON = 1e-7 (a bound taken
+active within it, a QP solved to it, the closed form kept when it keeps the bounds to it):
+another CPU's last bits can tip such a decision, which moves that step's answer by up to
+EPSILON, and the joint path keeps the offset (the null space does not pull it back; TOPP-RA's
+times follow the path). Measured sensitivity, max |now - recorded| / EPSILON over the
+examples under this machine's kernels, OPENBLAS_CORETYPE=Sandybridge and =Prescott (Haswell,
+Sandybridge and Katmai kernels; positions and times): daqp 0.6, proxqp (polished to its
+active set) 2.6, osqp (ADMM, unpolished) 19. The tolerance is 50 EPSILON on daqp and proxqp
+and 200 EPSILON on osqp: ten times the worst seen, or more. A real change of behaviour is far
+above it: position_gain changed by 1 % moves the screw by 740 EPSILON and the reversal by
+11,000 EPSILON on every backend, and pinv's square by 170 times its tolerance."""
 
 from __future__ import annotations
 
@@ -19,6 +34,9 @@ EXAMPLES = ("square_two_ur5", "screw_nut_bolt", "reversal_then_mate")
 VARIANTS = {"pinv": {"mode": "pinv"}, "pinv-projected": {"mode": "pinv", "secondary": {"self_motion": "projected"}},
             "hqp-daqp": {"mode": "hqp", "solver": "daqp"}, "hqp-proxqp": {"mode": "hqp", "solver": "proxqp"},
             "hqp-osqp": {"mode": "hqp", "solver": "osqp"}}
+EPSILON = 1e-7  # hqp's solver tolerance (solver/resolve/hqp.py: HierarchicalQP, ACTIVE_TOLERANCE)
+TOLERANCE = {"pinv": 1e-9, "pinv-projected": 1e-9, "hqp-daqp": 50 * EPSILON,
+             "hqp-proxqp": 50 * EPSILON, "hqp-osqp": 200 * EPSILON}  # rad and s, per sample
 
 
 def request(name: str, variant: str) -> dict:
