@@ -90,6 +90,13 @@ class Settings(BaseSettings):
     jobs_max_age: float = Field(
         default=7 * 24 * 3600.0, gt=0, description="s a finished job is kept"
     )
+    test_step_pause: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=0.1,
+        description="tests only: s the planner sleeps after each integration step, so that a "
+        "plan lasts by its size on any machine (0: off)",
+    )
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
     api_keys: Annotated[tuple[str, ...], NoDecode] = Field(
         default=(),
@@ -143,6 +150,7 @@ class Settings(BaseSettings):
             max_step_joints=self.max_step_joints,
             max_points=self.max_points,
             urdf=self.urdf_limits(),
+            step_pause=self.test_step_pause,
         )
 
     @classmethod

@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .errors import NO_DEADLINE, Deadline
+from .errors import NO_DEADLINE, Deadline, InvalidInput
 from .geometry import LinkGeometry, rotation_z_to
 from .self_pairs import choose_self_pairs
 from .spheres import pair_index, sphere_gaps
@@ -311,6 +311,12 @@ class Clearance:
         link_index, obstacle_index = np.indices((len(self.links), len(obstacles)), dtype=np.int64)
         self._link_obstacle_index = (link_index.ravel(), obstacle_index.ravel())
         self.checks_self = self_check is not None
+        if self_check is not None and self_check.clearance > self.largest_self_distance():
+            raise InvalidInput(
+                ("secondary", "self_clearance"),
+                f"{self_check.clearance:g} m can never hold: no two bodies of one arm are ever "
+                f"more than {self.largest_self_distance():.3g} m apart",
+            )
         self.self_pairs: list[tuple[int, int]] = []
         self.self_exemptions: dict[str, int] = {}  # why candidate self pairs were left out
         if self_check is not None:
@@ -441,7 +447,23 @@ class Clearance:
         torso = sum(float(np.linalg.norm(j.placement.translation)) for j in wc.shared[1:])
         torso += float(sum(x for x, j in zip(strokes, wc.shared) if j.kind == "prismatic"))
         levers[shared] = [1.0 if j.kind == "prismatic" else torso + reach for j in wc.shared]
+        self.reach = torso + reach
         return levers
+
+    def largest_self_distance(self) -> float:
+        """A bound on the distance between any two bodies of one arm, in any configuration:
+        each lies within the arm's reach (torso included) plus its own extent of the arm's
+        base, or, fixed to the base, within its offset and extent of it."""
+        wc, far = self.workcell, 0.0
+        for body, extent in zip(self.links, self._link_extent):
+            centre = np.zeros(3) if body.center is None else body.center
+            if body.joint_id:
+                far = max(far, self.reach + float(extent))
+            else:  # placed in the world at the arm's base
+                base = wc.arms[body.arm].base
+                offset = float(np.linalg.norm(base.actInv(body.local.act(centre))))
+                far = max(far, offset + float(extent))
+        return 2.0 * far
 
     def evaluate(self, within: float | tuple[float, float, float] = np.inf) -> Nearby:
         """The proximities of pairs closer than `within` (one distance, or one per kind:

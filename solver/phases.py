@@ -58,6 +58,7 @@ class Approach:
         self.position_gain, self.orientation_gain = position_gain, orientation_gain
         self.target_distance = float(np.linalg.norm(goal.translation))
         self.last_rotation: np.ndarray | None = None
+        self.closing = 0.0  # the last step's commanded rate of closing (1/demand), 0..1
 
     def window(self, step: float, tau: float) -> Window:
         return Window(step, tau)
@@ -83,7 +84,15 @@ class Approach:
             1.0,
         )
         rates = np.concatenate([[d_dot], omega]) / demand
+        self.closing = 1.0 / demand
         return [RelativeDistance(rates), RelativePosition(linear / demand)]
+
+    def commanded_progress(self, position_error: float, orientation_error: float) -> float:
+        """How much the errors (m, rad; 0.1 m per rad) would shrink per second at the rates
+        the last step commanded."""
+        return self.closing * (
+            self.position_gain * position_error + 0.1 * self.orientation_gain * orientation_error
+        )
 
 
 class Carry:

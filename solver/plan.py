@@ -354,7 +354,7 @@ def plan(
     clearance = workcell_clearance(request, workcell, q0, deadline)
     planner = build_planner(request, workcell, clearance, q0, limits.max_steps)
     specs = task_specs(request)
-    outcome = planner.plan(q0, specs, deadline, progress)
+    outcome = planner.plan(q0, specs, deadline, progress, limits.step_pause)
     if progress is not None:
         done = sum(1 for s in outcome.segments if s.task >= 0)
         progress(Progress("timing", done, len(specs), len(outcome.path) - 1))

@@ -9,6 +9,7 @@ steps, integrates and tracks progress: converged, stalled, or off the relative p
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -74,6 +75,9 @@ class PlannerSettings:
     orientation_tolerance: float = 1e-3
     velocity_scale: float = 1.0
     stall_time: float = 2.0  # s without progress ends a segment as failed
+    # An approach that closes less than this share of what it commands over stall_time is
+    # blocked (a constraint or a lower level holds it): it creeps, and would grind on
+    approach_efficiency: float = 0.05
     # Off the reference by more than this (m, rad) ends a segment as failed: the commanded
     # path's tolerance (the reference sits on the path, so this is the stricter measure).
     max_position_tracking: float = 5e-4
@@ -184,6 +188,7 @@ class Planner:
         )
         self.deadline = NO_DEADLINE
         self.progress: ProgressCallback | None = None
+        self.step_pause = 0.0
         self._tasks_done, self._task_count = 0, 0
 
     def state(self, q: np.ndarray, velocity: np.ndarray) -> StepState:
@@ -207,8 +212,10 @@ class Planner:
         tasks: Sequence[TaskSpec],
         deadline: Deadline = NO_DEADLINE,
         progress: ProgressCallback | None = None,
+        step_pause: float = 0.0,
     ) -> PathOutcome:
-        self.deadline, self.progress = deadline, progress
+        """step_pause: s slept after each step (tests only: PlanLimits.step_pause)."""
+        self.deadline, self.progress, self.step_pause = deadline, progress, step_pause
         self._tasks_done, self._task_count = 0, len(tasks)
         self._path, self._tau, self._segment_of_point = [q0.copy()], [0.0], [0]
         self.velocity = np.zeros(self.workcell.dof)  # the last step's joint velocity
@@ -340,6 +347,10 @@ class _Segment:
         self.tau = 0.0
         self.best, self.best_step = math.inf, 0
         self.stall_steps = max(int(settings.stall_time / settings.step), 10)
+        # the approach's efficiency window: its first step, the progress then, and what the
+        # steps since commanded
+        self.window_step, self.window_progress, self.window_commanded = 0, math.inf, 0.0
+        self.creeping = False
         self.failure: Failure | None = None
         self.position_error = self.orientation_error = math.inf
         self.goal_error = np.zeros(6)
@@ -364,6 +375,8 @@ class _Segment:
             if step is None:
                 break
             self._integrate(step)
+            if planner.step_pause:
+                time.sleep(planner.step_pause)
             if self._stopped(state, step.time_scale):
                 break
         return self._outcome()
@@ -448,7 +461,7 @@ class _Segment:
                 self.best_step = self.steps
         elif progress < self.best * (1.0 - 1e-3):
             self.best, self.best_step = progress, self.steps
-        stalled = self.steps - self.best_step > self.stall_steps
+        stalled = self.steps - self.best_step > self.stall_steps or self._creeping(progress)
         max_steps = self.settings.max_steps
         too_long = len(self.planner._path) > max_steps
         if self.tracking and (stalled or too_long):  # for the reason below
@@ -464,6 +477,23 @@ class _Segment:
             )
         return stalled or too_long
 
+    def _creeping(self, progress: float) -> bool:
+        """An approach closing less than approach_efficiency of what it commanded over a
+        whole stall window (non-overlapping windows: decided within two)."""
+        if not isinstance(self.phase, Approach):
+            return False
+        self.window_commanded += self.settings.step * self.phase.commanded_progress(
+            self.position_error, self.orientation_error
+        )
+        if self.window_progress == math.inf:
+            self.window_progress = progress
+        if self.steps - self.window_step < self.stall_steps:
+            return False
+        closed = self.window_progress - progress
+        self.creeping = closed < self.settings.approach_efficiency * self.window_commanded
+        self.window_step, self.window_progress, self.window_commanded = self.steps, progress, 0.0
+        return self.creeping
+
     def _stall(self) -> Failure:
         blocked = _blocking(self.recent_active)
         errors = f"{self.position_error:.3g} m / {self.orientation_error:.3g} rad"
@@ -477,10 +507,16 @@ class _Segment:
                 f"waypoint){blocked or '; no joint motion could follow it further'}",
             )
         aim = "target" if self.reference is None else "final waypoint"
+        creeping = (
+            f" (closing at under {self.settings.approach_efficiency:.0%} of its commanded rate "
+            f"for {self.settings.stall_time:g} s)"
+            if self.creeping
+            else ""
+        )
         return Failure(
             "joint_limits" if blocked else "unreachable",
             self.index,
-            f"{self.label}: stalled {errors} from its {aim}"
+            f"{self.label}: stalled {errors} from its {aim}{creeping}"
             f"{blocked or '; the target may be out of reach'}",
         )
 

@@ -17,3 +17,6 @@ class PlanLimits:
     max_step_joints: int = 1_000_000  # integration steps x joints (the planner's work)
     max_points: int = 100_000  # samples of the timed trajectory
     urdf: URDFLimits = URDFLimits()
+    # Tests only (TANDEM_TEST_STEP_PAUSE): s slept after each integration step, so a plan
+    # lasts at least steps x pause on any machine. Never set from a request.
+    step_pause: float = 0.0

@@ -1,8 +1,9 @@
 """Recorded trajectories of every example in every mode and backend, the reference a
 refactoring of the solver must reproduce (issue 12: "behaviour stays the same").
 
-`python tests/golden.py` records them into tests/data/golden.npz from the code as it is; run it
-only when a change of behaviour is intended, and say so in the commit.
+`python tests/golden.py [example/variant ...]` records them (or only those named) into
+tests/data/golden.npz from the code as it is; run it only when a change of behaviour is
+intended, and say so in the commit.
 
 Tolerance. Repeats on one machine are bit for bit (tests/test_repeatable.py); across CPUs
 they are not: numpy's OpenBLAS picks its kernels per CPU, so the last bits of every product
@@ -56,15 +57,21 @@ def arrays(name: str, variant: str) -> dict[str, np.ndarray]:
             f"{key}/positions": np.array([p.positions for p in trajectory.points])}
 
 
-def record() -> None:
+def record(only: list[str]) -> None:
+    """Record every example and variant, or only the `example/variant` keys given (the others
+    keep the recording made on another CPU, which the tolerance is checked against)."""
     recorded: dict[str, np.ndarray] = {}
+    if only and GOLDEN.exists():
+        with np.load(GOLDEN) as data:
+            recorded = {key: data[key] for key in data.files}
     for name in EXAMPLES:
         for variant in VARIANTS:
-            recorded.update(arrays(name, variant))
+            if not only or f"{name}/{variant}" in only:
+                recorded.update(arrays(name, variant))
     GOLDEN.parent.mkdir(exist_ok=True)
     np.savez_compressed(GOLDEN, **recorded)
-    print(f"recorded {len(recorded) // 3} trajectories into {GOLDEN}")
+    print(f"recorded {len(only) or len(recorded) // 3} trajectories into {GOLDEN}")
 
 
 if __name__ == "__main__":
-    record()
+    record(sys.argv[1:])

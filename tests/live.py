@@ -14,6 +14,9 @@ from pathlib import Path
 import httpx
 
 ROOT = Path(__file__).resolve().parent.parent
+# s a started server may take to be ready: its workers warm up, on a machine that may be busy
+# with the rest of the test pass and a stress load (a bound on a condition, not a duration)
+READY_WITHIN = 240
 
 
 def free_port() -> int:
@@ -71,7 +74,7 @@ class LiveServer:
     def __enter__(self) -> "LiveServer":
         self.log = open(Path(os.environ.get("TMPDIR", "/tmp")) / f"tandem-live-{self.port}.log", "w+")
         self.process = subprocess.Popen(self.command, cwd=ROOT, env=self.env, stdout=self.log, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + READY_WITHIN
         while time.monotonic() < deadline:
             if self.process.poll() is not None:
                 raise RuntimeError(f"the service exited ({self.process.returncode}):\n{self.output()}")

@@ -20,10 +20,22 @@ def example(name: str) -> dict:
     return json.loads((EXAMPLES / f"{name}.json").read_text())
 
 
+LONG_PLAN_STEPS = 4300  # integration steps of long_plan() (4,386 samples), at least
+
+
 def long_plan() -> dict:
-    """A plan that keeps a worker busy for seconds (the screw sampled at 3 ms: ~2.5 s here), for
-    tests that need one in flight."""
+    """A plan that keeps a worker busy for seconds (the screw sampled at 3 ms: 2 s of compute
+    on a fast machine), for tests that need one in flight. On a server started with SLOW it
+    lasts at least LONG_PLAN_STEPS x STEP_PAUSE, however fast the machine."""
     return {**example("screw_nut_bolt"), "timing": {"sample_period": 0.003}}
+
+
+# The planner sleeps STEP_PAUSE s after each integration step on a server started with SLOW
+# (TANDEM_TEST_STEP_PAUSE, a test setting no request reaches): long_plan() then takes 2.15 s
+# at least, so a test that needs a plan in flight is long by the plan's size, not by the
+# machine's speed.
+STEP_PAUSE = 0.0005
+SLOW = {"TANDEM_TEST_STEP_PAUSE": str(STEP_PAUSE)}
 
 
 def run(body: dict) -> schemas.Trajectory:

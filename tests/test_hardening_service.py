@@ -23,7 +23,7 @@ import httpx
 import pytest
 
 from live import ROOT, LiveServer, children, peak_rss_kib
-from planning import example, long_plan
+from planning import SLOW, example, long_plan
 
 BODY_TIMEOUT = 1.0
 JSON = {"content-type": "application/json"}
@@ -33,7 +33,7 @@ JSON = {"content-type": "application/json"}
 def server():
     # One planning thread and no queue: a second plan is refused while one runs.
     with LiveServer(TANDEM_BODY_TIMEOUT=str(BODY_TIMEOUT), TANDEM_HEADER_TIMEOUT=str(BODY_TIMEOUT),
-                    TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="0", TANDEM_DEADLINE="20") as live:
+                    TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="0", TANDEM_DEADLINE="20", **SLOW) as live:
         yield live
         own, total = peak_rss_kib(live.process.pid)
         print(f"\n[figure] peak RSS over the abuse cases: server process {own / 1024:.0f} MiB, "
@@ -268,7 +268,7 @@ def test_a_500_keeps_the_connection_and_logs_one_json_line():
 
 
 def test_sigterm_lets_the_request_in_flight_finish():
-    with LiveServer(TANDEM_DEADLINE="10") as live:
+    with LiveServer(TANDEM_DEADLINE="10", **SLOW) as live:
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
             in_flight = pool.submit(httpx.post, live.url + "/v1/plan", json=long_plan(), timeout=30)
             time.sleep(0.3)
@@ -308,7 +308,7 @@ def test_a_worker_that_stops_answering_is_killed_at_the_deadline_and_replaced():
     """A job that never checks the deadline (here: its worker frozen by SIGSTOP, as a C call
     that never returns would hold it) still gets its 504 within a second of the deadline."""
     deadline = 2.0
-    with LiveServer(TANDEM_DEADLINE=str(deadline)) as live:
+    with LiveServer(TANDEM_DEADLINE=str(deadline), **SLOW) as live:
         workers = children(live.process.pid)
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
             started = time.monotonic()
@@ -326,7 +326,7 @@ def test_a_worker_that_stops_answering_is_killed_at_the_deadline_and_replaced():
 
 
 def test_a_worker_that_dies_is_a_500_problem_and_is_replaced():
-    with LiveServer() as live:
+    with LiveServer(**SLOW) as live:
         workers = children(live.process.pid)
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
             crashed = pool.submit(httpx.post, live.url + "/v1/plan", json=long_plan(), timeout=30)

@@ -1,18 +1,23 @@
 """Stored jobs (API.md, "Long work: jobs") against a live server: progress events in order,
-a result equal to /v1/plan's, cancelling, and a restart with the results still there and the
-queue resumed. The store's retention, on its own."""
+none lost when tasks end milliseconds apart, a result equal to /v1/plan's, cancelling, and a
+restart with the results still there and the queue resumed. The store's retention and its
+record of events, on their own."""
 
 from __future__ import annotations
 
+import copy
 import json
+import statistics
 import time
 
 import httpx
 import pytest
 
+import schemas
 from live import LiveServer
 from planning import example, long_plan
-from service.jobs.store import JobStore, JobStoreFull
+from service.jobs.store import JobStore, JobStoreFull, Report
+from solver.plan import plan
 
 FINISHED = ("succeeded", "failed", "cancelled")
 
@@ -29,14 +34,18 @@ def _without_compute_time(trajectory: dict) -> dict:
     return trajectory
 
 
-def _events(url: str, job_id: str, timeout: float = 120) -> list[tuple[str, dict, float]]:
-    """(event, data, arrival time) of a job's event stream, to its end."""
+def _events(url: str, job_id: str, timeout: float = 120, ids: list[int] | None = None,
+            headers: dict | None = None) -> list[tuple[str, dict, float]]:
+    """(event, data, arrival time) of a job's event stream, to its end; the events' ids go
+    to ids."""
     events, event, started = [], None, time.monotonic()
-    with httpx.stream("GET", f"{url}/v1/jobs/{job_id}/events", timeout=timeout) as stream:
+    with httpx.stream("GET", f"{url}/v1/jobs/{job_id}/events", timeout=timeout, headers=headers) as stream:
         assert stream.status_code == 200 and stream.headers["content-type"].startswith("text/event-stream")
         for line in stream.iter_lines():
             if line.startswith("event: "):
                 event = line[len("event: "):]
+            elif line.startswith("id: ") and ids is not None:
+                ids.append(int(line[len("id: "):]))
             elif line.startswith("data: "):
                 events.append((event, json.loads(line[len("data: "):]), time.monotonic() - started))
     return events
@@ -89,6 +98,53 @@ def test_a_job_reports_progress_in_order_and_ends_with_the_plan_of_v1_plan(tmp_p
     print(f"\n[figure] screw as a job: {job_seconds:.2f} s to its done event against "
           f"{plan_seconds:.2f} s for /v1/plan ({job_seconds - plan_seconds:+.2f} s); "
           f"{len(events)} events, {len(events) / job_seconds:.1f} per s")
+
+
+def _tiny_moves(count: int) -> dict:
+    """square_two_ur5 with its task replaced by count moves, each a single waypoint 1 mm above
+    the previous one: a few integration steps each, so the tasks end milliseconds apart."""
+    body = example("square_two_ur5")
+    first = body["tasks"][0]["waypoints"][0]
+    tasks = []
+    for index in range(count):
+        waypoint = copy.deepcopy(first)
+        waypoint["position"]["z"] = round(first["position"]["z"] + 0.001 * index, 6)
+        tasks.append({"type": "move", "linear_speed": 0.1, "waypoints": [waypoint]})
+    return {**body, "tasks": tasks}
+
+
+def test_each_task_end_reaches_the_event_stream_when_tasks_end_milliseconds_apart(server):
+    count = 16
+    body = _tiny_moves(count)
+    ended: dict[int, float] = {}  # tasks done -> when, planned here
+    trajectory = plan(
+        schemas.PlanRequest.model_validate(copy.deepcopy(body)),
+        progress=lambda p: ended.setdefault(p.tasks_done, time.perf_counter()),
+    )
+    assert trajectory.status == "succeeded" and set(ended) >= set(range(1, count + 1))
+    gaps = [1000 * (ended[done] - ended[done - 1]) for done in range(2, count + 1)]
+    busy = _create(server.url, long_plan())  # the one job worker plans it: the next job waits
+    job_id = _create(server.url, body)
+    ids: list[int] = []
+    events = _events(server.url, job_id, ids=ids)
+    names = [name for name, _, _ in events]
+    assert names[-1] == "done" and set(names[:-1]) == {"progress"}, names
+    assert events[-1][1] == {"id": job_id, "status": "succeeded", "problem": None}
+    progress = [data for name, data, _ in events if name == "progress"]
+    assert progress[0]["status"] == "queued"  # the stream followed it from the queue on
+    assert _wait(server.url, busy)["status"] == "succeeded"
+    tasks_done = [p["tasks_done"] for p in progress]
+    assert tasks_done == sorted(tasks_done)
+    reported = {p["tasks_done"] for p in progress if p["task_count"] == count and p["stage"] == "planning"}
+    assert reported >= set(range(1, count + 1)), tasks_done  # every task's end, none lost
+    assert ids == sorted(set(ids)) and len(ids) >= count + 2  # claim, each task, timing, finish
+    # A client reconnecting with the last id it saw gets only the events after it.
+    resumed: list[int] = []
+    later = _events(server.url, job_id, ids=resumed, headers={"Last-Event-ID": str(ids[4])})
+    assert resumed == ids[5:] and later[-1][0] == "done"
+    print(f"\n[figure] {count} tasks ending {statistics.median(gaps):.1f} ms apart (median; "
+          f"{max(gaps):.1f} ms at most) when planned here: {len(progress)} progress events, "
+          f"tasks done {tasks_done}")
 
 
 def test_cancel_a_running_and_a_queued_job_then_plan_again(tmp_path):
@@ -164,6 +220,62 @@ def test_retention_by_count_and_age(tmp_path):
     old.prune()
     assert old.state(ids[1]) is None and old.state(ids[2]) is None  # finished and too old
     assert old.state(newest) is not None  # queued jobs are never pruned
+
+
+def _changes(store: JobStore, job_id: str, after: int = 0) -> list[tuple[str, str, int]]:
+    return [(e.status, e.stage, e.tasks_done) for e in store.events(job_id, after)]
+
+
+def test_the_store_records_each_task_end_once_and_in_order(tmp_path):
+    store = JobStore(str(tmp_path / "jobs.sqlite"), max_jobs=10, max_age=3600.0)
+    job_id, other = store.create(b"{}"), store.create(b"{}")
+    assert store.events(job_id, 0) == []  # queued: nothing changed yet
+    assert store.claim().id == job_id
+    count = 20
+    for done in range(1, count + 1):  # in immediate succession, as the worker may send them
+        store.report(job_id, Report("planning", done, count, 10 * done, 0.9 * done / count))
+        store.report(job_id, Report("planning", done, count, 10 * done + 5, 0.9 * done / count))
+        store.report(job_id, None)  # a step-only report and a heartbeat: no event
+    store.report(job_id, Report("timing", count, count, 300, 0.9))
+    store.finish(job_id, "succeeded", b"x")
+    events = store.events(job_id, 0)
+    assert _changes(store, job_id) == [
+        ("running", "planning", 0),
+        *(("running", "planning", done) for done in range(1, count + 1)),
+        ("running", "timing", count),
+        ("succeeded", "done", count),
+    ]
+    numbers = [e.number for e in events]
+    assert numbers == sorted(set(numbers))
+    assert (events[1].task_count, events[1].steps, events[1].progress) == (count, 10, 0.9 / count)
+    assert events[-1].progress == 1.0
+    assert store.events(job_id, numbers[4]) == events[5:] and store.events(job_id, numbers[-1]) == []
+    assert store.events(other, 0) == []  # another job's events are its own
+
+
+def test_the_store_records_cancels_and_requeues_and_prunes_events_with_their_job(tmp_path):
+    database = str(tmp_path / "jobs.sqlite")
+    store = JobStore(database, max_jobs=10, max_age=3600.0)
+    queued, running = store.create(b"{}"), store.create(b"{}")
+    store.cancel(queued)
+    assert _changes(store, queued) == [("cancelled", "done", 0)]
+    store.cancel(queued)  # a finished job is left as it is
+    assert len(store.events(queued, 0)) == 1
+    assert store.claim().id == running
+    store.report(running, Report("planning", 1, 3, 50, 0.3))
+    assert store.requeue() == 1  # at shutdown: back to the queue
+    assert _changes(store, running) == [
+        ("running", "planning", 0), ("running", "planning", 1), ("queued", "queued", 0),
+    ]
+    assert store.claim().id == running
+    store.cancel(running)  # flagged only: the process running it stops it
+    assert _changes(store, running)[-1] == ("running", "planning", 0)
+    store.requeue()  # flagged for cancelling: cancelled instead
+    assert _changes(store, running)[-1] == ("cancelled", "done", 0)
+    old = JobStore(database, max_jobs=10, max_age=1e-3)
+    time.sleep(0.01)
+    old.prune()
+    assert old.state(queued) is None and old.events(queued, 0) == [] and old.events(running, 0) == []
 
 
 def test_running_jobs_of_a_stopped_process_are_requeued(tmp_path):

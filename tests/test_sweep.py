@@ -4,6 +4,7 @@ worker killed mid-sweep, --resume after a killed run, and the spec's refusals.""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import os
@@ -25,7 +26,7 @@ from service.sweep.results import Results, ResultsError
 from service.sweep.spec import SpecError, assign, check_spec, load_spec
 from solver.errors import Deadline
 from solver.plan import plan
-from tests.planning import example, long_plan
+from tests.planning import LONG_PLAN_STEPS, example, long_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMITS = Settings().plan_limits()
@@ -91,8 +92,8 @@ def test_rows_equal_the_direct_plan_of_each_variant(tmp_path, local_ray):
     rows = table.to_pylist()
     assert run.planned == 12 and len(rows) == 12
     assert [row["variant"] for row in rows] == list(range(12))
+    # (how Ray spread the variants over its workers is its scheduler's business)
     workers = {int(row["worker"].rsplit(":", 1)[1]) for row in rows}
-    assert len(workers) == 2  # both workers planned
     # at the service's own priority: Ray's default nice 15 starves them beside busy work
     assert {os.getpriority(os.PRIO_PROCESS, pid) for pid in workers} == {0}
     for row in rows:
@@ -117,7 +118,9 @@ def test_rows_equal_the_direct_plan_of_each_variant(tmp_path, local_ray):
 def test_a_worker_killed_mid_sweep_loses_no_variant(tmp_path, local_ray):
     from service.sweep.engine import run_variants
 
-    sweep = load_spec(write_spec(tmp_path, square_spec()), LIMITS)
+    # 24 variants: after the first row, enough are left that the killed worker is planning
+    # one, however fast the machine
+    sweep = load_spec(write_spec(tmp_path, square_spec(xs=(0.9, 0.95, 1.05, 1.1))), LIMITS)
     results = Results(tmp_path / "out.parquet", sweep, resume=False)
     killed: list[int] = []
     busy: list[bool] = []
@@ -147,25 +150,25 @@ def test_a_worker_killed_mid_sweep_loses_no_variant(tmp_path, local_ray):
     run = run_variants(results, LIMITS, Settings().deadline, local_ray, on_row=on_row)
     rows = results.finish().to_pylist()
     assert killed == [killed[0]] and busy == [True], "no planning worker was killed"
-    assert run.planned == 12 and sorted(row["variant"] for row in rows) == list(range(12))
+    # What a sweep promises: every variant planned once, none lost with the killed worker's
+    # (which worker took over is the scheduler's choice).
+    assert run.planned == 24 and sorted(row["variant"] for row in rows) == list(range(24))
     assert {row["status"] for row in rows} == {"succeeded"}
-    pids = [int(row["worker"].rsplit(":", 1)[1]) for row in rows]
-    replacement = set(pids) - {killed[0]}
-    assert len(replacement) >= 2, "no worker took over from the killed one"
 
 
 def test_a_variant_with_no_answer_is_stopped_and_stored_as_a_timeout(tmp_path, local_ray):
     """The backstop past the deadlines (a plan that never checked its deadline): here a
-    2.5 s plan against 0.05 s."""
+    plan of 8.6 s at least (its size, paused at each step) against 0.05 s."""
     from service.sweep.engine import run_variants
 
+    slow = dataclasses.replace(LIMITS, step_pause=0.002)  # at least 8.6 s on any machine
     spec = {"request": long_plan(), "vary": [{"path": "timing.sample_period", "values": [0.003]}]}
-    sweep = load_spec(write_spec(tmp_path, spec), LIMITS)
+    sweep = load_spec(write_spec(tmp_path, spec), slow)
     results = Results(tmp_path / "out.parquet", sweep, resume=False)
     started = time.monotonic()
-    run = run_variants(results, LIMITS, Settings().deadline, local_ray, hung_after=0.05)
+    run = run_variants(results, slow, Settings().deadline, local_ray, hung_after=0.05)
     (row,) = results.finish().to_pylist()
-    assert time.monotonic() - started < 2.4  # stopped, not waited for
+    assert time.monotonic() - started < LONG_PLAN_STEPS * slow.step_pause  # stopped, not waited for
     assert run.statuses == {"timeout": 1} and row["status"] == "timeout"
     assert row["failure_kind"] == "deadline" and "its worker was stopped" in row["reason"]
 

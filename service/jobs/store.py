@@ -1,7 +1,9 @@
 """Jobs and their results in SQLite, through SQLAlchemy Core (the one place that knows the
 table). Every server process may open the same file: a job is claimed by one atomic UPDATE,
 its progress and heartbeat are written by the process that runs it, and readers (GET, the
-event stream) see them whichever process they reach.
+event stream) see them whichever process they reach. Each change of a job's status, stage or
+tasks done is also recorded in `job_events`, in the transaction that makes it: the event
+stream sends those, so none is lost between two of its reads.
 
 Requests and results are stored zlib-compressed: trajectory JSON is mostly digits."""
 
@@ -18,10 +20,12 @@ from pathlib import Path
 from sqlalchemy import (
     Boolean,
     Column,
+    ColumnElement,
     Float,
     Integer,
     LargeBinary,
     MetaData,
+    Select,
     String,
     Table,
     Text,
@@ -30,6 +34,8 @@ from sqlalchemy import (
     event,
     func,
     insert,
+    literal,
+    or_,
     select,
     update,
 )
@@ -63,6 +69,23 @@ jobs = Table(
 )
 # What GET and the event stream read: everything but the two blobs.
 STATE_COLUMNS = [c for c in jobs.c if c.name not in ("request", "result")]
+# One row per change of a job's (status, stage, tasks_done), numbered in the order written
+# (AUTOINCREMENT: a number is never reused, even after its job is pruned).
+job_events = Table(
+    "job_events",
+    metadata,
+    Column("number", Integer, primary_key=True, autoincrement=True),
+    Column("job_id", String(32), nullable=False, index=True),
+    Column("status", String(16), nullable=False),
+    Column("stage", String(16), nullable=False),
+    Column("tasks_done", Integer, nullable=False),
+    Column("task_count", Integer, nullable=False),
+    Column("steps", Integer, nullable=False),
+    Column("progress", Float, nullable=False),
+    sqlite_autoincrement=True,
+)
+EVENT_FIELDS = ("status", "stage", "tasks_done", "task_count", "steps", "progress")
+EVENTS_PAGE = 1000  # events read at most per call of JobStore.events
 
 
 @dataclass(frozen=True)
@@ -85,6 +108,20 @@ class JobState:
 
 
 @dataclass(frozen=True)
+class JobEvent:
+    """A recorded change of a job: its number (increasing in the order written) and the
+    job's progress fields then."""
+
+    number: int
+    status: str
+    stage: str
+    tasks_done: int
+    task_count: int
+    steps: int
+    progress: float
+
+
+@dataclass(frozen=True)
 class Claimed:
     id: str
     request: bytes
@@ -101,6 +138,17 @@ class Report:
 
 class JobStoreFull(RuntimeError):
     """Every stored job is queued or running: no finished one can make room."""
+
+
+def _record(db, *where: ColumnElement[bool]) -> None:
+    """An event for each job matching where, with its stored fields (call it in the
+    transaction that changed them)."""
+    db.execute(
+        insert(job_events).from_select(
+            ["job_id", *EVENT_FIELDS],
+            select(jobs.c.id, *(jobs.c[name] for name in EVENT_FIELDS)).where(*where),
+        )
+    )
 
 
 def _engine(path: str) -> Engine:
@@ -157,15 +205,28 @@ class JobStore:
         """Retention: finished jobs older than max_age go, then the oldest finished ones
         until max_jobs - room_for are left."""
         finished = jobs.c.status.in_(FINISHED)
-        db.execute(delete(jobs).where(finished, jobs.c.finished < time.time() - self.max_age))
+        too_old = select(jobs.c.id).where(finished, jobs.c.finished < time.time() - self.max_age)
+        self._delete(db, too_old)
         excess = (
             db.execute(select(func.count()).select_from(jobs)).scalar_one()
             - self.max_jobs
             + room_for
         )
         if excess > 0:
-            oldest = select(jobs.c.id).where(finished).order_by(jobs.c.finished).limit(excess)
-            db.execute(delete(jobs).where(jobs.c.id.in_(oldest.scalar_subquery())))
+            oldest = (
+                select(jobs.c.id)
+                .where(finished)
+                .order_by(jobs.c.finished, jobs.c.id)  # the same rows for both deletes
+                .limit(excess)
+            )
+            self._delete(db, oldest)
+
+    @staticmethod
+    def _delete(db, ids: Select) -> None:
+        """The jobs whose ids the select gives, with their events (one transaction: the
+        select gives the same ids twice)."""
+        db.execute(delete(job_events).where(job_events.c.job_id.in_(ids.scalar_subquery())))
+        db.execute(delete(jobs).where(jobs.c.id.in_(ids.scalar_subquery())))
 
     def prune(self) -> None:
         with self._lock, self.engine.begin() as db:
@@ -178,6 +239,19 @@ class JobStore:
             return None
         fields = row._mapping
         return JobState(**{name: fields[name] for name in JobState.__dataclass_fields__})
+
+    def events(self, job_id: str, after: int = 0) -> list[JobEvent]:
+        """The job's events numbered above after, in order: at most EVENTS_PAGE of them (ask
+        again from the last one's number for more)."""
+        query = (
+            select(job_events.c.number, *(job_events.c[name] for name in EVENT_FIELDS))
+            .where(job_events.c.job_id == job_id, job_events.c.number > after)
+            .order_by(job_events.c.number)
+            .limit(EVENTS_PAGE)
+        )
+        with self._lock, self.engine.connect() as db:
+            rows = db.execute(query).all()
+        return [JobEvent(**row._mapping) for row in rows]
 
     def request(self, job_id: str) -> bytes | None:
         with self._lock, self.engine.connect() as db:
@@ -210,6 +284,8 @@ class JobStore:
                 )
                 .returning(jobs.c.id, jobs.c.request)
             ).one_or_none()
+            if row is not None:
+                _record(db, jobs.c.id == row.id)
         return None if row is None else Claimed(row.id, zlib.decompress(row.request))
 
     def report(self, job_id: str, report: Report | None) -> bool:
@@ -225,6 +301,8 @@ class JobStore:
                 progress=report.progress,
             )
         with self._lock, self.engine.begin() as db:
+            if report is not None:  # a new task or stage (not a heartbeat, not steps only)
+                self._record_report(db, job_id, report)
             cancel = db.execute(
                 update(jobs)
                 .where(jobs.c.id == job_id, jobs.c.owner == self.owner)
@@ -233,12 +311,26 @@ class JobStore:
             ).scalar()
         return cancel is None or bool(cancel)  # gone (pruned, requeued elsewhere): stop
 
+    def _record_report(self, db, job_id: str, report: Report) -> None:
+        """An event with the report's fields if its stage or tasks done differ from the
+        stored ones (written before the update, which then stores them)."""
+        reported = {name: getattr(report, name) for name in EVENT_FIELDS if name != "status"}
+        changed = or_(jobs.c.stage != report.stage, jobs.c.tasks_done != report.tasks_done)
+        db.execute(
+            insert(job_events).from_select(
+                ["job_id", "status", *reported],
+                select(
+                    jobs.c.id, jobs.c.status, *(literal(value) for value in reported.values())
+                ).where(jobs.c.id == job_id, jobs.c.owner == self.owner, changed),
+            )
+        )
+
     def finish(
         self, job_id: str, status: str, result: bytes | None = None, problem: str | None = None
     ) -> None:
         """result: the trajectory JSON, already compressed (the worker does it)."""
         with self._lock, self.engine.begin() as db:
-            db.execute(
+            finished = db.execute(
                 update(jobs)
                 .where(jobs.c.id == job_id, jobs.c.owner == self.owner)
                 .values(
@@ -249,17 +341,21 @@ class JobStore:
                     result=result,
                     problem=problem,
                 )
-            )
+            ).rowcount
+            if finished:
+                _record(db, jobs.c.id == job_id)
 
     def cancel(self, job_id: str) -> JobState | None:
         """A queued job is cancelled now; a running one is flagged for the process running
         it; a finished one is left as it is."""
         with self._lock, self.engine.begin() as db:
-            db.execute(
+            cancelled = db.execute(
                 update(jobs)
                 .where(jobs.c.id == job_id, jobs.c.status == "queued")
                 .values(status="cancelled", stage="done", finished=time.time())
-            )
+            ).rowcount
+            if cancelled:
+                _record(db, jobs.c.id == job_id)
             db.execute(
                 update(jobs)
                 .where(jobs.c.id == job_id, jobs.c.status == "running")
@@ -276,12 +372,13 @@ class JobStore:
         else:
             running = (jobs.c.status == "running", jobs.c.heartbeat < time.time() - stale_after)
         with self._lock, self.engine.begin() as db:
-            db.execute(
+            cancel = (
                 update(jobs)
                 .where(*running, jobs.c.cancel_requested)
                 .values(status="cancelled", stage="done", finished=time.time())
             )
-            moved = db.execute(
+            cancelled = db.execute(cancel.returning(jobs.c.id)).scalars().all()
+            back = (
                 update(jobs)
                 .where(*running)
                 .values(
@@ -294,8 +391,11 @@ class JobStore:
                     steps=0,
                     progress=0.0,
                 )
-            ).rowcount
-        return moved
+            )
+            moved = db.execute(back.returning(jobs.c.id)).scalars().all()
+            if cancelled or moved:  # the jobs just cancelled or queued again
+                _record(db, jobs.c.id.in_([*cancelled, *moved]))
+        return len(moved)
 
     def close(self) -> None:
         self.engine.dispose()

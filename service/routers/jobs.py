@@ -19,7 +19,7 @@ from schemas import PlanRequest
 from schemas.jobs import Job, JobCreated, JobProgress
 
 from ..body import OffLoopRoute, RawBody, raw
-from ..jobs.store import JobState, JobStoreFull
+from ..jobs.store import EVENTS_PAGE, FINISHED, JobEvent, JobState, JobStore, JobStoreFull
 from ..openapi_examples import JOB_ID_EXAMPLES, plan_examples
 from ..problems import problem_responses
 from ..server import SHUTTING_DOWN
@@ -28,7 +28,7 @@ from .plan import plan_limits
 submit = APIRouter(prefix="/v1", tags=["jobs"], route_class=OffLoopRoute)
 router = APIRouter(prefix="/v1", tags=["jobs"])
 
-EVENT_POLL = 0.1  # s between two reads of a followed job's state
+EVENT_POLL = 0.1  # s between two reads of a followed job's state and new events
 EVENT_PERIOD = 1.0  # s between two progress events while no task finishes
 MAX_STREAMS = 64  # event streams open at once per server process
 JOB_ID = Path(
@@ -57,6 +57,23 @@ def _progress(state: JobState) -> JobProgress:
         created=state.created,
         started=state.started,
         finished=state.finished,
+    )
+
+
+def _recorded(state: JobState, event: JobEvent) -> JobProgress:
+    """A recorded event as a progress event: its fields, the job's times (started once it
+    left the queue, finished once it ended)."""
+    return JobProgress(
+        id=state.id,
+        status=event.status,  # type: ignore[arg-type]  # the store writes only these
+        stage=event.stage,  # type: ignore[arg-type]
+        progress=event.progress,
+        tasks_done=event.tasks_done,
+        task_count=event.task_count,
+        steps=event.steps,
+        created=state.created,
+        started=None if event.status == "queued" else state.started,
+        finished=state.finished if event.status in FINISHED else None,
     )
 
 
@@ -159,30 +176,49 @@ async def _followed(request: Request, job_id: str = JOB_ID) -> AsyncIterator[Job
         jobs.streams -= 1
 
 
-async def _follow(store, first: JobState) -> AsyncIterator[ServerSentEvent]:
-    state, number, job_id = first, 0, first.id
-    last_key, last_time = None, 0.0
+def _look(store: JobStore, job_id: str, after: int) -> tuple[JobState | None, list[JobEvent]]:
+    """The job's state, then its events after the number given (in this order: every
+    event of that state is among them)."""
+    return store.state(job_id), store.events(job_id, after)
+
+
+async def _follow(
+    store: JobStore, first: JobState, after: int = 0
+) -> AsyncIterator[ServerSentEvent]:
+    """Each recorded event of the job numbered above after, in order (its id: its number);
+    the job's state every EVENT_PERIOD s while none comes (without an id: a reconnecting
+    client's Last-Event-ID names the last recorded event); then done."""
+    job_id, state, last_sent = first.id, first, None
+    events = await asyncio.to_thread(store.events, job_id, after)
     while True:
-        key = (state.status, state.stage, state.tasks_done)
-        if key != last_key or time.monotonic() - last_time >= EVENT_PERIOD:
-            number += 1
-            last_key, last_time = key, time.monotonic()
-            yield ServerSentEvent(
-                event="progress", id=str(number), data=_progress(state).model_dump(mode="json")
-            )
-        if state.done:
-            problem = json.loads(state.problem) if state.problem else None
-            yield ServerSentEvent(
-                event="done",
-                id=str(number + 1),
-                data={"id": job_id, "status": state.status, "problem": problem},
-            )
-            return
-        if SHUTTING_DOWN.is_set():  # the client reconnects to another (or the next) process
-            yield ServerSentEvent(event="closing", retry=1000, data={"id": job_id})
-            return
-        await asyncio.sleep(EVENT_POLL)
-        state = await asyncio.to_thread(store.state, job_id) or state
+        for recorded in events:
+            after = recorded.number
+            data = _recorded(state, recorded).model_dump(mode="json")
+            yield ServerSentEvent(event="progress", id=str(after), data=data)
+        if events:
+            last_sent = time.monotonic()
+        elif last_sent is None or time.monotonic() - last_sent >= EVENT_PERIOD:
+            last_sent = time.monotonic()
+            yield ServerSentEvent(event="progress", data=_progress(state).model_dump(mode="json"))
+        if len(events) < EVENTS_PAGE:  # every event of this state is sent
+            if state.done:
+                problem = json.loads(state.problem) if state.problem else None
+                yield ServerSentEvent(
+                    event="done", data={"id": job_id, "status": state.status, "problem": problem}
+                )
+                return
+            if SHUTTING_DOWN.is_set():  # the client reconnects to another (or the next) process
+                yield ServerSentEvent(event="closing", retry=1000, data={"id": job_id})
+                return
+            await asyncio.sleep(EVENT_POLL)
+        looked, events = await asyncio.to_thread(_look, store, job_id, after)
+        state = looked or state
+
+
+def _last_event_id(request: Request) -> int:
+    """The number of the last event a reconnecting client saw (0: none, or not a number)."""
+    last = request.headers.get("last-event-id", "")
+    return int(last) if last.isascii() and last.isdigit() and len(last) < 19 else 0
 
 
 @router.get(
@@ -198,6 +234,7 @@ async def job_events(
     request: Request, first: JobState = Depends(_followed)
 ) -> AsyncIterator[ServerSentEvent]:
     """Server-Sent Events: a `progress` event (the job's state) on each change of task or
-    stage, and every second meanwhile; then one `done` event with the final status."""
-    async for event in _follow(_jobs(request).store, first):
+    stage, none skipped, and every second meanwhile; then one `done` event with the final
+    status. A reconnecting client (Last-Event-ID) gets the events after the last it saw."""
+    async for event in _follow(_jobs(request).store, first, _last_event_id(request)):
         yield event

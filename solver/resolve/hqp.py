@@ -8,7 +8,9 @@ First the closed form: the levels as equality-constrained least squares (level 1
 then each level with the rows above held), one small KKT solve each (_qp_kernels). When that
 point keeps every hard constraint it is the answer, since an active-set QP with nothing
 active stops there. Otherwise one QP per level: proxqp (proxsuite's dense solver, its
-iterations bounded) and osqp (through qpsolvers) on the null-space form (x = x* + Z z, Z an
+iterations bounded, its answer polished to the exact optimum of its active set, DAQP on the
+same QP where proxqp stops short or no polish settles) and osqp (through qpsolvers) on the
+null-space form (x = x* + Z z, Z an
 orthonormal basis of what the solved rows leave free); daqp through its own dense interface
 in joint space, the solved rows kept as equality constraints and level 1 tried exactly inside
 level 2's QP. DAQP's native hierarchical mode (break_points) is not used: it normalises each
@@ -58,8 +60,9 @@ POLISH_STEPS = 6
 # ill-conditioned step (a schemathesis case: a 7-joint DH arm with 1e-300 lengths and 505 m
 # links) sit 6.7 s per solve inside a C call no deadline reaches; a well-posed step takes
 # under 20 outer iterations of one inner each (the examples).
-PROXQP_MAX_ITERATIONS = 1000
-PROXQP_MAX_INNER_ITERATIONS = 50
+PROXQP_MAX_ITERATIONS = 100
+PROXQP_MAX_INNER_ITERATIONS = 20
+DAQP_INFINITY = 1e30  # DAQP's "no bound"
 REGULARISATION = 1e-6  # mu: each level minimises ||A x - b||^2 + mu ||x||^2 (positive definite)
 
 
@@ -86,12 +89,13 @@ def _proxqp(
 
 def _polished(
     P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, z: np.ndarray
-) -> np.ndarray:
+) -> np.ndarray | None:
     """The exact optimum on the active set an iterative solver's answer z reveals (OSQP's
     polish), corrected by a few active-set steps where that set was off: one KKT solve
-    each, kept once primal and dual feasible. ADMM / ALM answers carry rounding that depends
-    on the arrays' alignment in memory (proxqp differs from call to call in the last bits);
-    the polished point is the same every time."""
+    each, kept once primal and dual feasible. proxqp's answers carry rounding that depends
+    on the heap's layout (the same QP differs from one request to the next in the last
+    bits); the polished point is the same every time. None when no set settles (a
+    degenerate vertex: more active rows than joints, or dependent ones)."""
     scale = 1.0 + np.abs(h)
     active = (h - G @ z) <= POLISH_ACTIVE * scale
     n = q.size
@@ -99,13 +103,13 @@ def _polished(
         A = G[active]
         m = A.shape[0]
         if m > n:
-            return z
+            return None
         K = np.zeros((n + m, n + m))
         K[:n, :n], K[:n, n:], K[n:, :n] = P, A.T, A
         try:
             solution = np.linalg.solve(K, np.concatenate([-q, h[active]]))
         except np.linalg.LinAlgError:
-            return z
+            return None
         x, multipliers = solution[:n], solution[n:]
         violation = (G @ x - h) / scale
         if violation.max(initial=-np.inf) > 1e-9:  # a bound the set missed: add the worst
@@ -114,7 +118,7 @@ def _polished(
             active[np.flatnonzero(active)[int(np.argmin(multipliers))]] = False
         else:
             return x
-    return z
+    return None
 
 
 @dataclass(slots=True)
@@ -230,7 +234,7 @@ class HierarchicalQP:
         self.tolerance = tolerance
         self.failed_levels: list[str] = []
         self.counts: Counter[str] = Counter()  # steps answered by the closed form and by the QPs
-        if solver == "daqp":
+        if solver in ("daqp", "proxqp"):  # proxqp's answers that no polish settles go to DAQP
             import daqp
 
             self._daqp_solve = daqp.solve
@@ -341,29 +345,48 @@ class HierarchicalQP:
         return np.asarray(solution) if flag >= 0 else None
 
     def _qp(self, P, q, C, c_low, c_high) -> np.ndarray:
-        """min 1/2 z'Pz + q'z s.t. c_low <= C z <= c_high, through qpsolvers (proxqp, osqp)."""
+        """min 1/2 z'Pz + q'z s.t. c_low <= C z <= c_high: on proxqp, or through qpsolvers on
+        osqp."""
         finite = np.isfinite(c_low)
         G = np.vstack([C, -C[finite]])
         h = np.concatenate([c_high, -c_low[finite]])
+        if self.solver == "proxqp":
+            return self._proxqp_polished(P, q, G, h, C, c_low, c_high)
         options: dict[str, Any] = {"eps_abs": self.tolerance, "eps_rel": 0.0}
         if self.solver == "osqp":
             # osqp wants CSC; build it once here rather than letting qpsolvers convert.
             P, G = sparse.csc_matrix(P), sparse.csc_matrix(G)
             options.update(max_iter=20000, eps_rel=self.tolerance)
 
-        # An ADMM/ALM solver can misjudge a tight degenerate QP: loosen, retry.
+        # An ADMM solver can misjudge a tight degenerate QP: loosen, retry.
         for _attempt in range(3):
-            if self.solver == "osqp":
-                with warnings.catch_warnings():
-                    # osqp 1.x announces a future default on every solve.
-                    warnings.simplefilter("ignore", PendingDeprecationWarning)
-                    z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
-            else:
-                z = _proxqp(P, q, G, h, options["eps_abs"])
+            with warnings.catch_warnings():
+                # osqp 1.x announces a future default on every solve.
+                warnings.simplefilter("ignore", PendingDeprecationWarning)
+                z = qpsolvers.solve_qp(P, q, G, h, solver=self.solver, **options)
             if z is not None:
-                return z if self.solver == "osqp" else _polished(P, q, G, h, z)
+                return z
             options["eps_abs"] *= 10.0
         raise InfeasibleStep(f"{self.solver} found no solution")
+
+    def _proxqp_polished(self, P, q, G, h, C, c_low, c_high) -> np.ndarray:
+        """proxqp's answer polished to the exact optimum of its active set. Where proxqp stops
+        short (its iterations are bounded) or no polish settles, DAQP (an exact active-set
+        solver) answers the same QP: the level's optimum either way, the same bits for the
+        same request (proxqp's own last bits follow the heap's layout)."""
+        z = _proxqp(P, q, G, h, self.tolerance)
+        x = None if z is None else _polished(P, q, G, h, z)
+        if x is not None:
+            return x
+        self.counts["DAQP after proxqp"] += 1
+        sense = np.zeros(c_high.size, np.int32)
+        lower = np.where(np.isfinite(c_low), c_low, -DAQP_INFINITY)
+        solution, _, flag, _ = self._daqp_solve(
+            P, q, C, c_high, lower, sense, primal_tol=self.tolerance, eps_prox=0.0
+        )
+        if flag < 0:
+            raise InfeasibleStep(f"proxqp and DAQP found no solution (DAQP exit flag {flag})")
+        return np.asarray(solution)
 
     def _solve_sequential(self, levels: list[Objective], hard: Constraints) -> np.ndarray:
         """Level by level on the remaining freedom x = x* + Z z, Z an orthonormal basis of the
