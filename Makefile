@@ -6,7 +6,7 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 BIN := $(VENV)/bin
 
-.PHONY: run test bench lock clean wheels-check
+.PHONY: run test test-stress bench lock clean wheels-check
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -35,7 +35,16 @@ test: $(BIN)/.dev
 	$(BIN)/ruff check solver schemas service
 	$(BIN)/ruff format --check solver schemas service
 	$(BIN)/mypy
-	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest -n 3 --dist loadfile
+	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest -n 3 --dist loadfile -p no:randomly
+
+# The test pass as the busiest CI machine would run it: beside a CPU load on both cores
+# (STRESS_LOAD busy processes) and in random order (pytest-randomly; its seed is printed, and
+# STRESS_SEED=<seed> repeats an order; default: a new one). STRESS_LOAD=0: random order only.
+STRESS_LOAD ?= 2
+STRESS_SEED ?= default
+test-stress: $(BIN)/.dev
+	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" scripts/stress.sh $(STRESS_LOAD) \
+		$(BIN)/python -m pytest -n 3 --dist loadfile --randomly-seed=$(STRESS_SEED)
 
 bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_jacobian.py

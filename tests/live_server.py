@@ -40,7 +40,7 @@ class LiveServer:
 
 
 @contextmanager
-def live_server(ready_seconds: float = 60.0, **settings: str) -> Iterator[LiveServer]:
+def live_server(ready_seconds: float = 240.0, **settings: str) -> Iterator[LiveServer]:
     """settings: TANDEM_* variables without the prefix, e.g. deadline="5"."""
     port = free_port()
     env = {**os.environ, "TANDEM_HOST": "127.0.0.1", "TANDEM_PORT": str(port), "TANDEM_LOG_LEVEL": "warning"}

@@ -61,3 +61,19 @@ def point_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     ab = b - a
     t = np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0)
     return float(np.linalg.norm(p - (a + t * ab)))
+
+
+def walled_approach(mode: str = "hqp", solver: str = "proxqp") -> dict:
+    """The square's arms asked to bring their parts together through a wall between them: an
+    approach the wall blocks (hqp creeps along it and fails as unreachable; pinv, whose
+    avoidance is a criterion, not a bound, fails in collision)."""
+    body = example("square_two_ur5")
+    body.update(mode=mode, solver=solver)
+    body["workcell"]["obstacles"] = [
+        {"type": "box", "pose": {"position": {"x": 0.5, "y": 0.0, "z": 0.4}},
+         "size": {"x": 0.05, "y": 2.0, "z": 1.2}}
+    ]
+    body["tasks"] = [{"type": "approach", "target": {"position": {"x": 0.0, "y": 0.0, "z": 0.05},
+                                                     "orientation": {"x": 0, "y": 1, "z": 0, "w": 0}}}]
+    body["secondary"]["obstacle_avoidance"] = True
+    return body

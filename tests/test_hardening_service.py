@@ -141,8 +141,10 @@ def test_big_bodies_are_validated_off_the_event_loop(server, tmp_path):
     latencies.sort()
     print(f"\n[figure] /healthz under 4 parallel {len(raw) / 1e6:.1f} MB bodies: {len(latencies)} probes, "
           f"median {latencies[len(latencies) // 2] * 1e3:.1f} ms, max {latencies[-1] * 1e3:.1f} ms")
-    # Every probe under 100 ms (the bodies are validated in a worker process; 11-15 ms worst here).
-    assert latencies[-1] < 0.1
+    # The bodies are validated in a worker process, so the event loop answers meanwhile: probes
+    # came back while the bodies were in flight (11-15 ms worst here, idle), and none waited for
+    # a body's validation (a second or more for 4 x 3 MB in the event loop).
+    assert len(latencies) >= 3 and latencies[-1] < 0.5
 
 
 def test_cheap_refusals_and_kinematics_do_not_wait_behind_plans(server):
@@ -154,13 +156,12 @@ def test_cheap_refusals_and_kinematics_do_not_wait_behind_plans(server):
         running = pool.submit(httpx.post, server.url + "/v1/plan", json=in_flight, timeout=30)
         time.sleep(0.3)  # the only planning thread is busy, and the queue holds nothing
         with httpx.Client(base_url=server.url, timeout=10) as client:
-            started = time.perf_counter()
             refused = client.post("/v1/plan", json=wrong_count)
-            refused_after = time.perf_counter() - started
+            refused_while_planning = not running.done()  # it did not wait for the plan
             evaluated = client.post("/v1/kinematics", json=kinematics)
             busy = client.post("/v1/plan", json=in_flight)
         assert running.result().status_code == 200
-    assert problem(refused, 422)["errors"][0]["loc"] == ["body", "start"] and refused_after < 0.5
+    assert problem(refused, 422)["errors"][0]["loc"] == ["body", "start"] and refused_while_planning
     assert evaluated.status_code == 200, evaluated.text
     assert problem(busy, 503) and busy.headers["retry-after"] == "1"
 

@@ -15,7 +15,7 @@ import pytest
 
 import schemas
 from live import LiveServer
-from planning import example, long_plan
+from planning import SLOW, example, long_plan
 from service.jobs.store import JobStore, JobStoreFull, Report
 from solver.plan import plan
 
@@ -24,7 +24,7 @@ FINISHED = ("succeeded", "failed", "cancelled")
 
 @pytest.fixture(scope="module")
 def server():
-    with LiveServer() as live:  # jobs in memory (conftest)
+    with LiveServer(**SLOW) as live:  # jobs in memory (conftest); long_plan() lasts seconds
         yield live
 
 
@@ -148,7 +148,7 @@ def test_each_task_end_reaches_the_event_stream_when_tasks_end_milliseconds_apar
 
 
 def test_cancel_a_running_and_a_queued_job_then_plan_again(tmp_path):
-    with LiveServer(TANDEM_JOBS_DB=str(tmp_path / "jobs.sqlite")) as live:
+    with LiveServer(TANDEM_JOBS_DB=str(tmp_path / "jobs.sqlite"), **SLOW) as live:
         running = _create(live.url, long_plan())
         queued = _create(live.url, long_plan())
         _wait(live.url, running, ("running",))
@@ -173,7 +173,7 @@ def test_cancel_a_running_and_a_queued_job_then_plan_again(tmp_path):
 
 def test_a_restart_keeps_finished_results_and_resumes_the_queue(tmp_path):
     database = str(tmp_path / "jobs.sqlite")
-    with LiveServer(TANDEM_JOBS_DB=database) as first:
+    with LiveServer(TANDEM_JOBS_DB=database, **SLOW) as first:
         finished = _create(first.url, example("square_two_ur5"))
         before = _wait(first.url, finished)
         interrupted = _create(first.url, long_plan())
@@ -293,7 +293,7 @@ def test_running_jobs_of_a_stopped_process_are_requeued(tmp_path):
 def test_an_event_stream_outlives_the_body_timeout():
     # The stream waits for the client to leave after its (empty) body: that wait is not the
     # body's, so TANDEM_BODY_TIMEOUT does not cut it.
-    with LiveServer(TANDEM_BODY_TIMEOUT="1") as live:
+    with LiveServer(TANDEM_BODY_TIMEOUT="1", **SLOW) as live:  # the plan: 2.15 s at least
         job_id = _create(live.url, long_plan())
         events = _events(live.url, job_id)
         assert events[-1][0] == "done" and events[-1][1]["status"] == "succeeded", events[-3:]

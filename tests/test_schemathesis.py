@@ -1,8 +1,8 @@
-"""Schemathesis against the live server's /openapi.json with every check on (positive data
-acceptance, ST202, included): no server error, no response that breaks the schema, every
-schema-valid request accepted, every invalid one refused. Bounded: 30 examples per operation,
-seed 7, an 8 s deadline per request, small plans. A valid plan slower than its deadline is a 504 by
-design (tests/schemathesis.toml allows it on the two planning operations); at most 2% may be.
+"""Schemathesis against the live server's /openapi.json, every operation, with every check on
+(positive data acceptance, ST202, included): no server error at all (no 5xx: a plan fails fast
+or is refused, it never grinds to its deadline's 504), no response that breaks the schema,
+every schema-valid request accepted, every invalid one refused. Bounded: 30 examples per
+operation, seed 7, an 8 s deadline per request, small plans; room for every job it queues.
 
 tests/schemathesis_hooks.py keeps positive cases to the server's cross-field rules that JSON
 Schema cannot state (joint counts, lower < upper, a real URDF, names that exist) and keeps
@@ -29,12 +29,10 @@ def test_schemathesis_all_checks_and_plans_reach_the_solver(tmp_path):
     rejected_file = tmp_path / "rejected.jsonl"
     env = {**os.environ, "SCHEMATHESIS_HOOKS": "schemathesis_hooks", "PYTHONPATH": str(TESTS),
            "TANDEM_SCHEMATHESIS_COUNTS": str(counts_file), "TANDEM_SCHEMATHESIS_REJECTED": str(rejected_file)}
-    with live_server(deadline="8", jobs_max="20") as server:
+    with live_server(deadline="8", jobs_max="5000", job_deadline="2") as server:
         result = subprocess.run(
             [schemathesis, "run", f"{server.url}/openapi.json", "--max-examples", "30", "--seed", "7",
              "--checks", "all", "--request-timeout", "20",
-             # an event stream lasts as long as its job (tests/test_jobs.py follows them)
-             "--exclude-operation-id", "jobEvents",
              # DELETE /v1/jobs/{id} cancels and keeps the job (API.md): a GET after it is a 200
              "--exclude-checks", "use_after_free"],
             capture_output=True, text=True, timeout=600, cwd=TESTS, env=env,
@@ -49,6 +47,5 @@ def test_schemathesis_all_checks_and_plans_reach_the_solver(tmp_path):
     rejected = rejected_file.read_text()[:3000] if rejected_file.exists() else ""
     assert result.returncode == 0, result.stdout[-6000:] + rejected
     assert positive_plans >= 100 and plans.get("200", 0) >= 0.9 * positive_plans, (plans, rejected)
-    timed_out = sum(n for key, n in counts.items() if key.endswith(" 504"))
-    print(f"schemathesis: {timed_out} answers were 504 (a plan slower than the deadline)")
-    assert timed_out <= max(2, 0.02 * positive_plans), (timed_out, rejected)
+    server_errors = {key: n for key, n in counts.items() if key.rsplit(" ", 1)[1].startswith("5")}
+    assert not server_errors, (server_errors, rejected)

@@ -35,12 +35,13 @@ def post_json(client, path: str, body: dict):
 
 
 def test_deadline_is_a_504_and_the_worker_is_freed():
-    with client_for(deadline=0.05) as client:
+    # 1,300 steps paused 5 ms each: 6.5 s of work at least, on any machine
+    with client_for(deadline=0.05, test_step_pause=0.005) as client:
         started = time.perf_counter()
-        response = post_json(client, "/v1/plan", example("screw_nut_bolt"))  # ~0.5 s of work
+        response = post_json(client, "/v1/plan", example("screw_nut_bolt"))
         assert response.status_code == 504
         assert response.headers["content-type"] == "application/problem+json"
-        assert time.perf_counter() - started < 1.0  # the work stopped at the deadline
+        assert time.perf_counter() - started < 1300 * 0.005  # the work stopped at the deadline
         assert client.app.state.runner.in_flight == 0
         assert client.post("/v1/kinematics", json=example_kinematics()).status_code == 200  # served again
 

@@ -1,0 +1,91 @@
+"""The same request gives the same trajectory, bit for bit, on one machine and backend
+(API.md), whatever a worker planned before it and however busy the server is: a set of
+succeeded and failed plans (hqp on each backend, and pinv) posted 5 times each, interleaved,
+four at a time, to a live server with 2 planning workers. And requests that used to grind to
+the deadline answer at once."""
+
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import random
+
+import httpx
+import pytest
+
+import schemas
+from live import LiveServer
+from planning import example, walled_approach
+from solver.errors import InvalidInput
+from solver.plan import plan
+
+ROUNDS = 5
+
+
+def _variant(name: str, **change) -> dict:
+    body = example(name)
+    body.update(change)
+    return body
+
+
+REQUESTS = {
+    "square, pinv": (_variant("square_two_ur5", mode="pinv"), "succeeded"),
+    "square, hqp on osqp": (_variant("square_two_ur5", mode="hqp", solver="osqp"), "succeeded"),
+    "reversal then mate, hqp on proxqp": (
+        _variant("reversal_then_mate", mode="hqp", solver="proxqp"), "succeeded"),
+    "walled approach, hqp on proxqp": (walled_approach("hqp", "proxqp"), "failed"),
+    "walled approach, hqp on daqp": (walled_approach("hqp", "daqp"), "failed"),
+    "walled approach, pinv": (walled_approach("pinv"), "failed"),
+}
+
+
+def _answer(url: str, name: str) -> tuple[str, str]:
+    response = httpx.post(url + "/v1/plan", json=REQUESTS[name][0], timeout=120)
+    assert response.status_code == 200, response.text[:500]
+    trajectory = response.json()
+    trajectory["metrics"].pop("compute_time")  # the one field that is the clock's
+    return name, json.dumps(trajectory, sort_keys=True)
+
+
+def test_the_same_request_gives_the_same_points_whatever_ran_before():
+    order = []
+    for round_ in range(ROUNDS):
+        names = list(REQUESTS)
+        random.Random(round_).shuffle(names)
+        order += names
+    answers: dict[str, set[str]] = {name: set() for name in REQUESTS}
+    with LiveServer(TANDEM_PLAN_THREADS="2", TANDEM_QUEUE_SIZE="8") as live:
+        with concurrent.futures.ThreadPoolExecutor(4) as pool:
+            for name, answer in pool.map(lambda n: _answer(live.url, n), order):
+                answers[name].add(answer)
+    for name, (_, status) in REQUESTS.items():
+        assert len(answers[name]) == 1, f"{name}: {len(answers[name])} different answers"
+        trajectory = json.loads(next(iter(answers[name])))
+        assert trajectory["status"] == status, (name, trajectory.get("reason"))
+    failed = [json.loads(next(iter(answers[n]))) for n, (_, s) in REQUESTS.items() if s == "failed"]
+    print("\n[figure] " + "; ".join(f"{t['mode']} {t['failure']['kind']}, {len(t['points'])} points"
+                                    for t in failed))
+
+
+@pytest.mark.parametrize("mode", ["pinv", "hqp"])
+def test_a_self_clearance_no_arm_can_keep_is_refused_naming_the_field(mode):
+    """999 m between the links of one arm (a schemathesis case that ground 30 s to a 504): no
+    two bodies of a UR5 are ever that far apart, so the request is a 422 before planning."""
+    body = walled_approach(mode)
+    body["secondary"].update(self_clearance=999.0, self_motion="constrained")
+    with pytest.raises(InvalidInput) as refused:
+        plan(schemas.PlanRequest.model_validate(body))
+    assert refused.value.loc == ("secondary", "self_clearance") and "can never hold" in str(refused.value)
+
+
+@pytest.mark.parametrize("solver", ["proxqp", "daqp"])
+def test_a_blocked_approach_fails_as_unreachable_within_two_stall_windows(solver):
+    """hqp keeps the wall as a hard bound and creeps along it: it fails once a stall window
+    (2 s of plan time, 200 steps) closes under 5 % of what it commanded, decided within two
+    windows, whatever the machine's speed."""
+    steps: list[int] = []
+    trajectory = plan(schemas.PlanRequest.model_validate(walled_approach("hqp", solver)),
+                      progress=lambda progress: steps.append(progress.steps))
+    assert trajectory.status == "failed" and trajectory.failure.kind == "unreachable"
+    assert "commanded rate" in trajectory.reason
+    assert max(steps) <= 2 * 200
