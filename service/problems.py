@@ -190,12 +190,12 @@ def use_problem_media_type(schema: dict) -> dict:
     for path in schema.get("paths", {}).values():
         for operation in path.values():
             for status, response in operation.get("responses", {}).items():
-                content = response.get("content", {})
-                if str(status)[0] in "45" and "application/json" in content:
-                    content[PROBLEM_MEDIA_TYPE] = {
-                        "schema": {"$ref": "#/components/schemas/Problem"}
+                # every error is problem+json, also on routes whose answer is another type
+                # (an event stream's 404)
+                if str(status)[0] in "45" and response.get("content"):
+                    response["content"] = {
+                        PROBLEM_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}
                     }
-                    del content["application/json"]
     schema.get("components", {}).get("schemas", {}).pop("HTTPValidationError", None)
     schema.get("components", {}).get("schemas", {}).pop("ValidationError", None)
     return schema

@@ -450,20 +450,30 @@ class Clearance:
         self.reach = torso + reach
         return levers
 
-    def largest_self_distance(self) -> float:
-        """A bound on the distance between any two bodies of one arm, in any configuration:
-        each lies within the arm's reach (torso included) plus its own extent of the arm's
-        base, or, fixed to the base, within its offset and extent of it."""
-        wc, far = self.workcell, 0.0
+    def _farthest(self) -> list[float]:
+        """Per arm, a bound on how far any of its bodies is from its base, in any
+        configuration: the arm's reach (torso included) plus the body's extent, or, fixed to
+        the base, its offset and extent."""
+        wc, far = self.workcell, [0.0] * len(self.workcell.arms)
         for body, extent in zip(self.links, self._link_extent):
             centre = np.zeros(3) if body.center is None else body.center
             if body.joint_id:
-                far = max(far, self.reach + float(extent))
+                reach = self.reach + float(extent)
             else:  # placed in the world at the arm's base
                 base = wc.arms[body.arm].base
-                offset = float(np.linalg.norm(base.actInv(body.local.act(centre))))
-                far = max(far, offset + float(extent))
-        return 2.0 * far
+                reach = float(np.linalg.norm(base.actInv(body.local.act(centre)))) + float(extent)
+            far[body.arm] = max(far[body.arm], reach)
+        return far
+
+    def largest_self_distance(self) -> float:
+        """A bound on the distance between two bodies of one arm, in any configuration."""
+        return 2.0 * max(self._farthest(), default=0.0)
+
+    def largest_arm_distance(self) -> float:
+        """A bound on the distance between a body of one arm and one of the other."""
+        first, second = self.workcell.arms[0].base, self.workcell.arms[1].base
+        bases = float(np.linalg.norm(first.translation - second.translation))
+        return bases + sum(self._farthest())
 
     def evaluate(self, within: float | tuple[float, float, float] = np.inf) -> Nearby:
         """The proximities of pairs closer than `within` (one distance, or one per kind:

@@ -337,6 +337,13 @@ def workcell_clearance(
         self_check = SelfCheck(_metres(secondary.self_clearance), tuple(allowed), q0)
     clearance = Clearance(workcell, _obstacles(request.workcell), self_check, deadline)
     check_allowed([body.name for body in clearance.links], allowed)
+    arm_clearance = _metres(secondary.arm_clearance)
+    if secondary.arm_clearance is not False and arm_clearance > clearance.largest_arm_distance():
+        raise InvalidInput(
+            ("secondary", "arm_clearance"),
+            f"{arm_clearance:g} m can never hold: the two arms' bodies are never more than "
+            f"{clearance.largest_arm_distance():.3g} m apart",
+        )
     return clearance
 
 

@@ -16,6 +16,8 @@ cross-field rules the schema cannot state
 - `workcell.model` (one robot with two tips) a real two-tip URDF (a waist, two 6-joint arms);
   exactly one of `robots` / `model` (null is neither);
 - `timing.limits[].joint` and `secondary.absolute[].robot` name joints / robots that exist;
+- a numeric `secondary.self_clearance` / `arm_clearance` 0 m (a clearance larger than the
+  bodies can ever be apart is a 422 naming the field: 999 m between two UR5 links);
   `workcell.allowed_collisions` entries name bodies that exist (the first robot's gripper);
 
 size (the run must stay within minutes on 2 cores)
@@ -264,8 +266,13 @@ def _fix_workcell(body: dict, path: str) -> list[str]:
         for limit, floor in (("velocity", 0.5), ("acceleration", 1.0)):
             if override.get(limit) is not None:
                 override[limit] = max(override[limit], floor)
-    for constraint in (body.get("secondary") or {}).get("absolute") or []:
+    secondary = body.get("secondary") or {}
+    for constraint in secondary.get("absolute") or []:
         _fix_absolute(constraint, names)
+    for name in ("self_clearance", "arm_clearance"):
+        clearance = secondary.get(name)
+        if isinstance(clearance, (int, float)) and not isinstance(clearance, bool):
+            secondary[name] = 0.0  # what any arm can keep, however small
     return joints
 
 

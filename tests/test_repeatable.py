@@ -67,15 +67,18 @@ def test_the_same_request_gives_the_same_points_whatever_ran_before():
                                     for t in failed))
 
 
+@pytest.mark.parametrize("field", ["self_clearance", "arm_clearance"])
 @pytest.mark.parametrize("mode", ["pinv", "hqp"])
-def test_a_self_clearance_no_arm_can_keep_is_refused_naming_the_field(mode):
-    """999 m between the links of one arm (a schemathesis case that ground 30 s to a 504): no
-    two bodies of a UR5 are ever that far apart, so the request is a 422 before planning."""
+def test_a_clearance_no_arm_can_keep_is_refused_naming_the_field(mode, field):
+    """999 m between the links of one arm, or 625 m between the arms (schemathesis cases that
+    ground to a 504): no two bodies of these UR5s are ever that far apart, so the request is a
+    422 before planning."""
     body = walled_approach(mode)
-    body["secondary"].update(self_clearance=999.0, self_motion="constrained")
+    body["secondary"].update({field: 999.0 if field == "self_clearance" else 625.0,
+                              "self_motion": "constrained"})
     with pytest.raises(InvalidInput) as refused:
         plan(schemas.PlanRequest.model_validate(body))
-    assert refused.value.loc == ("secondary", "self_clearance") and "can never hold" in str(refused.value)
+    assert refused.value.loc == ("secondary", field) and "can never hold" in str(refused.value)
 
 
 @pytest.mark.parametrize("solver", ["proxqp", "daqp"])
