@@ -14,9 +14,10 @@ another CPU's last bits can tip such a decision, which moves that step's answer 
 EPSILON, and the joint path keeps the offset (the null space does not pull it back; TOPP-RA's
 times follow the path). Measured sensitivity, max |now - recorded| / EPSILON over the
 examples under this machine's kernels, OPENBLAS_CORETYPE=Sandybridge and =Prescott (Haswell,
-Sandybridge and Katmai kernels; positions and times): daqp 0.6, proxqp (polished to its
-active set) 2.6, osqp (ADMM, unpolished) 19. The tolerance is 50 EPSILON on daqp and proxqp
-and 200 EPSILON on osqp: ten times the worst seen, or more. A real change of behaviour is far
+Sandybridge and Katmai kernels; positions and times): daqp 0.6, proxqp 52 (polished to its
+active set, or answered by DAQP where it stops short: which of the two answers a degenerate
+level can flip with the last bits), osqp (ADMM, unpolished) 19. The tolerance is 50 EPSILON
+on daqp and 200 EPSILON on proxqp and osqp: four times the worst seen, or more. A real change of behaviour is far
 above it: position_gain changed by 1 % moves the screw by 740 EPSILON and the reversal by
 11,000 EPSILON on every backend, and pinv's square by 170 times its tolerance."""
 
@@ -37,7 +38,7 @@ VARIANTS = {"pinv": {"mode": "pinv"}, "pinv-projected": {"mode": "pinv", "second
             "hqp-osqp": {"mode": "hqp", "solver": "osqp"}}
 EPSILON = 1e-7  # hqp's solver tolerance (solver/resolve/hqp.py: HierarchicalQP, ACTIVE_TOLERANCE)
 TOLERANCE = {"pinv": 1e-9, "pinv-projected": 1e-9, "hqp-daqp": 50 * EPSILON,
-             "hqp-proxqp": 50 * EPSILON, "hqp-osqp": 200 * EPSILON}  # rad and s, per sample
+             "hqp-proxqp": 200 * EPSILON, "hqp-osqp": 200 * EPSILON}  # rad and s, per sample
 
 
 def request(name: str, variant: str) -> dict:
