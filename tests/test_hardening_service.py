@@ -76,7 +76,9 @@ def test_made_up_methods_and_paths_do_not_grow_the_metrics(server):
         for i in range(100):
             client.get(f"/no/such/path/{i}")
         text = client.get("/metrics").text
-    assert len(text.splitlines()) == len(before.splitlines()) and len(text) < 20_000, \
+    # No new series (the module's server has served other tests before: its size is theirs;
+    # the values' digits may grow a little)
+    assert len(text.splitlines()) == len(before.splitlines()) and len(text) < len(before) + 1000, \
         f"/metrics grew from {len(before)} to {len(text)} bytes"
     print(f"\n[figure] /metrics after 500 made-up methods and 100 made-up paths: {len(before)} -> {len(text)} bytes")
     assert 'tandem_requests_total{method="other",route="/healthz",status="405"} 501.0' in text
