@@ -56,6 +56,7 @@ bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_carry.py
 	$(BIN)/python bench/bench_jobs.py
 	$(BIN)/python bench/bench_sweep.py
+	$(BIN)/python bench/bench_cells.py
 
 # Every runtime wheel the lock pins, on Linux x86-64 and aarch64 and macOS arm64, for CPython
 # 3.11, 3.12 and 3.13 (pip download --only-binary=:all: per platform; needs the index).

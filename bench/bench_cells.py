@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 import cells  # noqa: E402
 from live import LiveServer  # noqa: E402
 
+LIMIT_ROUNDING = 1e-9  # rad (m): a limit crossed by less is rounding (as the service counts it)
 TIMEOUT = 120.0  # s a client waits for one answer (the service's deadline is shorter)
 
 
@@ -56,6 +57,15 @@ def generate(pairs, per_task: int, seed: int) -> list[cells.Cell]:
                     out.append(cell)
                     break
     return out
+
+
+def _saved(cell: cells.Cell) -> dict:
+    fields = ("pair", "tier", "task", "seed", "request", "expected", "cause", "note")
+    return {k: getattr(cell, k) for k in fields}
+
+
+def _cell(saved: dict) -> cells.Cell:
+    return cells.Cell(**{**saved, "pair": tuple(saved["pair"])})
 
 
 def _pose(d: dict) -> pin.SE3:
@@ -125,6 +135,8 @@ def run(server_url: str, plan_cells: list[cells.Cell], modes) -> list[dict]:
                     answer = response.json()
                     failure = answer.get("failure") or {}
                     row.update(
+                        warnings=answer.get("warnings", []),
+                        limit_violation=answer["metrics"]["max_joint_limit_violation"],
                         status=answer["status"],
                         kind=failure.get("kind"),
                         cause=failure.get("cause"),
@@ -144,15 +156,30 @@ def run(server_url: str, plan_cells: list[cells.Cell], modes) -> list[dict]:
 
 
 def _as_expected(cell: cells.Cell, row: dict) -> bool:
-    if cell.expected == "succeeded":
-        return row["status"] == "succeeded" and not row.get("end_check")
-    if cell.expected == "start_limits" and row["mode"] == "hqp":
-        return row["status"] == "succeeded"  # hqp's recovery brings the start inside
+    if cell.expected == "succeeded":  # and runnable: pinv's succeeded may cross a limit
+        return (
+            row["status"] == "succeeded"
+            and not row.get("end_check")
+            and row.get("limit_violation", 0.0) <= LIMIT_ROUNDING
+        )
+    if cell.expected in ("start_limits", "joint_limits") and row["mode"] == "pinv":
+        # pinv has no hard limits (API.md v1.1): its answer must say they are crossed
+        said = any("joint limits exceeded" in w for w in row.get("warnings", []))
+        return said or row["kind"] in ("start_limits", "joint_limits")
     if row["status"] != "failed":
         return False
     if cell.cause is not None and row.get("cause") == cell.cause:
         return True
     return row["kind"] == cell.expected and (cell.cause is None or row.get("cause") in (None, cell.cause))
+
+
+def _outcome(row: dict) -> str:
+    if row["status"] == "succeeded" and row.get("limit_violation", 0.0) > LIMIT_ROUNDING:
+        return "succeeded past a limit"
+    if row.get("end_check"):
+        return "succeeded off its target"
+    kind = row.get("kind") or row["status"]
+    return f"{kind}/{row['cause']}" if row.get("cause") else kind
 
 
 def percentile(values, p: float) -> float:
@@ -179,7 +206,7 @@ def report(rows: list[dict]) -> str:
             totals[(mode, tier)][1] += len(tier_rows)
             cols.append(f"{good}/{len(tier_rows)}")
         kinds = Counter(
-            f"{r['task']}:{r.get('kind') or r['status']}" for r in group if not r["ok"]
+            f"{r['task']}:{_outcome(r)}" for r in group if not r["ok"]
         )
         lines.append(f"{pair:16s} {mode:5s} {cols[0]:>10s} {cols[1]:>10s} {cols[2]:>11s}  "
                      + ", ".join(f"{k} x{v}" for k, v in sorted(kinds.items())))
@@ -207,11 +234,18 @@ def main() -> None:
     parser.add_argument("--pairs", nargs="*", default=None, help="e.g. ur5+ur5 panda+panda")
     parser.add_argument("--modes", nargs="*", default=["hqp", "pinv"])
     parser.add_argument("--json", type=Path, default=None, help="write every row here")
+    parser.add_argument("--save", type=Path, default=None, help="write the cells built here")
+    parser.add_argument("--load", type=Path, default=None, help="plan the cells saved here")
     args = parser.parse_args()
     pairs = cells.PAIRS if not args.pairs else [tuple(p.split("+")) for p in args.pairs]
     started = time.perf_counter()
-    plan_cells = generate(pairs, args.cells, args.seed)
+    if args.load:
+        plan_cells = [_cell(d) for d in json.loads(args.load.read_text())]
+    else:
+        plan_cells = generate(pairs, args.cells, args.seed)
     print(f"{len(plan_cells)} cells built and checked in {time.perf_counter() - started:.0f} s", flush=True)
+    if args.save:
+        args.save.write_text(json.dumps([_saved(c) for c in plan_cells]))
     with LiveServer() as server:
         rows = run(server.url, plan_cells, args.modes)
     if args.json:

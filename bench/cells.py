@@ -87,7 +87,8 @@ LINK_RADIUS = 0.04  # m: the gripper capsule (flange to part) and the PUMA's lin
 def _mesh_uris(xml: str) -> list[str]:
     import re
 
-    return sorted(set(re.findall(r'<mesh[^>]*filename="([^"]+)"', xml)))
+    collisions = re.findall(r"<collision.*?</collision>", xml, flags=re.S)
+    return sorted({uri for block in collisions for uri in re.findall(r'<mesh[^>]*filename="([^"]+)"', block)})
 
 
 def description(kind: ArmKind) -> dict:
@@ -111,6 +112,35 @@ def description(kind: ArmKind) -> dict:
     }
 
 
+def narrowed(kind: ArmKind, arm: ArmModel, q: np.ndarray, half_range: float) -> dict:
+    """The arm's description with each joint's limits at q +- half_range."""
+    if kind.urdf is None:  # the catalog's DH table, sent as DH
+        from solver.catalog import _PUMA560, _PUMA560_ACCELERATION, _PUMA560_VELOCITY
+
+        links = [
+            {"a": a, "alpha": alpha, "d": d, "joint_type": "revolute", "lower": float(x - half_range),
+             "upper": float(x + half_range), "velocity": v, "acceleration": acc}
+            for (a, alpha, d, _, _), v, acc, x in zip(_PUMA560, _PUMA560_VELOCITY, _PUMA560_ACCELERATION, q)
+        ]
+        return {"dh": {"convention": "standard", "links": links}}
+    import xml.etree.ElementTree as ET
+
+    out = description(ARM_KINDS[kind.name].__class__(kind.name, kind.urdf, kind.base_link, kind.tip_link, None))
+    root = ET.fromstring(out["urdf"]["xml"])
+    names = [arm.model.names[j] for j in range(1, arm.model.njoints)]
+    for joint in root.findall("joint"):
+        if joint.get("name") in names:
+            x = q[names.index(joint.get("name"))]
+            joint.find("limit").set("lower", repr(float(x - half_range)))
+            joint.find("limit").set("upper", repr(float(x + half_range)))
+    out["urdf"]["xml"] = ET.tostring(root, encoding="unicode")
+    if kind.name == "panda":
+        from solver.catalog import PANDA_ACCELERATION
+
+        out["urdf"]["acceleration"] = list(PANDA_ACCELERATION)
+    return out
+
+
 @dataclass
 class Body:
     name: str
@@ -118,6 +148,7 @@ class Body:
     joint: int  # the arm model's joint it moves with
     placement: pin.SE3  # in that joint's frame
     hand: bool  # on the arm's last joint
+    exact: object = None  # the shape itself (a mesh's BVH); None: `shape` is exact
 
 
 def _hull(geometry):
@@ -174,14 +205,14 @@ class ArmModel:
         self.flange = tip_frame.placement  # in the last joint's frame
         self.bodies = [
             Body(
-                f"{g.name}",
+                model.frames[g.parentFrame].name,
                 _hull(g.geometry),
                 g.parentJoint,
                 g.placement,
                 g.parentJoint == self.last_joint,
+                g.geometry,
             )
             for g in geometry.geometryObjects
-            if g.parentJoint > 0 or True
         ]
         self.model = model
         self._add_tool()
@@ -339,29 +370,44 @@ class Pair:
                 best = min(best, _distance(a.shape, pa, b.shape, pb))
         return best
 
-    def obstacle_distance(self, q: np.ndarray, shape, pose) -> float:
+    def obstacle_distance(self, q: np.ndarray, shape, pose, exact: bool = False) -> float:
+        """The least distance from the arms' bodies to an obstacle (hulls; `exact`: the
+        meshes themselves)."""
+        return min(d for _, d in self.obstacle_distances(q, shape, pose, exact))
+
+    def obstacle_distances(self, q: np.ndarray, shape, pose, exact: bool = False):
+        """(arm index, link name) and its distance to an obstacle, every body."""
         self.update(q)
-        best = math.inf
-        for arm, base in zip(self.arms, self.bases):
+        out = []
+        for index, (arm, base) in enumerate(zip(self.arms, self.bases)):
             for body, p in zip(arm.bodies, arm.body_poses(base)):
-                best = min(best, _distance(body.shape, p, shape, pose))
-        return best
+                geometry = body.exact if exact and body.exact is not None else body.shape
+                out.append(((index, body.name), _distance(geometry, p, shape, pose)))
+        return out
 
     def limit_margin(self, q: np.ndarray) -> float:
         """The least distance to a position limit, as a fraction of that joint's range."""
         span = self.upper - self.lower
         return float(np.min(np.minimum(q - self.lower, self.upper - q) / span))
 
-    def workcell(self, obstacles=(), arm_link_radius: float = LINK_RADIUS) -> dict:
+    def workcell(
+        self, obstacles=(), arm_link_radius: float = LINK_RADIUS, limits_about=None, half_range: float = 0.0
+    ) -> dict:
+        """The request's workcell; `limits_about` (a configuration): every joint's limits
+        narrowed to it +- half_range (the arms then sent as URDF or DH of their own)."""
         robots = []
-        for name, kind_name, base in zip(("left", "right"), self.names, self.bases):
+        for index, (name, kind_name, base) in enumerate(zip(("left", "right"), self.names, self.bases)):
             kind = ARM_KINDS[kind_name]
+            arm_description = description(kind)
+            if limits_about is not None:
+                q = self.parts(np.asarray(limits_about))[index]
+                arm_description = narrowed(kind, self.arms[index], q, half_range)
             quaternion = pin.Quaternion(base.rotation)
             x, y, z = (float(v) for v in base.translation)
             robots.append(
                 {
                     "name": name,
-                    "description": description(kind),
+                    "description": arm_description,
                     "base": {
                         "position": {"x": x, "y": y, "z": z},
                         "orientation": {
@@ -716,24 +762,34 @@ def infeasible_cell(first: str, second: str, cause: str, seed: int) -> Cell | No
         request["workcell"]["obstacles"] = [Obstacle(center, 0.03).schema()]
         return Cell(base.pair, "infeasible", cause, seed, request, "start_collision", note="obstacle through a link")
     if cause == "start_limits":
-        # arm 1's second joint 0.1 rad past its upper limit (pinv has no recovery motion;
-        # hqp brings it back inside and plans on)
+        # arm 1's first joint 0.3 rad past its upper limit, and a sphere where arm 1's tool is
+        # once that joint is back on its limit: hqp's recovery (that joint alone, back to its
+        # limit) is blocked. pinv has no hard limits: its answer says they are crossed.
         q = q0.copy()
-        q[1] = pair.upper[1] + 0.1
+        q[0] = pair.upper[0] + 0.3
+        on_limit = q.copy()
+        on_limit[0] = pair.upper[0]
+        t1, _ = pair.tools(on_limit)
+        sphere = Obstacle(t1.translation.copy(), 0.04)
+        shape, pose = coal.Sphere(sphere.radius), coal.Transform3s(np.eye(3), sphere.center)
+        if pair.obstacle_distance(q, shape, pose) < 0.02 or pair.arm_distance(q) < 0.02:
+            return None
         request["start"] = [float(v) for v in q]
-        return Cell(base.pair, "infeasible", cause, seed, request, "start_limits", note="hqp: recovers")
+        request["workcell"]["obstacles"] = [sphere.schema()]
+        return Cell(base.pair, "infeasible", cause, seed, request, "start_limits", note="recovery blocked")
     if cause == "reach":
         target = base.request["tasks"][0]["target"]
         target["position"] = {"x": 0.0, "y": 0.0, "z": 4.0}
         return Cell(base.pair, "infeasible", cause, seed, request, "unreachable", "reach", note="T_R 4 m")
     if cause == "joint_limits":
-        # a screw of more turns than the two last joints' ranges, and a turn beyond
-        span = (pair.upper[pair.split - 1] - pair.lower[pair.split - 1]) + (pair.upper[-1] - pair.lower[-1])
-        turns = span / (2 * math.pi) + 1.5
+        # every joint held within 0.1 rad of its start (the arms sent with those limits), and
+        # a half-turn screw: T_R's rotation is at most the sum of the joints' rotations (the
+        # angle of a product of rotations is at most the sum of theirs), 2.4 rad or less < pi
+        request["workcell"] = pair.workcell(limits_about=q0, half_range=0.1)
         request["tasks"] = [
-            {"type": "screw", "axis": {"x": 0, "y": 0, "z": 1}, "pitch": 0.0, "turns": turns, "angular_speed": 2.0}
+            {"type": "screw", "axis": {"x": 0, "y": 0, "z": 1}, "pitch": 0.0, "turns": 0.5}
         ]
-        return Cell(base.pair, "infeasible", cause, seed, request, "joint_limits", "joint_limits", note=f"{turns:.2f} turns")
+        return Cell(base.pair, "infeasible", cause, seed, request, "joint_limits", "joint_limits", note="joints +-0.1 rad, half a turn")
     if cause == "obstacle":
         # a wall between the bases, past both tools at the start; the target brings them 3 cm apart
         pair.update(q0)
@@ -744,6 +800,7 @@ def infeasible_cell(first: str, second: str, cause: str, seed: int) -> Cell | No
         if pair.obstacle_distance(q0, shape, pose) <= 0.02:
             return None
         request["workcell"]["obstacles"] = [wall.schema()]
+        request["secondary"]["obstacle_avoidance"] = True
         request["tasks"] = [
             {"type": "approach", "target": _pose_dict(pin.SE3(pin.utils.rotate("x", math.pi), np.array([0.0, 0.0, 0.03])))}
         ]

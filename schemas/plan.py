@@ -503,6 +503,8 @@ class Ros2JointTrajectory(BaseModel):
 
 
 FailureKind = Literal[
+    "start_collision",
+    "start_limits",
     "unreachable",
     "stalled",
     "tracking",
@@ -516,6 +518,9 @@ FailureKind = Literal[
 ]
 
 
+UnreachableCause = Literal["reach", "singular", "joint_limits", "clearance"]
+
+
 class Failure(BaseModel):
     """Why a plan failed, as a record: the returned points are the checked prefix, at rest."""
 
@@ -527,6 +532,12 @@ class Failure(BaseModel):
         description="time_from_start where the returned trajectory stops because of it, s."
     )
     detail: str = Field(description="What failed and why, in plain English (as in reason).")
+    cause: UnreachableCause | None = Field(
+        default=None,
+        description="Why a goal is unreachable (kind 'unreachable'): 'reach' (beyond the arms' "
+        "reach), 'singular' (an arm stretched: J_R loses rank), 'joint_limits' (joints named in "
+        "detail), 'clearance' (body pairs named in detail); null when none was found.",
+    )
 
 
 class Trajectory(BaseModel):

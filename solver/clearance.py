@@ -451,19 +451,36 @@ class Clearance:
         return levers
 
     def _farthest(self) -> list[float]:
-        """Per arm, a bound on how far any of its bodies is from its base, in any
-        configuration: the arm's reach (torso included) plus the body's extent, or, fixed to
-        the base, its offset and extent."""
-        wc, far = self.workcell, [0.0] * len(self.workcell.arms)
+        """Per arm (and the shared torso, index SHARED), a bound on how far any of its bodies
+        is from its base (a shared model's: the first shared joint), in any configuration:
+        the arm's reach (torso included) plus the body's extent, or, fixed to the base, its
+        offset and extent."""
+        wc, far = self.workcell, [0.0] * (SHARED + 1)
         for body, extent in zip(self.links, self._link_extent):
             centre = np.zeros(3) if body.center is None else body.center
             if body.joint_id:
                 reach = self.reach + float(extent)
             else:  # placed in the world at the arm's base
-                base = wc.arms[body.arm].base
+                base = wc.shared_base if wc.shared else wc.arms[body.arm].base
                 reach = float(np.linalg.norm(base.actInv(body.local.act(centre)))) + float(extent)
             far[body.arm] = max(far[body.arm], reach)
         return far
+
+    def tool_separation_bound(self) -> float | None:
+        """A bound on the distance between the two tools (the held parts' frames) in any
+        configuration: the bases' distance and each arm's length to its tool (joint offsets,
+        tip, tool, prismatic strokes). None for a shared model (its torso moves both)."""
+        wc = self.workcell
+        if len(wc.shared):
+            return None
+        total = float(np.linalg.norm(wc.arms[0].base.translation - wc.arms[1].base.translation))
+        for arm, part in zip(wc.arms, wc.arm_slices):
+            total += sum(float(np.linalg.norm(j.placement.translation)) for j in arm.chain.joints)
+            total += float(np.linalg.norm((arm.chain.tip * arm.tool).translation))
+            strokes = np.maximum(np.abs(wc.lower[part]), np.abs(wc.upper[part]))
+            kinds = [j.kind for j in arm.chain.joints]
+            total += float(sum(x for x, k in zip(strokes, kinds) if k == "prismatic"))
+        return total
 
     def largest_self_distance(self) -> float:
         """A bound on the distance between two bodies of one arm, in any configuration."""
@@ -471,9 +488,13 @@ class Clearance:
 
     def largest_arm_distance(self) -> float:
         """A bound on the distance between a body of one arm and one of the other."""
-        first, second = self.workcell.arms[0].base, self.workcell.arms[1].base
+        wc, far = self.workcell, self._farthest()
+        if wc.shared:  # both measured from the first shared joint (and its offset)
+            offset = float(np.linalg.norm(wc.shared[0].placement.translation))
+            return 2.0 * (max(far) + offset)
+        first, second = wc.arms[0].base, wc.arms[1].base
         bases = float(np.linalg.norm(first.translation - second.translation))
-        return bases + sum(self._farthest())
+        return bases + far[0] + far[1]
 
     def evaluate(self, within: float | tuple[float, float, float] = np.inf) -> Nearby:
         """The proximities of pairs closer than `within` (one distance, or one per kind:

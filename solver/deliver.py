@@ -122,6 +122,9 @@ def deliver(
 ) -> Delivered:
     """Time each segment, sample, verify; cut to the checked prefix while a promise breaks."""
     delivery = _Delivery(request, workcell, clearance, specs, outcome, max_points, deadline)
+    if not delivery.segments:  # failed before any task: the start, at rest
+        delivery.at_start(outcome.path[0])
+        return delivery.delivered()
     delivery.keep_the_planners_prefix()
     if not delivery.integration:
         delivery.time_segments()
@@ -179,6 +182,16 @@ class _Delivery:
         )
         points = outcome.path[segment.start_index : segment.end_index + 1]
         return SegmentPath(points, tau, keep_speed, _rests(segment.reference, tau))
+
+    def at_start(self, q0: np.ndarray) -> None:
+        self.timed = _sampled(
+            [rest_piece(q0, 0.0, 0)], self.workcell.dof, self.period, 1, self.deadline
+        )
+        self.bounds: list[tuple[int, int]] = []
+        timed = self.timed
+        self.verdict = self.verifier.check(
+            timed.times, timed.positions, timed.velocities, timed.accelerations, [], self.deadline
+        )
 
     def keep_the_planners_prefix(self) -> None:
         """The planner stopped in the last segment: keep what is clear and on the path."""

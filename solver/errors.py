@@ -58,14 +58,25 @@ NO_DEADLINE = Deadline(None)
 
 class Failure:
     """Why a plan failed, as a record (turned into text only at the wire). `kind` is one of
-    API.md's: unreachable, stalled, tracking, joint_limits, collision, infeasible, timing,
-    numerical, step_limit. `task` indexes the request's tasks (-1: the recovery motion);
-    `time` is where the returned trajectory stops because of it (set after timing)."""
+    API.md's: start_collision, start_limits, unreachable, stalled, tracking, joint_limits,
+    collision, infeasible, timing, numerical, step_limit. `task` indexes the request's tasks
+    (-1: the recovery motion; None: before any); `time` is where the returned trajectory stops
+    because of it (set after timing); `cause`, an unreachable goal's reason: reach, singular,
+    joint_limits or clearance (None: none found)."""
 
-    __slots__ = ("kind", "task", "time", "detail")
+    __slots__ = ("kind", "task", "time", "detail", "cause")
 
-    def __init__(self, kind: str, task: int | None, detail: str, time: float | None = None):
-        self.kind, self.task, self.detail, self.time = kind, task, detail, time
+    def __init__(
+        self,
+        kind: str,
+        task: int | None,
+        detail: str,
+        time: float | None = None,
+        cause: str | None = None,
+    ):
+        self.kind, self.task, self.detail, self.time, self.cause = kind, task, detail, time, cause
 
     def __repr__(self) -> str:
-        return f"Failure({self.kind!r}, {self.task!r}, {self.detail!r}, {self.time!r})"
+        return (
+            f"Failure({self.kind!r}, {self.task!r}, {self.detail!r}, {self.time!r}, {self.cause!r})"
+        )

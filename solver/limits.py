@@ -217,6 +217,10 @@ class DistanceDampers:
     selves: bool = False
     self_safety: float = 0.0  # d_s for an arm's own links: the requested clearance (m)
     self_influence: float = 0.05  # d_i - d_s for them (m): they sit closer than other pairs
+    body_names: tuple[str, ...] = ()  # Clearance.links' names, for the active bounds
+
+    def _name(self, link: int) -> str:
+        return self.body_names[link] if link < len(self.body_names) else f"link {link}"
 
     @property
     def any(self) -> bool:
@@ -231,6 +235,15 @@ class DistanceDampers:
             self.self_safety + self.self_influence if self.selves else -math.inf,
         )
 
+    @property
+    def kept_clearances(self) -> tuple[float, float, float]:
+        """The distance each kind of pair keeps (obstacle, arm, self; -inf: not kept)."""
+        return (
+            self.obstacle_safety if self.obstacles else -math.inf,
+            self.arm_safety if self.arms else -math.inf,
+            self.self_safety if self.selves else -math.inf,
+        )
+
     def constraint(self, state: StepState, dt: float) -> Inequalities | None:
         nearby = state.nearby
         if not (nearby.obstacles or nearby.arms or nearby.selves):
@@ -242,10 +255,11 @@ class DistanceDampers:
                 if gap < self.influence:  # d_dot = -n^T J_a qdot >= -xi gap / d_i
                     rows.append(hit.normal @ state.link_point_jacobian(hit.a, hit.point_a))
                     bounds.append(self.speed * gap / self.influence)
-                    sources.append(ActiveBound(f"obstacle {hit.b} / link {hit.a}", "distance"))
-        for kind, on, safety, influence, hits in (
-            ("arms", self.arms, self.arm_safety, self.influence, nearby.arms),
-            ("self", self.selves, self.self_safety, self.self_influence, nearby.selves),
+                    name = f"{self._name(hit.a)} – obstacle {hit.b}"
+                    sources.append(ActiveBound(name, "distance"))
+        for on, safety, influence, hits in (
+            (self.arms, self.arm_safety, self.influence, nearby.arms),
+            (self.selves, self.self_safety, self.self_influence, nearby.selves),
         ):
             if not on:
                 continue
@@ -256,7 +270,8 @@ class DistanceDampers:
                     J_b = state.link_point_jacobian(hit.b, hit.point_b)
                     rows.append(-hit.normal @ (J_b - J_a))
                     bounds.append(self.speed * gap / influence)
-                    sources.append(ActiveBound(f"{kind} {hit.a} / {hit.b}", "distance"))
+                    name = f"{self._name(hit.a)} – {self._name(hit.b)}"
+                    sources.append(ActiveBound(name, "distance"))
         if not rows:
             return None
         return Inequalities(np.vstack(rows), np.array(bounds), sources)

@@ -145,7 +145,10 @@ def secondary_tasks(request: schemas.PlanRequest, workcell: Workcell, q0: np.nda
 
 
 def hard_limits(
-    request: schemas.PlanRequest, workcell: Workcell, settings: PlannerSettings
+    request: schemas.PlanRequest,
+    workcell: Workcell,
+    settings: PlannerSettings,
+    body_names: tuple[str, ...] = (),
 ) -> list[Limit]:
     """hqp's limits: the joints' position, velocity and acceleration bounds, and the dampers
     on the distances the request keeps."""
@@ -163,6 +166,7 @@ def hard_limits(
         arm_safety=_metres(secondary.arm_clearance),
         selves=secondary.self_clearance is not False,
         self_safety=_metres(secondary.self_clearance),
+        body_names=body_names,
     )
     return [speed, dampers] if dampers.any else [speed]
 
@@ -256,7 +260,11 @@ def _trajectory(
         status="failed" if failure else "succeeded",
         reason=failure.detail if failure else None,
         failure=schemas.Failure(
-            kind=failure.kind, task=failure.task, time=failure.time, detail=failure.detail
+            kind=failure.kind,
+            task=failure.task,
+            time=failure.time,
+            detail=failure.detail,
+            cause=failure.cause,
         )
         if failure
         else None,
@@ -313,7 +321,8 @@ def build_planner(
     limits: list[Limit] = []
     resolver: Resolver
     if request.mode == "hqp":
-        limits = hard_limits(request, workcell, settings)
+        names = tuple(body.name for body in clearance.links)
+        limits = hard_limits(request, workcell, settings, names)
         tasks.append(Damping(workcell.dof))
         resolver = HQPResolver(request.solver, settings.step)
     else:
@@ -369,9 +378,11 @@ def plan(
     metrics = trajectory_metrics(
         delivered.timed, delivered.verdict, delivered.segments, compute_started=started
     )
-    warnings = [
-        f"{arm.name}: {arm.geometry_warning}" for arm in workcell.arms if arm.geometry_warning
-    ] + list(delivered.warnings)
+    warnings = (
+        [f"{arm.name}: {arm.geometry_warning}" for arm in workcell.arms if arm.geometry_warning]
+        + list(outcome.warnings)
+        + list(delivered.warnings)
+    )
     if request.mode == "pinv" and metrics.max_joint_limit_violation > LIMIT_ROUNDING:
         warnings.append(
             f"joint limits exceeded by up to {metrics.max_joint_limit_violation:.3g} (pinv mode "

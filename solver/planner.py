@@ -139,6 +139,19 @@ class PathOutcome:
     )  # (K,) segment index of each point (a segment's first point is the previous end)
     segments: list[SegmentOutcome]
     failure: Failure | None
+    warnings: list[str] = field(default_factory=list)
+
+
+RETRIED = frozenset({"tracking", "infeasible"})  # failures a slower reference may avoid
+MIN_SPEED = 1.0 / 8.0  # the slowest share of a task's speed a retry plans at
+AT_LIMIT = 1e-3  # rad (m) from a position limit: a joint counted at it
+SINGULAR = 0.05  # J_R's smallest singular value under which an arm counts as stretched
+HELD_WITHIN = 0.01  # m beyond a pair's kept clearance: the pair counted as holding it
+
+
+def _held_pairs(active: Sequence[ActiveBound]) -> list[str]:
+    """The body pairs whose distance dampers bound the step (sorted)."""
+    return sorted({bound.source for bound in active if bound.kind == "distance"})
 
 
 def _blocking(active: Sequence[ActiveBound]) -> str:
@@ -186,6 +199,13 @@ class Planner:
                 *(getattr(x, "proximity_ranges", unused) for x in [*self.tasks, *self.limits]),
             )
         )
+        self.kept_clearances = tuple(
+            max(kept)
+            for kept in zip(
+                unused,
+                *(getattr(x, "kept_clearances", unused) for x in [*self.tasks, *self.limits]),
+            )
+        )
         self.deadline = NO_DEADLINE
         self.progress: ProgressCallback | None = None
         self.step_pause = 0.0
@@ -218,17 +238,19 @@ class Planner:
         self.deadline, self.progress, self.step_pause = deadline, progress, step_pause
         self._tasks_done, self._task_count = 0, len(tasks)
         self._path, self._tau, self._segment_of_point = [q0.copy()], [0.0], [0]
+        self.warnings: list[str] = []
         self.velocity = np.zeros(self.workcell.dof)  # the last step's joint velocity
         segments: list[SegmentOutcome] = []
-        failure = None
+        failure = self._start_collision(q0) or self._beyond_reach(tasks)
         wc, speed = self.workcell, self._speed_bounds()
-        if speed is not None and (np.any(q0 > wc.upper) or np.any(q0 < wc.lower)):
+        outside = np.any(q0 > wc.upper) or np.any(q0 < wc.lower)
+        if failure is None and speed is not None and outside:
             outcome, failure = self._recover(speed)
             segments.append(outcome)
         for index, task in enumerate(tasks):
             if failure:
                 break
-            outcome, failure = _Segment(self, index, task).run()
+            outcome, failure = self._segment(index, task)
             segments.append(outcome)
             self._tasks_done = index + 1
             self._report()
@@ -238,7 +260,99 @@ class Planner:
             np.array(self._segment_of_point),
             segments,
             failure,
+            self.warnings,
         )
+
+    def _segment(self, index: int, task: TaskSpec) -> tuple[SegmentOutcome, Failure | None]:
+        """One task; a reference it could not track (or no step could follow) is planned
+        again from the task's start at half the speed, while the step budget allows: the
+        reference is slowed, not lost. The timed trajectory keeps the slower time law."""
+        mark, velocity = len(self._path), self.velocity.copy()
+        speed = 1.0
+        while True:
+            outcome, failure = _Segment(self, index, task, speed).run()
+            slower = speed / 2
+            retry = (
+                failure is not None
+                and failure.kind in RETRIED
+                and slower >= MIN_SPEED
+                and outcome.reference is not None
+                and mark + 2 * outcome.reference.duration / self.settings.step
+                < self.settings.max_steps
+            )
+            if not retry:
+                break
+            del self._path[mark:], self._tau[mark:], self._segment_of_point[mark:]
+            self.velocity = velocity.copy()
+            speed = slower
+        if speed < 1.0:
+            label = f"task {index} ({task.type})"
+            held = "held" if failure is None else "still not held"
+            self.warnings.append(
+                f"{label}: planned at {speed:g} of its speed (at full speed the path could not "
+                f"be tracked within the limits; {held} at that speed)"
+            )
+        return outcome, failure
+
+    def _collision(self, q: np.ndarray) -> str | None:
+        """What collides at q (the closest colliding pair), or None."""
+        wc = self.workcell
+        pin.forwardKinematics(wc.model, wc.data, q)
+        for kind, distance in enumerate(self.clearance.collision_distances()):
+            if distance is not None and distance < 0.0:
+                return self.clearance.collision_detail(kind, distance)
+        return None
+
+    def held_pairs(self, q: np.ndarray) -> list[str]:
+        """The pairs within HELD_WITHIN of the clearance a task or limit keeps them at, closest
+        first (at most three), named with their distances."""
+        if max(self.kept_clearances) == -math.inf:
+            return []
+        wc, clearance = self.workcell, self.clearance
+        pin.forwardKinematics(wc.model, wc.data, q)
+        within = tuple(kept + HELD_WITHIN for kept in self.kept_clearances)
+        nearby = clearance.evaluate(within)
+        names = [
+            (hit.distance, f"{clearance.links[hit.a].name} – obstacle {hit.b}")
+            for hit in nearby.obstacles
+        ] + [
+            (hit.distance, f"{clearance.links[hit.a].name} – {clearance.links[hit.b].name}")
+            for hit in [*nearby.arms, *nearby.selves]
+        ]
+        return [f"{name} ({distance * 1e3:.0f} mm)" for distance, name in sorted(names)[:3]]
+
+    def _start_collision(self, q0: np.ndarray) -> Failure | None:
+        """The start in collision: the plan fails before any task."""
+        collision = self._collision(q0)
+        if collision is None:
+            return None
+        return Failure("start_collision", None, f"the start configuration collides: {collision}")
+
+    def _beyond_reach(self, tasks: Sequence[TaskSpec]) -> Failure | None:
+        """A target T_R farther than the arms' tools can ever be apart (the bases' distance
+        and each arm's reach): the plan fails before any task."""
+        reach = self.clearance.tool_separation_bound()
+        if reach is None:
+            return None
+        for index, task in enumerate(tasks):
+            poses = (
+                [task.target]
+                if isinstance(task, ApproachSpec)
+                else list(task.waypoints)
+                if isinstance(task, MoveSpec)
+                else []
+            )
+            for pose in poses:
+                distance = float(np.linalg.norm(pose.translation))
+                if distance > reach:
+                    return Failure(
+                        "unreachable",
+                        index,
+                        f"task {index} ({task.type}): its target puts the parts {distance:.3g} m "
+                        f"apart; the arms can never hold them more than {reach:.3g} m apart",
+                        cause="reach",
+                    )
+        return None
 
     def _speed_bounds(self) -> JointSpeedBounds | None:
         return next((lim for lim in self.limits if isinstance(lim, JointSpeedBounds)), None)
@@ -263,6 +377,7 @@ class Planner:
         start_index = len(self._path) - 1
         v, a, h = speed.velocity, speed.acceleration, self.settings.step
         qdot = self.velocity
+        collision = None
         for _ in range(self.settings.max_steps):
             self.deadline.check()
             excess = np.where(q > wc.upper, q - wc.upper, np.where(q < wc.lower, q - wc.lower, 0.0))
@@ -270,19 +385,27 @@ class Planner:
                 break
             # Head back at the speed that brakes to rest on the limit; others come to rest.
             wanted = -np.sign(excess) * np.minimum(v, np.sqrt(2 * a * np.abs(excess)))
-            qdot = np.clip(wanted, qdot - a * h, qdot + a * h)
-            q = q + h * qdot
-            inside = (q <= wc.upper) & (q >= wc.lower) & (excess != 0.0)
-            q = np.where(inside & (np.abs(qdot) < a * h), np.clip(q, wc.lower, wc.upper), q)
-            qdot = np.where(inside & (np.abs(qdot) < a * h), 0.0, qdot)
+            qdot_next = np.clip(wanted, qdot - a * h, qdot + a * h)
+            q_next = q + h * qdot_next
+            inside = (q_next <= wc.upper) & (q_next >= wc.lower) & (excess != 0.0)
+            settle = inside & (np.abs(qdot_next) < a * h)
+            q_next = np.where(settle, np.clip(q_next, wc.lower, wc.upper), q_next)
+            collision = self._collision(q_next)
+            if collision is not None:  # the way back inside is blocked: stop short of it
+                qdot = np.zeros_like(qdot)
+                break
+            q, qdot = q_next, np.where(settle, 0.0, qdot_next)
             self._append(q.copy(), 0.0, -1)
         self.velocity = qdot
         outside = [
             n for n, x, lo, hi in zip(wc.joint_names, q, wc.lower, wc.upper) if x > hi or x < lo
         ]
+        blocked = f" (bringing them back would collide: {collision})" if collision else ""
         failure = (
             Failure(
-                "joint_limits", -1, f"recovery: {', '.join(outside)} still outside their limits"
+                "start_limits",
+                -1,
+                f"recovery: {', '.join(outside)} still outside their limits{blocked}",
             )
             if outside
             else None
@@ -291,16 +414,18 @@ class Planner:
             -1, "recovery", start_index, len(self._path) - 1, failure is None, 0.0, 0.0, None
         ), failure
 
-    def phase(self, task: TaskSpec, start: KinematicState) -> Follow | Approach | Carry:
+    def phase(
+        self, task: TaskSpec, start: KinematicState, speed: float = 1.0
+    ) -> Follow | Approach | Carry:
         """The segment's primary: a reference from where the last task ended, an approach,
-        or a carry (T_R held where it starts, the object along its world reference)."""
+        or a carry (T_R held where it starts, the object along its world reference);
+        `speed`: the share of the task's speeds its reference runs at."""
         settings = self.settings
+        linear, angular = task.linear_speed * speed, task.angular_speed * speed
         gains = np.repeat([settings.position_gain, settings.orientation_gain], 3)
         if isinstance(task, CarrySpec):
             carried = start.tool_poses[0] * task.offset
-            path = MoveReference(
-                carried, list(task.waypoints), task.linear_speed, task.angular_speed, settings.step
-            )
+            path = MoveReference(carried, list(task.waypoints), linear, angular, settings.step)
             return Carry(start.relative_pose.copy(), task.offset, path, gains)
         relative = start.relative_pose.copy()
         if isinstance(task, ApproachSpec):
@@ -312,13 +437,7 @@ class Planner:
                 settings.orientation_gain,
             )
         if isinstance(task, MoveSpec):
-            move = MoveReference(
-                relative,
-                list(task.waypoints),
-                task.linear_speed,
-                task.angular_speed,
-                settings.step,
-            )
+            move = MoveReference(relative, list(task.waypoints), linear, angular, settings.step)
             return Follow(move, gains)
         screw = ScrewReference(
             relative,
@@ -326,8 +445,8 @@ class Planner:
             task.point,
             task.pitch,
             task.turns,
-            task.angular_speed,
-            task.linear_speed,
+            angular,
+            linear,
         )
         return Follow(screw, gains)
 
@@ -335,12 +454,12 @@ class Planner:
 class _Segment:
     """One task's integration, step by step, and the progress it keeps."""
 
-    def __init__(self, planner: Planner, index: int, task: TaskSpec):
+    def __init__(self, planner: Planner, index: int, task: TaskSpec, speed: float = 1.0):
         settings = self.settings = planner.settings
         self.planner, self.index, self.task = planner, index, task
         self.q = planner._path[-1].copy()
         self.start_index = len(planner._path) - 1
-        self.phase = planner.phase(task, KinematicState(planner.workcell, self.q))
+        self.phase = planner.phase(task, KinematicState(planner.workcell, self.q), speed)
         self.reference = None if isinstance(self.phase, Approach) else self.phase.reference
         self.label = f"task {index} ({task.type})"
         self.diagnostics = SegmentDiagnostics() if planner.resolver.reports else None
@@ -417,17 +536,24 @@ class _Segment:
             "joint_limits" if blocked else "tracking",
             self.index,
             f"{self.label}: could not follow the {self._path_name} (error {position:.3g} m, "
-            f"{orientation:.3g} rad at t = {self.tau:.2f} s of {self.reference.duration:.2f} s)"
-            f"{blocked}",
+            f"{orientation:.3g} rad, {self._along} of the way){blocked}",
         )
         return True
+
+    @property
+    def _along(self) -> str:
+        """How far along its reference the segment is (a share: the reference's own clock is
+        not the returned trajectory's)."""
+        duration = self.reference.duration if self.reference is not None else 0.0
+        return f"{min(self.tau / duration, 1.0):.0%}" if duration > 0 else "0%"
 
     def _step(self, state: StepState, primary: list[Task], window: Window) -> Step | None:
         """The resolver's step; None (and the failure) when it finds no joint velocity."""
         try:
             step = self.planner.step(state, primary, window)
         except InfeasibleStep as error:
-            detail = f"the hard constraints cannot all hold at t = {self.tau:.2f} s ({error})"
+            where = f"{self._along} of the way" if self.reference is not None else "here"
+            detail = f"the hard constraints cannot all hold {where} ({error})"
             self.failure = Failure("infeasible", self.index, f"{self.label}: {detail}")
             return None
         if not math.isfinite(step.qdot @ step.qdot):  # a NaN or inf (or beyond 1e154)
@@ -502,9 +628,9 @@ class _Segment:
             return Failure(
                 "joint_limits" if blocked else "stalled",
                 self.index,
-                f"{self.label}: stopped at t = {self.tau:.2f} s of its "
-                f"{self.reference.duration:.2f} s {self._path_name} ({errors} from the final "
-                f"waypoint){blocked or '; no joint motion could follow it further'}",
+                f"{self.label}: stopped {self._along} of the way along its {self._path_name} "
+                f"({errors} from the final waypoint)"
+                f"{blocked or '; no joint motion could follow it further'}",
             )
         aim = "target" if self.reference is None else "final waypoint"
         creeping = (
@@ -513,12 +639,37 @@ class _Segment:
             if self.creeping
             else ""
         )
+        cause, why = self._unreachable_cause()
         return Failure(
-            "joint_limits" if blocked else "unreachable",
+            "unreachable",
             self.index,
-            f"{self.label}: stalled {errors} from its {aim}{creeping}"
-            f"{blocked or '; the target may be out of reach'}",
+            f"{self.label}: stalled {errors} from its {aim}{creeping}{why}",
+            cause=cause,
         )
+
+    def _unreachable_cause(self) -> tuple[str | None, str]:
+        """Why a goal-seeking segment stopped short: joints at their limits, pairs held at
+        their clearance, or J_R losing rank (an arm stretched), in that order."""
+        planner, q = self.planner, self.q
+        wc = planner.workcell
+        joints = blocked_joints(self.recent_active) or [
+            name
+            for name, x, lo, hi in zip(wc.joint_names, q, wc.lower, wc.upper)
+            if x >= hi - AT_LIMIT or x <= lo + AT_LIMIT
+        ]
+        if joints:
+            return "joint_limits", f"; blocked by the position limits of {', '.join(joints)}"
+        pairs = _held_pairs(self.recent_active) or planner.held_pairs(q)
+        if pairs:
+            return "clearance", f"; held by the clearance of {', '.join(pairs)}"
+        state = planner.state(q, np.zeros(wc.dof))
+        smallest = float(np.linalg.svd(state.relative_jacobian(), compute_uv=False)[-1])
+        if smallest < SINGULAR:
+            return (
+                "singular",
+                f"; an arm is stretched: J_R's smallest singular value is {smallest:.2g}",
+            )
+        return None, "; the target may be out of reach"
 
     def _outcome(self) -> tuple[SegmentOutcome, Failure | None]:
         if self.failure and self.tracking:  # stopped on the way: the distance left to the goal

@@ -101,12 +101,14 @@ def spheres_beside_links(workcell, q, rng, gaps) -> list:
 def test_obstacle_dampers_are_minus_the_distance_rate_and_skip_pairs_out_of_range(workcell, rng):
     """Per link-obstacle pair with gap d - d_s below the influence: a row G with G qdot the
     minus the distance's rate (G = -grad d by FD of coal), h = speed gap / influence, named
-    'obstacle k / link i'; pairs nearby but farther give no row (they are there to skip)."""
-    dampers = DistanceDampers(obstacles=True)
+    '<robot>/<link> – obstacle k'; pairs nearby but farther give no row (they are there to
+    skip)."""
     skipped = checked = 0
     while checked < 4:
         q = random_positions(workcell, rng)
         clearance = Clearance(workcell, spheres_beside_links(workcell, q, rng, [0.02, 0.06, 0.2]))
+        names = tuple(body.name for body in clearance.links)
+        dampers = DistanceDampers(obstacles=True, body_names=names)
         state = state_at(workcell, q, clearance)
         part = dampers.constraint(state, 0.01)
         hits = state.nearby.obstacles
@@ -116,7 +118,7 @@ def test_obstacle_dampers_are_minus_the_distance_rate_and_skip_pairs_out_of_rang
         G, h, sources = part.G.copy(), part.h.copy(), list(part.sources)
         rows = [x for x in hits if x.distance - dampers.obstacle_safety < dampers.influence]
         skipped += len(hits) - len(rows)
-        assert [str(s) for s in sources] == [f"obstacle {x.b} / link {x.a}" for x in rows]
+        assert [str(s) for s in sources] == [f"{names[x.a]} – obstacle {x.b}" for x in rows]
         assert all(s.kind == "distance" for s in sources)
         for row, bound, hit in zip(G, h, rows):
             body, obstacle = clearance.links[hit.a], clearance.obstacles[hit.b]
@@ -130,10 +132,12 @@ def test_obstacle_dampers_are_minus_the_distance_rate_and_skip_pairs_out_of_rang
 @pytest.mark.parametrize("safety", [0.0, 0.03])
 def test_arm_dampers_are_minus_the_distance_rate(workcell, rng, safety):
     """Per arm pair with gap d - d_s below the influence: G = -grad d (FD of coal's distance
-    between the two bodies), h = speed gap / influence, named 'arms i / j'; farther pairs
-    nearby give no row; without `obstacles` no obstacle rows even with spheres near."""
-    dampers = DistanceDampers(arms=True, arm_safety=safety)
+    between the two bodies), h = speed gap / influence, named '<robot>/<link> – <robot>/<link>';
+    farther pairs nearby give no row; without `obstacles` no obstacle rows even with spheres
+    near."""
     bare = Clearance(workcell, [])
+    names = tuple(body.name for body in bare.links)
+    dampers = DistanceDampers(arms=True, arm_safety=safety, body_names=names)
     skipped = 0
     for q in close_arm_configurations(workcell, rng, 3, high=max(dampers.proximity_ranges)):
         state = state_at(workcell, q, bare)
@@ -142,7 +146,8 @@ def test_arm_dampers_are_minus_the_distance_rate(workcell, rng, safety):
         hits = state.nearby.arms
         rows = [x for x in hits if x.distance - safety < dampers.influence]
         skipped += len(hits) - len(rows)
-        assert [str(s) for s in part.sources] == [f"arms {x.a} / {x.b}" for x in rows]
+        assert [str(s) for s in part.sources] == [f"{names[x.a]} – {names[x.b]}" for x in rows]
+        assert all(s.source.startswith("left/") and " – right/" in s.source for s in part.sources)
         for row, bound, hit in zip(G, h, rows):
             a, b = bare.links[hit.a], bare.links[hit.b]
             assert (a.arm, b.arm) == (0, 1)
@@ -153,7 +158,7 @@ def test_arm_dampers_are_minus_the_distance_rate(workcell, rng, safety):
     q = close_arm_configurations(workcell, rng, 1, high=max(dampers.proximity_ranges))[0]
     with_spheres = Clearance(workcell, spheres_beside_links(workcell, q, rng, [0.02]))
     part = dampers.constraint(state_at(workcell, q, with_spheres), 0.01)
-    assert part.sources and all(s.source.startswith("arms ") for s in part.sources)
+    assert part.sources and all(" – obstacle" not in s.source for s in part.sources)
 
 
 def test_dampers_ask_nothing_out_of_range_and_have_the_documented_range(workcell):
@@ -178,7 +183,7 @@ def test_obstacle_damper_is_minus_the_distance_rate_when_overlapping(workcell):
     center = (a + b) / 2 + side * (bare.links[2].radius + 0.05 - 0.01)
     clearance = Clearance(workcell, [obstacle_body("sphere", {"center": center, "radius": 0.05})])
     part = DistanceDampers(obstacles=True).constraint(state_at(workcell, q, clearance), 0.01)
-    row = part.G[[str(s) for s in part.sources].index("obstacle 0 / link 2")].copy()
+    row = part.G[[str(s) for s in part.sources].index("link 2 – obstacle 0")].copy()
     gradient = distance_gradient(workcell, clearance.links[2], clearance.obstacles[0], q)
     assert coal_distance(workcell, clearance.links[2], clearance.obstacles[0], q) < 0
     np.testing.assert_allclose(row, -gradient, atol=ATOL)
@@ -245,7 +250,7 @@ def test_active_reports_bounds_then_tight_rows(rng):
 def test_active_records_read_as_the_diagnostics_name_them(workcell, rng):
     """On a real step: the left elbow 1 mrad below its upper limit is bounded by its position
     ('left/elbow_joint position upper'), a sphere 3 cm from link 3 by its damper
-    ('obstacle 0 / link 3'); a gave-up level reads '<name> (solver gave up)'."""
+    ('<its body> – obstacle 0', by name); a gave-up level reads '<name> (solver gave up)'."""
     q = np.array([0.0, -1.5, math.pi - 1e-3, -1.5, -1.5, 0.0] * 2)
     pin.forwardKinematics(workcell.model, workcell.data, q)
     bare = Clearance(workcell, [])
@@ -255,10 +260,11 @@ def test_active_records_read_as_the_diagnostics_name_them(workcell, rng):
     clearance = Clearance(workcell, [obstacle_body("sphere", {"center": center, "radius": 0.05})])
     state = state_at(workcell, q, clearance)
     speed = workcell_speed_bounds(workcell)
-    merged = Constraints.of(
-        [speed.constraint(state, 0.01), DistanceDampers(obstacles=True).constraint(state, 0.01)]
-    )
-    row = [str(s) for s in merged.row_sources].index("obstacle 0 / link 3")
+    names = tuple(body.name for body in clearance.links)
+    dampers = DistanceDampers(obstacles=True, body_names=names)
+    merged = Constraints.of([speed.constraint(state, 0.01), dampers.constraint(state, 0.01)])
+    link = f"{names[3]} – obstacle 0"
+    row = [str(s) for s in merged.row_sources].index(link)
     elbow = workcell.joint_names.index("left/elbow_joint")
     x = np.zeros(workcell.dof)
     x[elbow] = merged.upper[elbow]
@@ -268,7 +274,7 @@ def test_active_records_read_as_the_diagnostics_name_them(workcell, rng):
     assert merged.G[row] @ x == pytest.approx(merged.h[row], abs=1e-12)
     names = [str(a) for a in merged.active(x, np.array([elbow]), np.array([], int), 1e-9)]
     assert names[0] == "left/elbow_joint position upper"
-    assert "obstacle 0 / link 3" in names[1:]
+    assert link in names[1:] and link.startswith("left/")
     assert str(ActiveBound("clearance_limits_posture", "gave_up")) == (
         "clearance_limits_posture (solver gave up)"
     )

@@ -130,3 +130,20 @@ def test_bad_shared_models_are_422s_naming_the_field():
         compared = client.post("/v1/compare", json=body)
         assert compared.status_code == 200, compared.text
         assert {compared.json()[m]["status"] for m in ("pinv", "hqp")} == {"succeeded"}
+
+
+def test_clearances_no_shared_model_can_keep_are_422s_naming_the_field():
+    """A torso's bodies count against both arms' bounds (once a 500: the shared bodies had no
+    place among the arms' reaches); a clearance within them still plans."""
+    with TestClient(app) as client:
+        for field, metres in (("arm_clearance", 910.0), ("self_clearance", 67.0)):
+            body = _torso_screw("hqp")
+            body["secondary"][field] = metres
+            for path in ("/v1/plan", "/v1/compare"):
+                response = client.post(path, json=body)
+                assert response.status_code == 422, response.text
+                assert response.json()["errors"][0]["loc"][-2:] == ["secondary", field], response.text
+        body = _torso_screw("hqp")
+        body["secondary"]["arm_clearance"] = 0.01
+        response = client.post("/v1/plan", json=body)
+        assert response.status_code == 200 and response.json()["status"] == "succeeded", response.text

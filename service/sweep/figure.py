@@ -20,6 +20,8 @@ import pyarrow as pa
 from .spec import Sweep
 
 SHORT = {  # what failed, short enough for a cell
+    "start_collision": "start c.",
+    "start_limits": "start l.",
     "unreachable": "reach",
     "stalled": "stall",
     "tracking": "track",

@@ -388,12 +388,31 @@ class HierarchicalQP:
             raise InfeasibleStep(f"proxqp and DAQP found no solution (DAQP exit flag {flag})")
         return np.asarray(solution)
 
+    def _feasible_start(self, hard: Constraints) -> np.ndarray:
+        """The joint velocity closest to rest within the hard constraints (the box, then
+        G x <= h). A moving arm's acceleration bounds can exclude rest: levels started there
+        would meet the box only at the final clip, which breaks rows the QPs kept (a distance
+        damper, the primary). Where no point keeps them all, the box is kept and the rows
+        rest violates are held where they are (no level makes them worse)."""
+        x = np.clip(np.zeros(hard.lower.size), hard.lower, hard.upper)
+        if not hard.G.size or np.all(hard.G @ x <= hard.h):
+            return x
+        n = x.size
+        C = np.vstack([np.eye(n), hard.G])
+        c_low = np.concatenate([hard.lower, np.full(hard.h.size, -np.inf)])
+        c_high = np.concatenate([hard.upper, hard.h])
+        try:
+            z = self._qp(np.eye(n), np.zeros(n), C, c_low, c_high)
+        except InfeasibleStep:
+            return x
+        return np.clip(z, hard.lower, hard.upper)
+
     def _solve_sequential(self, levels: list[Objective], hard: Constraints) -> np.ndarray:
         """Level by level on the remaining freedom x = x* + Z z, Z an orthonormal basis of the
         null space of every row solved so far: higher levels keep their values exactly and
-        each QP starts from a feasible point (z = 0)."""
+        each QP starts from a feasible point (z = 0): the first from _feasible_start."""
         n = hard.lower.size
-        x = np.zeros(n)
+        x = self._feasible_start(hard)
         Z = np.eye(n)
         solved_rows = np.zeros((0, n))
         for level in levels:

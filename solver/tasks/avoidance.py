@@ -36,6 +36,11 @@ class ObstacleAvoidance:
         (NOT_NEEDED: that kind not at all)."""
         return (self.influence, NOT_NEEDED, NOT_NEEDED)
 
+    @property
+    def kept_clearances(self) -> tuple[float, float, float]:
+        """The distance it keeps per kind (obstacle, arm, self; NOT_NEEDED: none)."""
+        return (0.0, NOT_NEEDED, NOT_NEEDED)
+
     def rows(self, state: StepState) -> TaskRows | None:
         """Lewis eq. 14: z_iO = -n_hat / d per link near an obstacle (here gain sum over its
         obstacles of -n_hat (1/d - 1/d_i), m/s), on the point Jacobian of its closest point."""
@@ -76,6 +81,10 @@ class ArmClearance:
     def proximity_ranges(self) -> tuple[float, float, float]:
         return (NOT_NEEDED, self.clearance + self.influence, NOT_NEEDED)
 
+    @property
+    def kept_clearances(self) -> tuple[float, float, float]:
+        return (NOT_NEEDED, self.clearance, NOT_NEEDED)
+
     @staticmethod
     def pairs(state: StepState) -> list[Proximity]:
         return state.nearby.arms
@@ -106,6 +115,10 @@ class SelfClearance(ArmClearance):
     @property
     def proximity_ranges(self) -> tuple[float, float, float]:
         return (NOT_NEEDED, NOT_NEEDED, self.clearance + self.influence)
+
+    @property
+    def kept_clearances(self) -> tuple[float, float, float]:
+        return (NOT_NEEDED, NOT_NEEDED, self.clearance)
 
     @staticmethod
     def pairs(state: StepState) -> list[Proximity]:

@@ -1,0 +1,57 @@
+"""The tutorial case (examples/approach_screw_two_panda.json): two catalog Pandas facing each
+other, approach then a screw, from a collision-free start, planned in both modes by a live
+server. Checked with bench/cells.py's independent model (pinocchio and coal on the original
+URDF and meshes): the start is clear, every sample within the limits, and the last sample's
+T_R at the screw's end."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from live import LiveServer
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "bench"))
+import cells  # noqa: E402
+from bench_cells import final_target  # noqa: E402
+
+EXAMPLE = json.loads((ROOT / "examples" / "approach_screw_two_panda.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def server():
+    with LiveServer() as live:
+        yield live
+
+
+def _pair() -> cells.Pair:
+    base = EXAMPLE["workcell"]["robots"][1]["base"]["position"]
+    return cells.Pair("panda", "panda", base["x"], base["y"])
+
+
+def test_the_tutorial_start_is_clear_and_inside_the_limits():
+    pair, q0 = _pair(), np.array(EXAMPLE["start"])
+    assert pair.arm_distance(q0) > 0.05
+    assert pair.limit_margin(q0) > 0.05
+    assert [r["description"] for r in EXAMPLE["workcell"]["robots"]] == [{"catalog": "panda"}] * 2
+
+
+@pytest.mark.parametrize("mode", ["pinv", "hqp"])
+def test_two_pandas_approach_then_screw_in_both_modes(server, mode):
+    response = httpx.post(server.url + "/v1/plan", json={**EXAMPLE, "mode": mode}, timeout=120)
+    assert response.status_code == 200, response.text
+    answer = response.json()
+    assert answer["status"] == "succeeded", answer["reason"]
+    pair = _pair()
+    Q = np.array([p["positions"] for p in answer["points"]])
+    assert np.all(Q >= pair.lower - 1e-9) and np.all(Q <= pair.upper + 1e-9)
+    cell = cells.Cell(("panda", "panda"), "tutorial", "screw", 0, EXAMPLE)
+    error = pin.log6(pair.relative(Q[-1]).inverse() * final_target(cell)).vector
+    assert np.linalg.norm(error[:3]) < 2e-3 and np.linalg.norm(error[3:]) < 2e-2, error
