@@ -231,6 +231,14 @@ class Robot(Strict):
     link_radius: Length | list[Length] = Field(
         default=0.05, description="Capsule radius of every link, or one per link."
     )
+    srdf: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=1_000_000,
+        description="A MoveIt SRDF of this robot: its <disable_collisions link1 link2/> pairs "
+        "join workcell.allowed_collisions as '<robot>/<link>' pairs (pairs naming a link "
+        "with no body here, such as a Panda's fingers, are skipped).",
+    )
     collision: Literal["auto", "urdf", "capsules"] = Field(
         default="auto",
         description="The collision model: 'urdf', the URDF's <collision> elements (catalog "

@@ -33,6 +33,7 @@ from .resolve.hqp import HQPResolver
 from .resolve.pinv import PinvResolver
 from .ros2 import ros2_messages
 from .self_pairs import check_allowed
+from .srdf import srdf_allowed
 from .step import Resolver
 from .tasks import (
     AbsoluteOrientation,
@@ -343,7 +344,10 @@ def workcell_clearance(
     secondary, allowed = request.secondary, request.workcell.allowed_collisions
     self_check = None
     if secondary.self_clearance is not False:
-        self_check = SelfCheck(_metres(secondary.self_clearance), tuple(allowed), q0)
+        robots = request.workcell.robots or []
+        srdfs = [(arm.name, robot.srdf) for arm, robot in zip(workcell.arms, robots)]
+        exempt = tuple(allowed) + tuple(srdf_allowed(srdfs))
+        self_check = SelfCheck(_metres(secondary.self_clearance), exempt, q0)
     clearance = Clearance(workcell, _obstacles(request.workcell), self_check, deadline)
     check_allowed([body.name for body in clearance.links], allowed)
     arm_clearance = _metres(secondary.arm_clearance)
