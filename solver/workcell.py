@@ -36,7 +36,8 @@ SHARED = 2  # the arm index of the shared joints' bodies (a torso's)
 @dataclass(frozen=True)
 class LinkCapsule:
     """Link i of an arm: the segment from joint i's origin to the next joint's (or the
-    flange's) origin, both in joint i's frame."""
+    flange's) origin, both in joint i's frame; a prismatic joint's link starts its travel
+    (upper - lower) behind its origin along the axis: the sliding link covers its stroke."""
 
     arm: int
     link: int
@@ -143,11 +144,12 @@ class Workcell:
         self.tool_frame_ids.append(tool)
         self.arm_joint_ids.append(joint_ids)
         ends = [j.placement.translation for j in arm.chain.joints[1:]] + [arm.chain.tip.translation]
-        for link, (joint_id, end) in enumerate(zip(joint_ids, ends)):
+        for link, (joint, joint_id, end) in enumerate(zip(arm.chain.joints, joint_ids, ends)):
+            start = np.zeros(3)
+            if joint.kind == "prismatic":  # the sliding link reaches back over its travel
+                start = -(joint.upper - joint.lower) * joint.axis
             self.capsules.append(
-                LinkCapsule(
-                    arm_index, link, joint_id, np.zeros(3), end.copy(), arm.link_radius[link]
-                )
+                LinkCapsule(arm_index, link, joint_id, start, end.copy(), arm.link_radius[link])
             )
 
     def _shared_capsules(self) -> None:

@@ -324,3 +324,50 @@ def test_the_fixture_the_capsules_miss_is_kept_clear_of_the_real_upper_arm():
         obstacle = _reference_distances(body, positions(trajectory))[0]
         assert obstacle.min() > 0.0
         assert trajectory.metrics.min_obstacle_distance == pytest.approx(obstacle.min(), abs=1e-3)
+
+
+def _standard_dh(rows, q):
+    """Each joint's frame (the frame it moves in, after its own motion) by standard DH
+    (Rz(theta) Tz(d) Tx(a) Rx(alpha)), numpy only: [T_0, T_1, ...]."""
+    frames, T = [np.eye(4)], np.eye(4)
+    for (a, alpha, d, kind), x in zip(rows, q):
+        theta, dd = (x, d) if kind == "revolute" else (0.0, d + x)
+        ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
+        T = T @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
+                          [0, sa, ca, dd], [0, 0, 0, 1]])
+        frames.append(T)
+    return frames
+
+
+def test_a_prismatic_links_capsule_covers_its_travel():
+    """The Stanford arm's boom (joint 3, prismatic, -0.3..0.6 m) at 0.5 m: its capsule runs
+    from the boom's tip back over the whole stroke (README). A 3 cm sphere on the boom's
+    middle, computed here by DH in numpy, collides at the start: start_collision naming it
+    (once the boom was a sphere at its tip, 0.45 m away)."""
+    from fastapi.testclient import TestClient
+
+    from conftest import STANFORD_DH, dh_description
+    from service.app import app
+
+    rows = [(*row[:3], row[3] if len(row) > 3 else "revolute") for row in STANFORD_DH]
+    q_arm = [0.3, -0.4, 0.5, 0.2, 0.3, 0.1]
+    frames = _standard_dh(rows, q_arm)
+    tip = frames[3][:3, 3]  # joint 3's frame slid out by q3 (d = q3)
+    axis = frames[2][:3, 2]  # the boom's axis: z of the frame before it
+    stroke = 0.6 - (-0.3)
+    middle = tip - axis * stroke / 2
+    assert np.linalg.norm(middle - tip) == pytest.approx(0.45)
+    body = {
+        "workcell": {
+            "robots": [robot("left", dh_description(STANFORD_DH, "standard")),
+                       robot("right", {"catalog": "ur5"}, pose(x=2.5, rz=np.pi))],
+            "obstacles": [{"type": "sphere", "center": dict(zip("xyz", map(float, middle))), "radius": 0.03}],
+        },
+        "start": q_arm + [0.0, -1.5, 1.5, -1.5, -1.5, 0.0],
+        "tasks": [{"type": "move", "waypoints": [{"position": {"z": 0.5}}]}],
+    }
+    with TestClient(app) as client:
+        answer = client.post("/v1/plan", json=body).json()
+    assert answer["failure"]["kind"] == "start_collision", answer["failure"]
+    # on the capsule's axis: the distance is minus both radii (0.03 + link_radius 0.05)
+    assert "left/link3 and obstacle 0, distance -0.08 m" in answer["failure"]["detail"], answer["failure"]
