@@ -55,3 +55,19 @@ def test_two_pandas_approach_then_screw_in_both_modes(server, mode):
     cell = cells.Cell(("panda", "panda"), "tutorial", "screw", 0, EXAMPLE)
     error = pin.log6(pair.relative(Q[-1]).inverse() * final_target(cell)).vector
     assert np.linalg.norm(error[:3]) < 2e-3 and np.linalg.norm(error[3:]) < 2e-2, error
+
+
+@pytest.mark.parametrize("joint, beyond", [(3, 0.1), (5, -0.05), (10, 0.05)])
+def test_after_a_recovery_hqp_keeps_every_limit(server, joint, beyond):
+    """The tutorial started past one limit (joint 4's upper, joint 6's lower, the right
+    arm's joint 4): the recovery brings it inside, then no sample crosses a limit of
+    pinocchio's model of the original URDF by more than 1e-9 (it slides along them)."""
+    pair = _pair()
+    q0 = np.array(EXAMPLE["start"])
+    q0[joint] = pair.upper[joint] + beyond if beyond > 0 else pair.lower[joint] + beyond
+    body = {**EXAMPLE, "mode": "hqp", "start": q0.tolist()}
+    answer = httpx.post(server.url + "/v1/plan", json=body, timeout=120).json()
+    assert answer["status"] == "succeeded", answer["reason"]
+    assert answer["segments"][0]["task"] == -1  # the recovery
+    Q = np.array([p["positions"] for p in answer["points"]])[answer["segments"][0]["end_index"]:]
+    assert np.all(Q <= pair.upper + 1e-9) and np.all(Q >= pair.lower - 1e-9)
