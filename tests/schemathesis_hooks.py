@@ -221,6 +221,7 @@ def _fix_workcell(body: dict, path: str) -> list[str]:
                 override["joint"] = joints[0]
             for constraint in (body.get("secondary") or {}).get("absolute") or []:
                 _fix_absolute(constraint, ["left", "right"])
+            _keepable_clearances(body.get("secondary") or {})
         return joints
     robots = body.get("workcell", {}).get("robots", [])
     for robot in robots:
@@ -269,11 +270,16 @@ def _fix_workcell(body: dict, path: str) -> list[str]:
     secondary = body.get("secondary") or {}
     for constraint in secondary.get("absolute") or []:
         _fix_absolute(constraint, names)
+    _keepable_clearances(secondary)
+    return joints
+
+
+def _keepable_clearances(secondary: dict) -> None:
+    """Numeric self and arm clearances 0 m: what any arm (a shared model's too) can keep."""
     for name in ("self_clearance", "arm_clearance"):
         clearance = secondary.get(name)
         if isinstance(clearance, (int, float)) and not isinstance(clearance, bool):
-            secondary[name] = 0.0  # what any arm can keep, however small
-    return joints
+            secondary[name] = 0.0
 
 
 def _fix_scene(body: dict) -> None:
