@@ -24,14 +24,19 @@ import cells  # noqa: E402
 ARMS = ("left", "right")
 
 
+# s: these plans' time is not what is tested (a stretched hqp approach takes 14 s here, twice
+# that beside a CPU load); the deadline stays out of the way on a machine twice as slow
+DEADLINE = "600"
+
+
 @pytest.fixture(scope="module")
 def server():
-    with LiveServer() as live:
+    with LiveServer(TANDEM_DEADLINE=DEADLINE) as live:
         yield live
 
 
 def _plan(server, cell: cells.Cell, mode: str) -> dict:
-    response = httpx.post(server.url + "/v1/plan", json={**cell.request, "mode": mode}, timeout=120)
+    response = httpx.post(server.url + "/v1/plan", json={**cell.request, "mode": mode}, timeout=float(DEADLINE) + 60)
     assert response.status_code == 200, response.text
     answer = response.json()
     failure = answer["failure"]

@@ -25,9 +25,14 @@ from bench_cells import final_target  # noqa: E402
 EXAMPLE = json.loads((ROOT / "examples" / "approach_screw_two_panda.json").read_text())
 
 
+# s: these plans' time is not what is tested (a stretched hqp approach takes 14 s here, twice
+# that beside a CPU load); the deadline stays out of the way on a machine twice as slow
+DEADLINE = "600"
+
+
 @pytest.fixture(scope="module")
 def server():
-    with LiveServer() as live:
+    with LiveServer(TANDEM_DEADLINE=DEADLINE) as live:
         yield live
 
 
@@ -45,7 +50,7 @@ def test_the_tutorial_start_is_clear_and_inside_the_limits():
 
 @pytest.mark.parametrize("mode", ["pinv", "hqp"])
 def test_two_pandas_approach_then_screw_in_both_modes(server, mode):
-    response = httpx.post(server.url + "/v1/plan", json={**EXAMPLE, "mode": mode}, timeout=120)
+    response = httpx.post(server.url + "/v1/plan", json={**EXAMPLE, "mode": mode}, timeout=float(DEADLINE) + 60)
     assert response.status_code == 200, response.text
     answer = response.json()
     assert answer["status"] == "succeeded", answer["reason"]
@@ -66,7 +71,7 @@ def test_after_a_recovery_hqp_keeps_every_limit(server, joint, beyond):
     q0 = np.array(EXAMPLE["start"])
     q0[joint] = pair.upper[joint] + beyond if beyond > 0 else pair.lower[joint] + beyond
     body = {**EXAMPLE, "mode": "hqp", "start": q0.tolist()}
-    answer = httpx.post(server.url + "/v1/plan", json=body, timeout=120).json()
+    answer = httpx.post(server.url + "/v1/plan", json=body, timeout=float(DEADLINE) + 60).json()
     assert answer["status"] == "succeeded", answer["reason"]
     assert answer["segments"][0]["task"] == -1  # the recovery
     Q = np.array([p["positions"] for p in answer["points"]])[answer["segments"][0]["end_index"]:]
