@@ -16,6 +16,8 @@ MIN_JOINT_VELOCITY = 1e-3  # rad/s or m/s
 MAX_JOINT_VELOCITY = 1e3
 MIN_JOINT_ACCELERATION = 1e-3  # rad/s^2 or m/s^2
 MAX_JOINT_ACCELERATION = 1e4
+MIN_JOINT_JERK = 0.1  # rad/s^3 or m/s^3
+MAX_JOINT_JERK = 1e6
 
 MIN_LINEAR_SPEED = 1e-4  # m/s of a relative motion (0.1 mm/s)
 MIN_ANGULAR_SPEED = 1e-4  # rad/s of a relative motion

@@ -15,7 +15,7 @@ from pydantic import (
 
 from .bounds import MAX_DISTANCE, MIN_ANGULAR_SPEED, MIN_LINEAR_SPEED, MIN_SCALE, MIN_TOLERANCE
 from .geometry import Integer, Point, Pose, Quaternion, Strict, UnitVector3
-from .robot import JointAcceleration, JointPosition, JointVelocity, Workcell
+from .robot import JointAcceleration, JointJerk, JointPosition, JointVelocity, Workcell
 
 DEFAULT_LINEAR_SPEED = 0.1  # m/s of the relative motion
 DEFAULT_ANGULAR_SPEED = 0.5  # rad/s of the relative motion
@@ -37,8 +37,8 @@ class SpeedFields(Strict):
     keep_speed: bool = Field(
         default=False,
         description="Keep these speeds in the timed trajectory (an insertion at a set rate) "
-        "instead of "
-        "re-timing the segment as fast as the joint limits allow.",
+        "instead of re-timing the segment as fast as the joint limits allow. An approach's "
+        "speeds always cap it.",
     )
 
 
@@ -53,6 +53,11 @@ class MoveTask(SpeedFields):
     """Follow relative waypoints: straight lines in position, slerp in orientation (eq. 9)."""
 
     type: Literal["move"] = Field(description="Task type: 'move'.")
+    keep_speed: bool = Field(
+        default=True,
+        description="Run at linear_speed / angular_speed (the default for a move; slower only "
+        "where the joint limits need it, with a warning); false: as fast as the limits allow.",
+    )
     waypoints: list[Pose] = Field(
         min_length=1,
         max_length=1000,
@@ -210,6 +215,9 @@ class JointLimitOverride(Strict):
         default=None,
         description="The joint's acceleration limit, rad/s^2 or m/s^2; null: unchanged.",
     )
+    jerk: JointJerk | None = Field(
+        default=None, description="The joint's jerk limit, rad/s^3 or m/s^3; null: unchanged."
+    )
 
 
 Ros2Name = Annotated[str, StringConstraints(min_length=1, max_length=256)]
@@ -243,9 +251,16 @@ class Timing(Strict):
     )
     parameterization: Literal["time_optimal", "integration"] = Field(
         default="time_optimal",
-        description="'time_optimal': TOPP-RA over the whole 2-arm path under the limits (screws "
-        "keep their "
-        "thread rate); 'integration': the planner's own steps, untouched.",
+        description="'time_optimal': TOPP-RA over the whole 2-arm path under the limits, "
+        "smoothed so that the controller's quintic between samples keeps them (and the jerk "
+        "limits); keep-speed tasks run at their speeds; 'integration': the planner's own "
+        "steps, untouched.",
+    )
+    jerk_limits: JointJerk | Annotated[list[JointJerk], Field(max_length=128)] | None = Field(
+        default=None,
+        description="Jerk limits, rad/s^3 (m/s^3): one value for every joint or one per joint "
+        "(joint_names order). Null: the descriptions' (the catalog Panda's published 7500; "
+        "none for the others). `limits` entries override them per joint.",
     )
     limits: list[JointLimitOverride] = Field(
         default_factory=list,

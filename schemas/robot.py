@@ -11,9 +11,11 @@ from .bounds import (
     MAX_DH_ANGLE,
     MAX_DISTANCE,
     MAX_JOINT_ACCELERATION,
+    MAX_JOINT_JERK,
     MAX_JOINT_POSITION,
     MAX_JOINT_VELOCITY,
     MIN_JOINT_ACCELERATION,
+    MIN_JOINT_JERK,
     MIN_JOINT_RANGE,
     MIN_JOINT_VELOCITY,
 )
@@ -37,6 +39,9 @@ JointVelocity = Annotated[
 JointAcceleration = Annotated[
     float,
     Field(ge=MIN_JOINT_ACCELERATION, le=MAX_JOINT_ACCELERATION, description="rad/s^2 or m/s^2"),
+]
+JointJerk = Annotated[
+    float, Field(ge=MIN_JOINT_JERK, le=MAX_JOINT_JERK, description="rad/s^3 or m/s^3")
 ]
 
 
@@ -357,6 +362,9 @@ class JointLimits(Strict):
     )
     velocity: float = Field(description="Velocity limit, rad/s or m/s.")
     acceleration: float = Field(description="Acceleration limit, rad/s^2 or m/s^2.")
+    jerk: float | None = Field(
+        default=None, description="Jerk limit, rad/s^3 or m/s^3; null: none published."
+    )
 
 
 class CatalogEntry(Strict):

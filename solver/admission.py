@@ -109,10 +109,25 @@ def prepare(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell,
     except InvalidInput as error:
         raise error.under("workcell") from None
     q0 = workcell.check_positions(request.start, ("start",))
+    _apply_jerk_limits(workcell, request.timing.jerk_limits)
     _apply_limit_overrides(workcell, request.timing.limits)
     check_joint_names(request.timing, workcell)
     _check_size(request, workcell, q0, limits)
     return workcell, q0
+
+
+def _apply_jerk_limits(workcell: Workcell, jerk: float | list[float] | None) -> None:
+    if jerk is None:
+        return
+    if isinstance(jerk, list):
+        if len(jerk) != workcell.dof:
+            raise InvalidInput(
+                ("timing", "jerk_limits"),
+                f"expected 1 or {workcell.dof} values (one per joint), got {len(jerk)}",
+            )
+        workcell.jerk_limit[:] = jerk
+    else:
+        workcell.jerk_limit[:] = jerk
 
 
 def _apply_limit_overrides(workcell: Workcell, overrides: list[schemas.JointLimitOverride]) -> None:
@@ -127,3 +142,5 @@ def _apply_limit_overrides(workcell: Workcell, overrides: list[schemas.JointLimi
             workcell.velocity_limit[k] = override.velocity
         if override.acceleration is not None:
             workcell.acceleration_limit[k] = override.acceleration
+        if override.jerk is not None:
+            workcell.jerk_limit[k] = override.jerk

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from importlib import resources
 
@@ -30,8 +30,14 @@ def model_urdf(filename: str) -> str:
     return resources.files("solver").joinpath("models", filename).read_text()
 
 
-# Franka's published joint acceleration limits (rad/s^2), which the URDF cannot carry.
+# Franka's published joint acceleration (rad/s^2) and jerk (rad/s^3) limits, which the URDF
+# cannot carry.
 PANDA_ACCELERATION = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
+PANDA_JERK = 7500.0
+
+
+def _with_jerk(chain: Chain, jerk: float) -> Chain:
+    return replace(chain, joints=tuple(replace(joint, jerk=jerk) for joint in chain.joints))
 
 _deg = math.radians
 # (a, alpha, d, lower, upper) per link; velocity/acceleration are nominal values.
@@ -68,8 +74,11 @@ CATALOG: dict[str, CatalogModel] = {
             "panda",
             "Franka Emika Panda (example-robot-data panda.urdf, panda_link0 to the flange "
             "panda_link8)",
-            lambda: chain_from_urdf(
-                model_urdf("panda.urdf"), "panda_link0", "panda_link8", PANDA_ACCELERATION
+            lambda: _with_jerk(
+                chain_from_urdf(
+                    model_urdf("panda.urdf"), "panda_link0", "panda_link8", PANDA_ACCELERATION
+                ),
+                PANDA_JERK,
             ),
             ("panda.urdf", "panda_link0", "panda_link8"),
         ),

@@ -36,6 +36,7 @@ class ChainJoint:
     velocity: float
     acceleration: float
     link: str = ""  # the link the joint moves (its child), as collision reports name it
+    jerk: float = math.inf  # rad/s^3 or m/s^3; inf: none published
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ from .jacobians import KinematicState
 from .planner import ApproachSpec, CarrySpec, MoveSpec, PathOutcome, SegmentOutcome, TaskSpec
 from .sequence import MoveReference
 from .timing import (
+    Limits,
     SegmentPath,
     Timed,
     TooManyPoints,
@@ -40,6 +41,7 @@ from .verify import (
     PathTolerance,
     Verdict,
     Verifier,
+    rotation_angles,
 )
 from .workcell import Workcell
 
@@ -147,6 +149,7 @@ class _Delivery:
         self.integration = timing.parameterization == "integration"
         self.velocity = workcell.velocity_limit * timing.velocity_scale
         self.acceleration = workcell.acceleration_limit * timing.acceleration_scale
+        self.limits = Limits(self.velocity, self.acceleration, workcell.jerk_limit)
         self.verifier = Verifier(
             workcell,
             clearance,
@@ -155,6 +158,7 @@ class _Delivery:
             hard_position_limits=request.mode == "hqp",
             velocity_limit=None if self.integration else self.velocity,
             acceleration_limit=None if self.integration else self.acceleration,
+            jerk_limit=None if self.integration else workcell.jerk_limit,
         )
         self.segments = [replace(s) for s in outcome.segments]
         self.commanded = {
@@ -164,7 +168,9 @@ class _Delivery:
             for s in self.segments
             if s.task >= 0
         }
-        self.paths = [self._segment_path(request, outcome, s) for s in self.segments]
+        self.paths = [
+            self._segment_path(request, specs, outcome, s, workcell) for s in self.segments
+        ]
         self.complete = [True] * len(self.segments)
         self.failure = outcome.failure
         self.verifier_failed = False  # the failure is one the returned samples themselves show
@@ -172,16 +178,17 @@ class _Delivery:
         self.pieces: list = []
 
     @staticmethod
-    def _segment_path(request, outcome: PathOutcome, segment: SegmentOutcome) -> SegmentPath:
+    def _segment_path(
+        request, specs, outcome: PathOutcome, segment: SegmentOutcome, workcell: Workcell
+    ) -> SegmentPath:
         tau = outcome.tau[segment.start_index : segment.end_index + 1].copy()
         tau[0] = 0.0  # the first point closes the previous segment
-        keep_speed = (
-            segment.task >= 0
-            and request.tasks[segment.task].keep_speed
-            and segment.type != "approach"
-        )
         points = outcome.path[segment.start_index : segment.end_index + 1]
-        return SegmentPath(points, tau, keep_speed, _rests(segment.reference, tau))
+        paced = segment.task >= 0 and (
+            segment.type == "approach" or request.tasks[segment.task].keep_speed
+        )  # an approach's speeds cap it; the others' are kept where keep_speed asks
+        pace = _pace(workcell, specs[segment.task], points) if paced else None
+        return SegmentPath(points, tau, pace, _rests(segment.reference, tau))
 
     def at_start(self, q0: np.ndarray) -> None:
         self.timed = _sampled(
@@ -222,8 +229,7 @@ class _Delivery:
             return rest_piece(path.points[0], path.tau[0], 0)
         return time_segment(
             path,
-            self.velocity,
-            self.acceleration,
+            self.limits,
             self.period,
             self.workcell.lower,
             self.workcell.upper,
@@ -328,6 +334,8 @@ class _Delivery:
             )
         else:
             for path, piece, segment in zip(self.paths, self.pieces, self.segments):
+                if segment.type == "approach":
+                    continue  # its speeds are a cap, not a promise
                 warning = slowdown_warning(path, piece, _label(segment))
                 if warning:
                     self.warnings.append(warning)
@@ -342,8 +350,23 @@ class _Delivery:
 
 
 def _truncated(path: SegmentPath, last: int) -> SegmentPath:
-    rests = tuple(k for k in path.rests if k < last)
-    return SegmentPath(path.points[: last + 1], path.tau[: last + 1], path.keep_speed, rests)
+    return path.part(0, last)
+
+
+def _pace(workcell: Workcell, spec: TaskSpec, points: np.ndarray) -> np.ndarray:
+    """The time each point is reached at the task's speeds (s): the running sum, over the
+    path's steps, of the slower of the moved frame's translation over linear_speed and its
+    rotation angle over angular_speed. The moved frame is T_R (tool 2 in tool 1's frame), or
+    a carried object's frame in the world."""
+    R, p = np.empty((len(points), 3, 3)), np.empty((len(points), 3))
+    for k, q in enumerate(points):
+        T1, T2 = workcell.tool_poses(q)
+        T = T1 * spec.offset if isinstance(spec, CarrySpec) else T1.actInv(T2)
+        R[k], p[k] = T.rotation, T.translation
+    moved = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    turned = rotation_angles(np.einsum("kji,kjl->kil", R[:-1], R[1:]))
+    steps = np.maximum(moved / spec.linear_speed, turned / spec.angular_speed)
+    return np.concatenate([[0.0], np.cumsum(steps)])
 
 
 def _rests(reference, tau: np.ndarray) -> tuple[int, ...]:

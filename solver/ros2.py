@@ -27,7 +27,7 @@ def check_joint_names(timing: schemas.Timing, workcell: Workcell) -> None:
                 ("timing", "ros2_joint_names", name),
                 f"unknown joint {name!r}; joints are {', '.join(workcell.joint_names)}",
             )
-    renamed = [timing.ros2_joint_names.get(name, name) for name in workcell.joint_names]
+    renamed = controller_names(timing, workcell)
     for part in _parts(workcell):
         names = renamed[part]
         for index, name in enumerate(names):
@@ -37,6 +37,15 @@ def check_joint_names(timing: schemas.Timing, workcell: Workcell) -> None:
                     ("timing", "ros2_joint_names", clashing[-1]),
                     f"{' and '.join(clashing)} would both be named {name!r} in one message",
                 )
+
+
+def controller_names(timing: schemas.Timing, workcell: Workcell) -> list[str]:
+    """Each joint's name in its per-arm message: ros2_joint_names' where given, else the
+    arm's own (Tandem's name without its '<robot>/' prefix: the URDF's joint name, a DH
+    arm's joint1..N, a shared joint's own)."""
+    return [
+        timing.ros2_joint_names.get(name, name.split("/", 1)[-1]) for name in workcell.joint_names
+    ]
 
 
 def _parts(workcell: Workcell) -> list[slice]:
@@ -72,7 +81,7 @@ def ros2_messages(
     timing: schemas.Timing, workcell: Workcell, timed: Timed
 ) -> tuple[schemas.Ros2JointTrajectory, list[schemas.Ros2JointTrajectory]]:
     """(the message of every joint, under Tandem's names, which stay unique; the per-arm
-    messages, under ros2_joint_names)."""
+    messages, under each arm's own names or ros2_joint_names)."""
     nanoseconds = np.rint(timed.times * 1e9).astype(np.int64).tolist()
     times = [
         schemas.Ros2Duration.model_construct(sec=ns // 10**9, nanosec=ns % 10**9)
@@ -82,7 +91,7 @@ def ros2_messages(
     stamp = schemas.Ros2Duration.model_construct(
         sec=given.sec if given else 0, nanosec=given.nanosec if given else 0
     )
-    names = [timing.ros2_joint_names.get(name, name) for name in workcell.joint_names]
+    names = controller_names(timing, workcell)
     every = _message(list(workcell.joint_names), times, timed, slice(None), stamp)
     per_arm = [_message(names[part], times, timed, part, stamp) for part in _parts(workcell)]
     return every, per_arm

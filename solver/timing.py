@@ -8,12 +8,19 @@ segment is parameterised by its joint-space arc length, so the timed motion can 
 where the path goes. A keep-speed segment (a screw's thread rate) also carries the
 planner's reference time as a virtual coordinate whose rate is capped at 1: the path speed
 never exceeds the planned rate, and where the reference stood still while the joints
-moved, the joints' own limits set the pace. The limits are verified on a probe ten times
-denser than the samples; where TOPP-RA's grid let them slip between grid points, the
-segment is timed again on a denser grid with tightened limits.
+moved, the joints' own limits set the pace.
 
-`sample`: every segment on its own uniform grid with its exact end, so each task ends on a
-sample at rest. `integration_timing`: the planner's own steps, point k at k * step.
+TOPP-RA's path acceleration is bang-bang. Its s(t) is then averaged over a moving window
+(`SmoothedLaw`): the motion stays on the path, its acceleration becomes continuous and
+starts and ends at zero, and its jerk is bounded by the window; the window is wide enough
+for the jerk limits and for the controller's quintic between samples to follow it (a few
+sample periods). The limits are verified on the timed motion itself (a probe ten times
+denser than the samples) and on the controller's reading of its samples (solver/quintic.py,
+at 1 kHz); where they slip, the segment is timed again with tightened limits, a wider
+window, or at last stretched in time.
+
+`sample`: every leg (a segment, or a move's stretch between waypoints) on its own uniform
+grid with its exact end, so each task and waypoint ends on a sample at rest. `integration_timing`: the planner's own steps, point k at k * step.
 """
 
 from __future__ import annotations
@@ -26,13 +33,17 @@ from numba import njit
 from scipy.interpolate import PchipInterpolator
 
 from .errors import NO_DEADLINE, Deadline
+from .quintic import worst_rates
 from .topp import Parameterization, time_optimal
 
 VELOCITY_SLACK = 1e-3  # extra tightening when a retry is needed (velocity, acceleration)
 ACCELERATION_SLACK = 1e-2
-RETRIES = 3
 PROBE_MARGIN = 1.0 + 1e-3  # for what can lie between the probe's points
 MIN_SPACING = 1e-4  # rad (or m) of joint-space arc length between spline knots
+READING_WINDOW = 2.0  # sample periods: the narrowest window the controller's quintic follows
+WINDOW_TRIES = 4  # widenings of the window for the jerk limits
+LOCAL_TRIES = 8  # rounds of TOPP-RA with the path speed capped where a limit slipped
+STRETCH_TRIES = 6
 
 
 @dataclass
@@ -41,16 +52,35 @@ class SegmentPath:
 
     points: np.ndarray  # (K, N)
     tau: np.ndarray  # (K,) the planner's reference time along it
-    keep_speed: bool  # time it by tau (screw) rather than time-optimally
+    # (K,) s: the time each point is reached at the asked relative speeds (a virtual
+    # coordinate whose rate is capped at 1); None: timed as fast as the limits allow.
+    pace: np.ndarray | None = None
     rests: tuple[int, ...] = ()  # interior points where the reference stops (a move's waypoints)
 
     def legs(self) -> list[SegmentPath]:
         """The path cut at its rests, each leg from rest to rest."""
         ends = [0, *(k for k in self.rests if 0 < k < len(self.points) - 1), len(self.points) - 1]
-        return [
-            SegmentPath(self.points[a : b + 1], self.tau[a : b + 1], self.keep_speed)
-            for a, b in zip(ends[:-1], ends[1:])
-        ]
+        return [self.part(a, b) for a, b in zip(ends[:-1], ends[1:])]
+
+    def part(self, first: int, last: int) -> SegmentPath:
+        """Points first..last (both included), the rests between them renumbered."""
+        pace = None if self.pace is None else self.pace[first : last + 1]
+        rests = tuple(k - first for k in self.rests if first < k < last)
+        return SegmentPath(self.points[first : last + 1], self.tau[first : last + 1], pace, rests)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The joints' rate limits the timing keeps (rad/s, rad/s^2, rad/s^3 or m/...; jerk inf
+    where a joint has none)."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+
+    @property
+    def has_jerk(self) -> bool:
+        return bool(np.isfinite(self.jerk).any())
 
 
 @dataclass
@@ -68,7 +98,7 @@ class Timed:
 class SplinePath:
     """The joint path through the planner's points as a C2 cubic spline (not-a-knot ends, as
     scipy's CubicSpline), so TOPP-RA sees smooth path accelerations; `path(s, order)` for
-    order 0, 1, 2. Held as piecewise cubics in scipy's PPoly layout (c: 4 x pieces x coords,
+    order 0 to 3. Held as piecewise cubics in scipy's PPoly layout (c: 4 x pieces x coords,
     highest power first), built and evaluated by compiled kernels."""
 
     def __init__(self, s: np.ndarray, points: np.ndarray):
@@ -144,8 +174,8 @@ def _not_a_knot_spline(x, y):
 
 @njit(cache=True)
 def _evaluate_cubics(c, knots, at, order):
-    """The piecewise cubics c (PPoly layout) or their first or second derivative at `at`
-    (the end pieces extend beyond the knots)."""
+    """The piecewise cubics c (PPoly layout) or their first, second or third derivative at
+    `at` (the end pieces extend beyond the knots)."""
     pieces, d = c.shape[1], c.shape[2]
     out = np.empty((at.size, d))
     for k in range(at.size):
@@ -157,8 +187,10 @@ def _evaluate_cubics(c, knots, at, order):
                 out[k, j] = ((c0 * x + c1) * x + c2) * x + c3
             elif order == 1:
                 out[k, j] = (3.0 * c0 * x + 2.0 * c1) * x + c2
-            else:
+            elif order == 2:
                 out[k, j] = 6.0 * c0 * x + 2.0 * c1
+            else:
+                out[k, j] = 6.0 * c0
     return out
 
 
@@ -210,14 +242,24 @@ class TooManyPoints(ValueError):
 
 
 class _TimedPiece:
-    """A timed segment: evaluate q, qd, qdd and tau at local times; `rates(t)`: qd and qdd
-    alone; `index_at(t)` is the last planner point of the segment reached by time t."""
+    """A timed segment: `evaluate(t)` gives q, qd, qdd and tau at local times, `rates(t)` qd,
+    qdd and the jerk; `index_at(t)` is the last planner point of the segment reached by time
+    t; `legs` the durations of its legs (each rest to rest, each sampled on its own grid)."""
 
-    def __init__(self, duration: float, evaluate, index_at=None, rates=None):
+    def __init__(self, duration: float, evaluate, index_at=None, rates=None, legs=None):
         self.duration = duration
         self.evaluate = evaluate
         self.index_at = index_at or (lambda t: 0)
-        self.rates = rates or (lambda t: evaluate(t)[1:3])
+        self.rates = rates or _no_rates(evaluate)
+        self.legs: list[float] = [duration] if legs is None else legs
+
+
+def _no_rates(evaluate):
+    def rates(t: np.ndarray):
+        _, qd, qdd, _ = evaluate(t)
+        return qd, qdd, np.zeros_like(qd)
+
+    return rates
 
 
 def _arc_length(points: np.ndarray) -> np.ndarray:
@@ -255,33 +297,85 @@ def rest_piece(q: np.ndarray, tau: float, index: int) -> _TimedPiece:
     )
 
 
+def _gridpoints(s: np.ndarray, grid: int) -> np.ndarray:
+    """`grid` uniform points on [0, 1] plus a share of the path's own knots."""
+    return np.unique(np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]]))
+
+
 def _time_optimal(
-    path: SplinePath, s: np.ndarray, velocity, acceleration, grid: int, deadline: Deadline
+    path: SplinePath,
+    s: np.ndarray,
+    velocity,
+    acceleration,
+    grid: int,
+    deadline: Deadline,
+    x_cap: np.ndarray | None = None,
 ) -> Parameterization | None:
     """TOPP-RA on `path` (rest to rest) under the joints' velocity and acceleration boxes, on
-    `grid` points plus a share of the path's own; None where it finds no parameterisation."""
-    gridpoints = np.unique(
-        np.concatenate([np.linspace(0.0, 1.0, grid), s[:: max(1, len(s) // grid)]])
-    )
+    `_gridpoints`, with x_cap (sdot^2 at each gridpoint) where given; None where it finds no
+    parameterisation."""
+    gridpoints = _gridpoints(s, grid)
     deadline.check()
     first, second = path(gridpoints, 1), path(gridpoints, 2)
     if not (np.all(np.isfinite(first)) and np.all(np.isfinite(second))):
         return None  # a path whose derivatives overflow cannot be timed
-    return time_optimal(gridpoints, first, second, velocity, acceleration)
+    return time_optimal(gridpoints, first, second, velocity, acceleration, x_cap=x_cap)
+
+
+class SmoothedLaw:
+    """TOPP-RA's s(t) averaged over a moving window of `width` s:
+    s_w(t) = (1/w) * integral of s over [t - w, t], with s = s(0) before the start and
+    s(T) after the end. Its derivatives are differences of TOPP-RA's own: s_w' = (s(t) -
+    s(t - w)) / w, s_w'' = (sdot(t) - sdot(t - w)) / w, s_w''' = (sddot(t) - sddot(t - w)) / w.
+    So the motion stays on the path, the path acceleration is continuous and zero at both
+    ends (TOPP-RA's path speed is zero there), the path jerk is bounded by the spread of
+    sddot within a window over w, and the duration grows by w."""
+
+    def __init__(self, law: Parameterization, width: float):
+        self.law, self.width = law, width
+        dt = np.diff(law.ts)
+        s, speed, u = law.ss[:-1], law.velocities[:-1], law.us
+        self.integrals = np.concatenate(
+            [[0.0], np.cumsum(dt * (s + dt * (speed / 2.0 + dt * u / 6.0)))]
+        )
+        self.duration = law.duration + width
+
+    def _raw(self, t: np.ndarray):
+        """TOPP-RA's (integral of s from 0 to t, s, sdot, sddot) at t, anywhere on the line."""
+        law, end = self.law, self.law.duration
+        inside = np.clip(t, 0.0, end)
+        index = np.clip(np.searchsorted(law.ts, inside, side="right") - 1, 0, len(law.us) - 1)
+        dt = inside - law.ts[index]
+        s0, speed0, u = law.ss[index], law.velocities[index], law.us[index]
+        s = np.clip(s0 + dt * (speed0 + 0.5 * dt * u), law.ss[0], law.ss[-1])
+        integral = self.integrals[index] + dt * (s0 + dt * (speed0 / 2.0 + dt * u / 6.0))
+        integral = np.where(t > end, self.integrals[-1] + (t - end) * law.ss[-1], integral)
+        integral = np.where(t < 0.0, t * law.ss[0], integral)
+        moving = (t >= 0.0) & (t < end)
+        speed = np.where(moving, np.maximum(speed0 + dt * u, 0.0), 0.0)
+        return integral, s, speed, np.where(moving, u, 0.0)
+
+    def state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(s, sdot, sddot, sdddot) at times t (clipped to [0, duration])."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        w, law = self.width, self.law
+        later, earlier = self._raw(t), self._raw(t - w)
+        s = np.clip((later[0] - earlier[0]) / w, law.ss[0], law.ss[-1])
+        return s, (later[1] - earlier[1]) / w, (later[2] - earlier[2]) / w, (later[3] - earlier[3]) / w
 
 
 @dataclass(frozen=True)
 class _ArcPath:
     """A segment's path parameterised by its joint-space arc length s in [0, 1]: the planner
     points kept (indices `keep`), their reference times, and the interpolant through them. A
-    keep-speed segment carries the reference time tau(s) as a virtual last coordinate."""
+    paced segment carries its pace (SegmentPath.pace) as a virtual last coordinate."""
 
     dof: int  # the joints (the virtual coordinate excluded)
     keep: np.ndarray
     s: np.ndarray
     tau: np.ndarray
     path: SplinePath
-    keep_speed: bool
+    paced: bool
 
 
 def _arc_path(segment: SegmentPath, monotone: bool) -> _ArcPath | None:
@@ -294,71 +388,94 @@ def _arc_path(segment: SegmentPath, monotone: bool) -> _ArcPath | None:
     s = (key[keep] - key[keep][0]) / span
     points = segment.points[keep]
     tau = segment.tau[keep]
-    if segment.keep_speed:
-        points = np.column_stack([points, tau - tau[0]])
+    paced = segment.pace is not None
+    if segment.pace is not None:
+        pace = segment.pace[keep]
+        points = np.column_stack([points, pace - pace[0]])
     # A C2 cubic spline gives TOPP-RA smooth path accelerations; the monotone interpolant
     # is the fallback where the spline would overshoot a limit the points sit on.
     path = MonotonePath(s, points) if monotone else SplinePath(s, points)
-    return _ArcPath(segment.points.shape[1], keep, s, tau, path, segment.keep_speed)
+    return _ArcPath(segment.points.shape[1], keep, s, tau, path, paced)
 
 
-def _topp_piece(
+def _topp_law(
     arc: _ArcPath,
     velocity: np.ndarray,
     acceleration: np.ndarray,
     grid: int,
-    deadline: Deadline = NO_DEADLINE,
-) -> _TimedPiece | None:
-    """TOPP-RA over the arc-length path. The keep-speed coordinate has a rate limit of 1: the
-    path speed never exceeds the planned rate, and stretches where tau stood still (a
-    reference held at a limit while the joints moved) are paced by the joints."""
-    n, keep, s, tau, path = arc.dof, arc.keep, arc.s, arc.tau, arc.path
-    if arc.keep_speed:
+    deadline: Deadline,
+    x_cap: np.ndarray | None = None,
+) -> Parameterization | None:
+    """TOPP-RA over the arc-length path. The pace coordinate has a rate limit of 1: the
+    relative motion never exceeds the asked speeds, and stretches where the pace stands
+    still (the relative pose held while the joints move) are paced by the joints."""
+    if arc.paced:
         velocity = np.append(velocity, 1.0 + 1e-9)
         acceleration = np.append(acceleration, 1e12)
-    trajectory = _time_optimal(path, s, velocity, acceleration, grid, deadline)
-    if trajectory is None:
-        return None
+    return _time_optimal(arc.path, arc.s, velocity, acceleration, grid, deadline, x_cap)
+
+
+def _smoothed_piece(arc: _ArcPath, law: Parameterization, window: float) -> _TimedPiece:
+    """The joints along the path under TOPP-RA's law averaged over `window` s."""
+    n, keep, s, tau, path = arc.dof, arc.keep, arc.s, arc.tau, arc.path
+    smoothed = SmoothedLaw(law, window)
 
     def rates(t: np.ndarray, with_positions: bool = False):
-        t = np.clip(t, 0.0, trajectory.duration)
-        path_s, path_speed, path_acceleration = trajectory.state(t)
-        first = path(path_s, 1)[:, :n]
-        qd = first * path_speed[:, None]
-        qdd = path(path_s, 2)[:, :n] * (path_speed**2)[:, None] + first * path_acceleration[:, None]
-        return (qd, qdd, path_s) if with_positions else (qd, qdd)
+        path_s, speed, acceleration, jerk = smoothed.state(t)
+        first, second = path(path_s, 1)[:, :n], path(path_s, 2)[:, :n]
+        third = path(path_s, 3)[:, :n]
+        speed_, acceleration_ = speed[:, None], acceleration[:, None]
+        qd = first * speed_
+        qdd = second * speed_**2 + first * acceleration_
+        qddd = third * speed_**3 + 3.0 * second * (speed_ * acceleration_) + first * jerk[:, None]
+        return (qd, qdd, qddd, path_s) if with_positions else (qd, qdd, qddd)
 
     def evaluate(t: np.ndarray):
-        qd, qdd, path_s = rates(t, with_positions=True)
+        qd, qdd, _, path_s = rates(t, with_positions=True)
         # The path parameter at each time maps samples back to reference time.
         return path(path_s, 0)[:, :n], qd, qdd, np.interp(path_s, s, tau)
 
     def index_at(t: float) -> int:
-        path_s = trajectory.state(np.array([min(max(t, 0.0), trajectory.duration)]))[0][0]
+        path_s = smoothed.state(np.array([t]))[0][0]
         return int(keep[max(int(np.searchsorted(s, path_s, side="right")) - 1, 0)])
 
-    return _TimedPiece(float(trajectory.duration), evaluate, index_at, rates)
+    return _TimedPiece(float(smoothed.duration), evaluate, index_at, rates)
 
 
 def _stretched(piece: _TimedPiece, factor: float) -> _TimedPiece:
+    """The piece slowed uniformly: velocities scale by 1/k, accelerations 1/k^2, jerks 1/k^3."""
+
     def evaluate(t: np.ndarray):
         q, qd, qdd, tau = piece.evaluate(t / factor)
         return q, qd / factor, qdd / factor**2, tau
 
-    return _TimedPiece(piece.duration * factor, evaluate, lambda t: piece.index_at(t / factor))
+    def rates(t: np.ndarray):
+        qd, qdd, qddd = piece.rates(t / factor)
+        return qd / factor, qdd / factor**2, qddd / factor**3
+
+    return _TimedPiece(
+        piece.duration * factor, evaluate, lambda t: piece.index_at(t / factor), rates
+    )
 
 
-def _worst_ratios(
-    piece: _TimedPiece, velocity: np.ndarray, acceleration: np.ndarray, period: float
-) -> tuple[float, float]:
-    """Worst |qd|/limit and |qdd|/limit on a probe ten times denser than the samples, with a
-    0.1% margin for what can lie between probe points."""
-    t = np.linspace(0.0, piece.duration, max(2, int(math.ceil(piece.duration / period * 10)) + 1))
-    qd, qdd = piece.rates(t)
-    margin = PROBE_MARGIN
-    return float((np.abs(qd) / velocity).max()) * margin, float(
-        (np.abs(qdd) / acceleration).max()
-    ) * margin
+def _excess(piece: _TimedPiece, limits: Limits, period: float):
+    """(worst ratios, spots): the worst |qd|, |qdd| and |jerk| over their limits (jerk 0
+    without limits) on the controller's reading of the piece's samples (the quintic at
+    1 kHz, solver/quintic.py), with a 0.1% margin; and where they fail, as (from, to,
+    slowdown) time spans: the factor the motion must slow by there (velocities scale by it,
+    accelerations by its square, jerks by its cube)."""
+    times = _segment_times(piece.duration, period)
+    q, qd, qdd, _ = _sampled_state(piece, times, period)
+    reading = worst_rates(times, q, qd, qdd, limits.velocity, limits.acceleration, limits.jerk)
+    ratios = np.array(reading.worst()) * PROBE_MARGIN
+    if ratios.max() <= 1.0:
+        return ratios, []
+    per_interval = reading.intervals * PROBE_MARGIN
+    slowdown = np.maximum.reduce(
+        [per_interval[:, 0], np.sqrt(per_interval[:, 1]), np.cbrt(per_interval[:, 2])]
+    )
+    spots = [(times[i], times[i + 1], slowdown[i]) for i in np.flatnonzero(slowdown > 1.0)]
+    return ratios, spots
 
 
 def _inset(segment: SegmentPath, lower: np.ndarray, upper: np.ndarray, inset: float) -> SegmentPath:
@@ -368,13 +485,12 @@ def _inset(segment: SegmentPath, lower: np.ndarray, upper: np.ndarray, inset: fl
         return segment
     points = np.clip(segment.points, lower + inset, upper - inset)
     points[0], points[-1] = segment.points[0], segment.points[-1]
-    return SegmentPath(points, segment.tau, segment.keep_speed)
+    return SegmentPath(points, segment.tau, segment.pace)
 
 
 def time_segment(
     segment: SegmentPath,
-    velocity: np.ndarray,
-    acceleration: np.ndarray,
+    limits: Limits,
     period: float,
     limits_lower: np.ndarray,
     limits_upper: np.ndarray,
@@ -386,7 +502,7 @@ def time_segment(
     legs = segment.legs()
     pieces = []
     for leg in legs:
-        piece = _time_leg(leg, velocity, acceleration, period, limits_lower, limits_upper, deadline)
+        piece = _time_leg(leg, limits, period, limits_lower, limits_upper, deadline)
         if piece is None:
             return None
         pieces.append(piece)
@@ -404,30 +520,39 @@ def _in_sequence(pieces: list[_TimedPiece], lengths: list[int]) -> _TimedPiece:
     def which(t: np.ndarray) -> np.ndarray:
         return np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
 
-    def evaluate(t: np.ndarray):
-        t = np.asarray(t, dtype=float)
-        leg = which(t)
-        whole: list[np.ndarray] = []
-        for k in np.unique(leg):
-            mask = leg == k
-            part = pieces[k].evaluate(t[mask] - starts[k])
-            if not whole:
-                whole = [np.empty((t.size, *p.shape[1:])) for p in part]
-            for into, values in zip(whole, part):
-                into[mask] = values
-        return tuple(whole)
+    def joined(part_of):
+        def at(t: np.ndarray):
+            t = np.asarray(t, dtype=float)
+            leg = which(t)
+            whole: list[np.ndarray] = []
+            for k in np.unique(leg):
+                mask = leg == k
+                part = part_of(pieces[k])(t[mask] - starts[k])
+                if not whole:
+                    whole = [np.empty((t.size, *p.shape[1:])) for p in part]
+                for into, values in zip(whole, part):
+                    into[mask] = values
+            return tuple(whole)
+
+        return at
 
     def index_at(t: float) -> int:
         k = int(which(np.array([t]))[0])
         return int(offsets[k]) + pieces[k].index_at(t - starts[k])
 
-    return _TimedPiece(float(starts[-1]), evaluate, index_at)
+    legs = [duration for piece in pieces for duration in piece.legs]
+    return _TimedPiece(
+        float(starts[-1]),
+        joined(lambda p: p.evaluate),
+        index_at,
+        joined(lambda p: p.rates),
+        legs,
+    )
 
 
 def _time_leg(
     segment: SegmentPath,
-    velocity: np.ndarray,
-    acceleration: np.ndarray,
+    limits: Limits,
     period: float,
     limits_lower: np.ndarray,
     limits_upper: np.ndarray,
@@ -450,53 +575,104 @@ def _time_leg(
         if arc.path.within(lower, upper):  # the monotone path always is
             break
     assert arc is not None
-    return _verified_timing(arc, len(segment.points), velocity, acceleration, period, deadline)
+    return _verified_timing(arc, len(segment.points), limits, period, deadline)
 
 
 def slowdown_warning(segment: SegmentPath, piece: _TimedPiece, label: str) -> str | None:
-    planned = float(segment.tau[-1] - segment.tau[0])
-    if segment.keep_speed and piece.duration > 1.01 * planned:
+    """Where the joints' limits made a paced segment slower than its asked speeds (its
+    mean speed 5% or more below them)."""
+    if segment.pace is None:
+        return None
+    planned = float(segment.pace[-1] - segment.pace[0])
+    if planned > 0.0 and piece.duration > planned / 0.95:
         return (
-            f"{label}: {piece.duration:.3g} s instead of the planned {planned:.3g} s, "
-            "slowed where the joint limits require it"
+            f"{label}: {piece.duration:.3g} s instead of the {planned:.3g} s its speeds ask "
+            "for, slowed where the joint limits require it"
         )
     return None
 
 
 def _verified_timing(
-    arc: _ArcPath,
-    point_count: int,
-    velocity: np.ndarray,
-    acceleration: np.ndarray,
-    period: float,
-    deadline: Deadline,
+    arc: _ArcPath, point_count: int, limits: Limits, period: float, deadline: Deadline
 ) -> _TimedPiece | None:
-    """TOPP-RA, then verified on a dense probe: where the limits slipped between its grid
-    points, tightened and densified (a few times), and what is left stretched away."""
+    """TOPP-RA, smoothed, then verified (`_excess`). Where a jerk limit slips by the jumps of
+    TOPP-RA's path acceleration, a wider window; where any limit slips at a place (a sharp
+    bend of the path that the smoothed law cannot follow in time), TOPP-RA again with the
+    path speed capped there; what is left after a few rounds stretched away in time."""
     grid = int(np.clip(2 * point_count, 200, 2000))
-    # TOPP-RA saturates the limits at its grid points: from the start, leave the room the
-    # probe's margin and the slack would take on a retry, so most legs are timed once.
-    v_limit = velocity * ((1.0 - VELOCITY_SLACK) / PROBE_MARGIN)
-    a_limit = acceleration * ((1.0 - ACCELERATION_SLACK) / PROBE_MARGIN)
-    piece = None
-    for _ in range(RETRIES + 1):
-        deadline.check()
-        piece = _topp_piece(arc, v_limit, a_limit, grid, deadline)
-        if piece is None:
-            return None
-        v_ratio, a_ratio = _worst_ratios(piece, velocity, acceleration, period)
-        if v_ratio <= 1.0 and a_ratio <= 1.0:
+    # TOPP-RA saturates the limits at its grid points: leave the room the probe's margin
+    # would take, so most legs are timed once.
+    v_limit = limits.velocity * ((1.0 - VELOCITY_SLACK) / PROBE_MARGIN)
+    a_limit = limits.acceleration * ((1.0 - ACCELERATION_SLACK) / PROBE_MARGIN)
+    deadline.check()
+    law = _topp_law(arc, v_limit, a_limit, grid, deadline)
+    if law is None:
+        return None
+    window = READING_WINDOW * period
+    piece = _smoothed_piece(arc, law, window)
+    ratios, spots = _excess(piece, limits, period)
+    for _ in range(WINDOW_TRIES):
+        if ratios[2] <= 1.0:
             break
-        # Limits slipped between TOPP-RA's grid points: tighten by the overshoot, densify.
-        v_limit = v_limit / max(v_ratio, 1.0) * (1.0 - VELOCITY_SLACK)
-        a_limit = a_limit / max(a_ratio, 1.0) * (1.0 - ACCELERATION_SLACK)
-        grid = min(2 * grid, 8000)
-    else:
-        # What is left (a fraction of a percent) goes by stretching time uniformly:
-        # velocities scale by 1/k and accelerations by 1/k^2, so the limits hold exactly.
-        assert piece is not None  # the loop ran at least once
-        piece = _stretched(piece, max(v_ratio, math.sqrt(a_ratio)) * (1.0 + 1e-9))
+        wider_window = window * min(ratios[2], 4.0) * (1.0 + ACCELERATION_SLACK)
+        wider = _smoothed_piece(arc, law, wider_window)
+        wider_ratios, wider_spots = _excess(wider, limits, period)
+        if not wider_ratios[2] < 0.9 * ratios[2]:
+            break  # the jerk is the path's own, not the jumps': slow down where it is
+        window, piece, ratios, spots = wider_window, wider, wider_ratios, wider_spots
+    cap = np.full(law.ss.size, np.inf)
+    for _ in range(LOCAL_TRIES):
+        if ratios.max() <= 1.0:
+            return piece
+        deadline.check()
+        x = law.velocities**2
+        for start, end, slowdown in spots:
+            # The smoothed motion at [start, end] is TOPP-RA's over [start - window, end].
+            s_from, s_to = law.state(np.array([start - window, end]))[0]
+            first = max(int(np.searchsorted(law.ss, s_from)) - 1, 0)
+            last = min(int(np.searchsorted(law.ss, s_to, side="right")) + 1, law.ss.size)
+            slower = x[first:last] / slowdown**2 * (1.0 - ACCELERATION_SLACK)
+            cap[first:last] = np.minimum(cap[first:last], slower)
+        cap = np.maximum(cap, 1e-12)
+        capped = _topp_law(arc, v_limit, a_limit, grid, deadline, cap)
+        if capped is None:
+            break
+        law = capped
+        piece = _smoothed_piece(arc, law, window)
+        ratios, spots = _excess(piece, limits, period)
+    if ratios.max() <= 1.0:
+        return piece
+    # What is left goes by stretching time uniformly: velocities scale by 1/k,
+    # accelerations by 1/k^2 and jerks by 1/k^3; the stretched samples are read again.
+    base, factor = piece, 1.0
+    for _ in range(STRETCH_TRIES):
+        factor *= max(ratios[0], math.sqrt(ratios[1]), math.cbrt(ratios[2]), 1.0) * (1.0 + 1e-6)
+        piece = _stretched(base, factor)
+        ratios, _ = _excess(piece, limits, period)
+        if ratios.max() <= 1.0:
+            break
     return piece
+
+
+def _sampled_state(piece: _TimedPiece, times: np.ndarray, period: float):
+    """(q, qd, qdd, tau) as a sample reports them at local `times`: qdd is the motion's mean
+    acceleration over the period around each sample (the difference of its exact velocities
+    half a period either side), so wiggles of the path's curvature shorter than a period do
+    not alias into the samples, taken within the sample's leg; at each leg's ends, rest."""
+    q, qd, _, tau = piece.evaluate(times)
+    ends = np.cumsum(piece.legs)
+    leg = np.minimum(np.searchsorted(ends, times, side="left"), len(ends) - 1)
+    start, end = ends[leg] - np.asarray(piece.legs)[leg], ends[leg]
+    half = 0.5 * period
+    after, before = np.minimum(times + half, end), np.maximum(times - half, start)
+    qdd = (piece.rates(after)[0] - piece.rates(before)[0]) / np.maximum(after - before, 1e-12)[
+        :, None
+    ]
+    rest = np.isclose(times, start, rtol=0.0, atol=1e-12) | np.isclose(
+        times, end, rtol=0.0, atol=1e-12
+    )
+    qd[rest] = qdd[rest] = 0.0
+    return q, qd, qdd, tau
 
 
 def _segment_times(duration: float, period: float) -> np.ndarray:
@@ -509,8 +685,17 @@ def _segment_times(duration: float, period: float) -> np.ndarray:
     return np.append(times, duration)
 
 
+def _piece_times(piece: _TimedPiece, period: float) -> np.ndarray:
+    """Local sample times of a piece: each leg on its own grid with its exact end."""
+    parts, start = [np.zeros(1)], 0.0
+    for duration in piece.legs:
+        parts.append(start + _segment_times(duration, period)[1:])
+        start += duration
+    return np.concatenate(parts)
+
+
 def sample_count(pieces: list[_TimedPiece], period: float) -> int:
-    return 1 + sum(len(_segment_times(p.duration, period)) - 1 for p in pieces)
+    return 1 + sum(len(_segment_times(d, period)) - 1 for p in pieces for d in p.legs)
 
 
 def sample(
@@ -520,8 +705,9 @@ def sample(
     max_points: int | None = None,
     deadline: Deadline = NO_DEADLINE,
 ) -> Timed:
-    """Every piece on its own uniform grid with its exact end: each segment starts and ends
-    on a sample (at rest), and consecutive segments share that sample."""
+    """Every piece's legs on their own uniform grids with their exact ends: each segment
+    starts and ends on a sample (at rest), and consecutive segments share that sample
+    (`_sampled_state`)."""
     count = sample_count(pieces, period)
     total = float(sum(p.duration for p in pieces))
     if max_points is not None and count > max_points:
@@ -529,17 +715,18 @@ def sample(
     time_parts: list[np.ndarray] = [np.zeros(1)]
     position_parts: list[np.ndarray] = []
     velocity_parts: list[np.ndarray] = []
+    acceleration_parts: list[np.ndarray] = []
     tau_parts: list[np.ndarray] = []
     bounds = []
     start, first = 0.0, 0
     for k, piece in enumerate(pieces):
         deadline.check()
-        local = _segment_times(piece.duration, period)
-        q, qd, _, tk = piece.evaluate(local)
-        qd[0] = qd[-1] = 0.0  # at rest (TOPP-RA starts and ends at zero path speed)
+        local = _piece_times(piece, period)
+        q, qd, qdd, tk = _sampled_state(piece, local, period)
         skip = 0 if k == 0 else 1  # the first sample is the previous segment's last
         position_parts.append(q[skip:])
         velocity_parts.append(qd[skip:])
+        acceleration_parts.append(qdd[skip:])
         tau_parts.append(tk[skip:])
         time_parts.append(start + local[1:])
         bounds.append((first, first + len(local) - 1))
@@ -547,18 +734,8 @@ def sample(
         start += piece.duration
     times = np.concatenate(time_parts)
     positions, velocities = np.vstack(position_parts), np.vstack(velocity_parts)
-    tau = np.concatenate(tau_parts)
-    accelerations = np.zeros_like(velocities)
-    # Reported accelerations are the mean acceleration around each sample, the central
-    # difference of the exact velocities: consistent with the samples a controller
-    # interpolates (TOPP-RA's bang-bang switches fall between samples), and never above the
-    # limit, being means of accelerations within it.
-    if len(times) >= 3:
-        accelerations[1:-1] = (velocities[2:] - velocities[:-2]) / (times[2:] - times[:-2])[:, None]
-    if len(times) >= 2:
-        accelerations[0] = (velocities[1] - velocities[0]) / (times[1] - times[0])
-        accelerations[-1] = (velocities[-1] - velocities[-2]) / (times[-1] - times[-2])
-    return Timed(times, positions, velocities, accelerations, tau, bounds)
+    accelerations = np.vstack(acceleration_parts)
+    return Timed(times, positions, velocities, accelerations, np.concatenate(tau_parts), bounds)
 
 
 def integration_timing(path: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -316,6 +316,7 @@ def time_optimal(
     acceleration: np.ndarray,
     start_speed: float = 0.0,
     end_speed: float = 0.0,
+    x_cap: np.ndarray | None = None,
 ) -> Parameterization | None:
     """TOPP-RA (Pham & Pham 2018) under joint velocity and acceleration boxes: first/second
     are q'(s_i), q''(s_i) at the gridpoints ((K, n) each, rad/unit and rad/unit^2, for
@@ -327,13 +328,17 @@ def time_optimal(
     above K_0 starts at its top), and a forward step infeasible by rounding is retried
     slightly slower. Unlike toppra, the end speed must also keep the velocity box at s_N
     (toppra never checks it), and an interval entered and left at rest gives None (toppra:
-    an infinite duration). sdot^2 and |sddot| never exceed X_MAX and U_MAX (toppra's)."""
+    an infinite duration). sdot^2 and |sddot| never exceed X_MAX and U_MAX (toppra's).
+    x_cap (K,): a further bound on sdot^2 at each gridpoint (unit^2/s^2; inf: none), where
+    the caller needs the path slower than the boxes alone require."""
     ss, first, second, velocity, acceleration = _checked(
         gridpoints, first, second, velocity, acceleration
     )
     if not (start_speed >= 0.0 and end_speed >= 0.0):
         raise ValueError("path speeds must be non-negative")
     x_max = _velocity_bound(first, velocity)
+    if x_cap is not None:
+        x_max = np.minimum(x_max, x_cap)
     x_start, x_end = float(start_speed) ** 2, float(end_speed) ** 2
     if x_end > x_max[-1] * (1.0 + END_SLACK):
         return None

@@ -7,8 +7,8 @@ references, and reads the returned samples through the interpolant a controller 
 between them (ROS 2's joint_trajectory_controller: a quintic when positions, velocities and
 accelerations are all given), on a probe ten times denser than the samples. At every probe
 point: T_R (by forward kinematics) within `tolerances.path` of the commanded path, the joint
-position limits (hqp mode), and no collision; at every sample the velocity and acceleration
-limits; at every task end, rest exactly at its goal.
+position limits (hqp mode), and no collision; on that reading at 1 kHz the velocity,
+acceleration and jerk limits; at every task end, rest exactly at its goal.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from numba import njit
 
 from .clearance import Clearance
 from .errors import NO_DEADLINE, Deadline
+from .quintic import worst_rates
 from .workcell import Workcell
 
 PROBE_DENSITY = 10  # probe points per sample interval
@@ -410,13 +411,16 @@ class Verifier:
         hard_position_limits: bool,
         velocity_limit: np.ndarray | None,
         acceleration_limit: np.ndarray | None,
+        jerk_limit: np.ndarray | None = None,
     ):
         """`velocity_limit` / `acceleration_limit` (already scaled) None: the timing is not
-        promised (the integration view): neither the rate limits nor rest at task ends."""
+        promised (the integration view): neither the rate limits nor rest at task ends.
+        `jerk_limit`: inf where a joint has none."""
         self.workcell, self.clearance, self.tolerance = workcell, clearance, tolerance
         self.goal_tolerance = goal_tolerance
         self.hard_position_limits = hard_position_limits
         self.velocity_limit, self.acceleration_limit = velocity_limit, acceleration_limit
+        self.jerk_limit = jerk_limit
         self._reach = self._body_reach()
         self.tools = True  # whether _relative returns tool 1's poses (a carry's path needs them)
         self._arm_of_body = np.array([body.arm for body in clearance.links], dtype=np.int64)
@@ -505,29 +509,43 @@ class Verifier:
                 break
         return reading.verdict(violation)
 
-    def _rate_violations(
-        self, times: np.ndarray, v: np.ndarray, a: np.ndarray
-    ) -> list[tuple[int, str, str]]:
-        """(sample, kind, detail) of the first sample past its velocity, and its acceleration,
-        limit (x the scales)."""
+    def rate_violations(
+        self, times: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, first: int, last: int
+    ) -> list[tuple[float, str, str]]:
+        """(time, kind, detail) of the first point past its velocity, acceleration and jerk
+        limit (x the scales) on the controller's reading of samples first..last: the quintic
+        between samples at 1 kHz (solver/quintic.py)."""
+        if self.velocity_limit is None or self.acceleration_limit is None:
+            return []
+        reading = worst_rates(
+            times,
+            q,
+            v,
+            a,
+            self.velocity_limit,
+            self.acceleration_limit,
+            self.jerk_limit,
+            first,
+            last,
+            threshold=1.0 + RATE_ROUNDING,
+        )
+        limits = {
+            "velocity": self.velocity_limit,
+            "acceleration": self.acceleration_limit,
+            "jerk": self.jerk_limit,
+        }
         out = []
-        for name, values, limit in (
-            ("velocity", v, self.velocity_limit),
-            ("acceleration", a, self.acceleration_limit),
-        ):
-            if limit is None:
-                continue
-            bad = np.argwhere(np.abs(values) / limit > 1.0 + RATE_ROUNDING)
-            if bad.size:
-                k, j = bad[0]
-                out.append(
-                    (
-                        int(k),
-                        "joint_limits",
-                        f"{self.workcell.joint_names[j]} {name} {values[k, j]:.6g} past its limit "
-                        f"{limit[j]:.6g}",
-                    )
+        for name, (time, j, value) in reading.first_over.items():
+            limit = limits[name]
+            assert limit is not None
+            out.append(
+                (
+                    time,
+                    "joint_limits",
+                    f"{self.workcell.joint_names[j]} {name} {value:.6g} past its limit "
+                    f"{limit[j]:.6g}",
                 )
+            )
         return out
 
     def _needs_clearance(
@@ -576,7 +594,6 @@ class _Reading:
         self.done = np.zeros(count, dtype=bool)
         clearance = verifier.clearance
         self.kinds = np.array([bool(clearance.obstacles), True, clearance.checks_self])
-        self.rates = verifier._rate_violations(times, v, a)
         self.worst_position: float | None = None
         self.worst_orientation: float | None = None
         self.worst_limit = 0.0
@@ -588,9 +605,10 @@ class _Reading:
     def segment(self, index: int, segment: CheckedSegment) -> list[Violation]:
         """Every promise the segment breaks, up to its first collision at a sample."""
         violations = [
-            Violation(kind, index, float(self.times[k]), detail)
-            for k, kind, detail in self.rates
-            if segment.first <= k <= segment.last
+            Violation(kind, index, time, detail)
+            for time, kind, detail in self.verifier.rate_violations(
+                self.times, self.q, self.v, self.a, segment.first, segment.last
+            )
         ]
         last = self._read_samples(segment)
         span = np.arange(segment.first, last + 1)

@@ -116,6 +116,7 @@ class Workcell:
         self.upper = np.array([j.upper for j in joints])
         self.velocity_limit = np.array([j.velocity for j in joints])
         self.acceleration_limit = np.array([j.acceleration for j in joints])
+        self.jerk_limit = np.array([j.jerk for j in joints])  # inf: none
         s, n1 = len(self.shared), self.arms[0].chain.dof
         self.shared_slice = slice(0, s)
         self.arm_slices = (slice(s, s + n1), slice(s + n1, model.nv))

@@ -121,7 +121,8 @@ def test_shared_joints_come_as_a_third_message():
     times = np.array([0.0, 0.01, 0.02, 1.5, 2.000000001])
     timed = Timed(times, *samples, tau=times, segment_bounds=[(0, 4)])
     every, per_arm = ros2_messages(schemas.Timing(ros2=True), workcell, timed)
-    assert [m.joint_names[0] for m in per_arm] == ["left/left_shoulder_pan_joint", "right/right_shoulder_pan_joint", "shared/waist"]
+    # Each message under the URDF's own joint names (the model's, which are unique).
+    assert [m.joint_names[0] for m in per_arm] == ["left_shoulder_pan_joint", "right_shoulder_pan_joint", "waist"]
     assert [len(m.joint_names) for m in per_arm] == [6, 6, 1]
     assert [p.positions for p in per_arm[2].points] == samples[0][:, :1].tolist()
     assert [p.positions for p in per_arm[0].points] == samples[0][:, 1:7].tolist()

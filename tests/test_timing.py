@@ -27,6 +27,7 @@ def samples(trajectory):
 
 CASES = {
     "square pinv": ("square_two_ur5", "pinv", 1.0, 1.0),
+    "square time-optimal": ("square_two_ur5", "pinv", 1.0, 1.0),
     "square hqp half speed": ("square_two_ur5", "hqp", 0.5, 0.3),
     "screw pinv": ("screw_nut_bolt", "pinv", 1.0, 1.0),
     "reversal hqp": ("reversal_then_mate", "hqp", 1.0, 1.0),
@@ -39,6 +40,9 @@ def timed(request):
     body = example(name)
     body["mode"] = mode
     body["timing"] = {"sample_period": 0.01, "velocity_scale": velocity_scale, "acceleration_scale": acceleration_scale}
+    if request.param.endswith("time-optimal"):
+        for task in body["tasks"]:
+            task["keep_speed"] = False
     trajectory = run(body)
     assert trajectory.status == "succeeded", trajectory.reason
     return body, trajectory, UR5_VELOCITY * velocity_scale, UR5_ACCELERATION * acceleration_scale
@@ -53,9 +57,14 @@ def test_each_segment_is_sampled_uniformly_and_ends_on_a_sample_at_rest(timed):
     for before, after in zip(trajectory.segments[:-1], trajectory.segments[1:]):
         assert before.end_index == after.start_index
     for segment in trajectory.segments:
-        steps = np.diff(t[segment.start_index : segment.end_index + 1])
-        assert np.allclose(steps[:-1], 0.01, atol=1e-12) and 0.005 - 1e-12 <= steps[-1] <= 0.015 + 1e-12
-        assert not v[segment.end_index].any()
+        # Each leg (the segment, or a move's stretch between waypoints) rest to rest, on its
+        # own grid: the period, then a last interval of 0.5 to 1.5 periods.
+        span = np.arange(segment.start_index, segment.end_index + 1)
+        rests = span[~v[span].any(axis=1)]
+        assert rests[0] == segment.start_index and rests[-1] == segment.end_index
+        for first, last in zip(rests[:-1], rests[1:]):
+            steps = np.diff(t[first : last + 1])
+            assert np.allclose(steps[:-1], 0.01, atol=1e-12) and 0.005 - 1e-12 <= steps[-1] <= 0.015 + 1e-12
     assert trajectory.metrics.duration == pytest.approx(t[-1])
 
 
@@ -78,9 +87,11 @@ def test_reported_velocities_and_accelerations_match_finite_differences(timed):
     # Over one period the position moves by the mean velocity (trapezoid rule)...
     mean_velocity = np.diff(q, axis=0) / dt
     assert np.all(np.abs(mean_velocity - (v[1:] + v[:-1]) / 2) <= 0.01 * v_limit)
-    # ...and the reported acceleration is the velocity's central difference.
-    central = (v[2:] - v[:-2]) / (t[2:] - t[:-2])[:, None]
-    assert np.all(np.abs(central - a[1:-1]) <= 0.05 * a_limit)
+    # ...and, to the next order, by the corrected trapezoid rule, exact for any motion whose
+    # acceleration is a cubic over the period (Euler-Maclaurin): positions, velocities and
+    # accelerations tell one story, with no jump of acceleration hidden between samples.
+    corrected = (v[1:] + v[:-1]) / 2 * dt + (a[:-1] - a[1:]) * dt**2 / 12
+    assert np.all(np.abs(np.diff(q, axis=0) - corrected) <= 5e-3 * dt * v_limit)  # measured 1.3e-3
 
 
 def test_relative_motion_keeps_its_planned_shape(timed):
@@ -113,8 +124,8 @@ def test_each_time_optimal_segment_saturates_a_limit(timed):
     _, _, v, a = samples(trajectory)
     for segment in trajectory.segments:
         task = body["tasks"][segment.task] if segment.task >= 0 else {}
-        if task.get("type") == "screw" or task.get("keep_speed"):
-            continue  # keeps its own rate by design
+        if task.get("type") in ("screw", "approach") or task.get("keep_speed", task.get("type") == "move"):
+            continue  # keeps its own speeds by design; an approach's cap it
         window = slice(segment.start_index, segment.end_index + 1)
         saturation = max((np.abs(v[window]) / v_limit).max(), (np.abs(a[window]) / a_limit).max())
         assert saturation >= 0.95, (segment.type, saturation)
@@ -159,7 +170,7 @@ def test_limit_overrides_apply():
 def test_a_path_that_cannot_be_timed_is_a_failed_trajectory(monkeypatch):
     import solver.timing
 
-    monkeypatch.setattr(solver.timing, "_topp_piece", lambda *args, **kwargs: None)  # TOPP-RA finds nothing
+    monkeypatch.setattr(solver.timing, "_topp_law", lambda *args, **kwargs: None)  # TOPP-RA finds nothing
     trajectory = run(example("square_two_ur5"))
     assert trajectory.status == "failed" and trajectory.failure.kind == "timing" and trajectory.failure.task == 0
     assert trajectory.reason.startswith("task 0 (move): the path cannot be timed")
@@ -193,9 +204,10 @@ def test_every_segment_of_the_examples_times_as_toppra_does(name, monkeypatch):
     calls = []
     original = solver.timing._time_optimal
 
-    def recording(path, s, velocity, acceleration, grid, deadline):
-        result = original(path, s, velocity, acceleration, grid, deadline)
-        calls.append((path, s, velocity, acceleration, grid, result))
+    def recording(path, s, velocity, acceleration, grid, deadline, x_cap=None):
+        result = original(path, s, velocity, acceleration, grid, deadline, x_cap)
+        if x_cap is None:  # toppra has no per-gridpoint speed cap (timing's local slowdowns)
+            calls.append((path, s, velocity, acceleration, grid, result))
         return result
 
     monkeypatch.setattr(solver.timing, "_time_optimal", recording)
@@ -268,15 +280,16 @@ def test_the_exact_range_check_of_a_spline_finds_the_extremes_scipy_finds(rng):
 
 @pytest.mark.parametrize("mode", ["pinv", "hqp"])
 def test_a_move_comes_to_rest_at_each_waypoint(mode):
-    """Each leg of a move is timed on its own, from rest to rest: between the square's corners
-    the returned joint speed, read from the samples, falls to what one sample period of
-    braking leaves (|qd| <= a_max * dt) once per interior waypoint, and no spline bends the
-    corner (the time-optimal square takes what its four legs take, not a smoothed whole)."""
+    """Each leg of a move is timed on its own, from rest to rest: each interior waypoint of
+    the square lands on a sample with zero velocity and acceleration, and the samples keep
+    moving in between (no spline bends the corner; the time-optimal square takes what its
+    four legs take, not a smoothed whole)."""
     body = {**example("square_two_ur5"), "mode": mode, "secondary": {}}
+    body["tasks"][0]["keep_speed"] = False
     trajectory = run(body)
     assert trajectory.status == "succeeded", trajectory.reason
-    t, _, v, _ = samples(trajectory)
-    speed = np.abs(v / UR5_ACCELERATION).max(axis=1)  # seconds of braking left, per sample
-    interior = speed[2:-2] <= 0.01 * (1 + 1e-9)  # past the first and before the last braking
-    runs = np.flatnonzero(np.diff(np.concatenate([[0], interior.astype(int), [0]])) == 1)
-    assert len(runs) == len(body["tasks"][0]["waypoints"]) - 1, (runs, t[2:-2][interior])
+    _, _, v, a = samples(trajectory)
+    still = np.flatnonzero(~v[1:-1].any(axis=1) & ~a[1:-1].any(axis=1)) + 1
+    assert len(still) == len(body["tasks"][0]["waypoints"]) - 1
+    moving = np.setdiff1d(np.arange(1, len(v) - 1), still)
+    assert np.abs(v[moving]).max(axis=1).min() > 0.0

@@ -279,10 +279,13 @@ def test_the_verifier_names_a_limit_crossed_between_samples_and_a_rate_past_its_
     assert verdict.violation.kind == "joint_limits" and "right/wrist_3_joint" in verdict.violation.detail
     assert 0.4 < verdict.violation.time < 0.5  # between the samples, where no sample shows it
     assert verdict.max_joint_limit_violation == 0.0  # the samples themselves are within
-    # pinv mode promises no position limits; a velocity past its limit is refused in both.
+    # pinv mode promises no position limits; a velocity past its limit is refused in both
+    # (accelerations unbounded here: the spike's own quintic swing would be refused first).
     pinv = Verifier(workcell, Clearance(workcell, []), TOLERANCE, (1e-4, 1e-3), hard_position_limits=False,
-                    velocity_limit=workcell.velocity_limit, acceleration_limit=workcell.acceleration_limit)
+                    velocity_limit=workcell.velocity_limit, acceleration_limit=np.full(workcell.dof, 1e12))
     assert pinv.check(times, q, v, np.zeros_like(a), segment).violation is None
     v[7, 2] = workcell.velocity_limit[2] * 1.01
     violation = pinv.check(times, q, v, np.zeros_like(a), segment).violation
-    assert violation.kind == "joint_limits" and "left/elbow_joint velocity" in violation.detail and violation.time == times[7]
+    # The controller's quintic rises to the sample's velocity: past the limit just before it.
+    assert violation.kind == "joint_limits" and "left/elbow_joint velocity" in violation.detail
+    assert times[6] < violation.time <= times[7]

@@ -35,6 +35,7 @@ def list_robots() -> list[CatalogEntry]:
                         upper=_finite_or_none(j.upper),
                         velocity=j.velocity,
                         acceleration=j.acceleration,
+                        jerk=_finite_or_none(j.jerk),
                     )
                     for j in chain.joints
                 ],
