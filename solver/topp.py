@@ -303,7 +303,7 @@ def _velocity_bound(first: np.ndarray, velocity: np.ndarray) -> np.ndarray:
     """(K,) largest x = sdot^2 (unit^2/s^2) at each gridpoint under the velocity box:
     min_j (v_j / |q'_j|)^2 over the joints that move (q'_j != 0), capped at X_MAX. first is
     q'(s_i) ((K, n), rad/unit), velocity the limits ((n,), rad/s)."""
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         speed = np.min(velocity / np.abs(first), axis=1)
     return np.minimum(speed * speed, X_MAX)
 
