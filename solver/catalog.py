@@ -39,6 +39,7 @@ PANDA_JERK = 7500.0
 def _with_jerk(chain: Chain, jerk: float) -> Chain:
     return replace(chain, joints=tuple(replace(joint, jerk=jerk) for joint in chain.joints))
 
+
 _deg = math.radians
 # (a, alpha, d, lower, upper) per link; velocity/acceleration are nominal values.
 _PUMA560 = (

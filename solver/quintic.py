@@ -85,12 +85,9 @@ def worst_rates(
     worst = [np.zeros(n), np.zeros(n), np.zeros(n)]
     first_over: dict[str, tuple[float, int, float]] = {}
     if last <= first:
-        for values, limit, kind, w in (
-            (v, velocity_limit, "velocity", worst[0]),
-            (a, acceleration_limit, "acceleration", worst[1]),
-        ):
-            w[:] = np.abs(values[first]) / limit
-        return Rates(*worst, first_over, np.zeros((0, 3)))
+        worst[0][:] = np.abs(v[first]) / velocity_limit
+        worst[1][:] = np.abs(a[first]) / acceleration_limit
+        return Rates(worst[0], worst[1], worst[2], first_over, np.zeros((0, 3)))
     density = probe_density(times[first : last + 1])
     u = np.arange(density + 1) / density  # both ends: the next interval starts on the last
     derivatives = [_power_derivatives(u, order) @ _BASIS.T for order in (1, 2, 3)]  # (D+1, 6)
@@ -103,9 +100,11 @@ def worst_rates(
         k = np.arange(start, min(start + CHUNK, last))
         h = times[k + 1] - times[k]  # (I,)
         hh = (h * h)[:, None]
-        terms = np.stack([q[k], v[k] * h[:, None], a[k] * hh, a[k + 1] * hh, v[k + 1] * h[:, None], q[k + 1]])
+        hv = h[:, None]
+        terms = np.stack([q[k], v[k] * hv, a[k] * hh, a[k + 1] * hh, v[k + 1] * hv, q[k + 1]])
         for kind, limit, order in checks:
-            values = np.einsum("dc,cin->idn", derivatives[order - 1], terms) / (h**order)[:, None, None]
+            values = np.einsum("dc,cin->idn", derivatives[order - 1], terms)
+            values /= (h**order)[:, None, None]
             ratio = np.abs(values) / limit  # (I, D+1, N); inf limits give 0
             index = {"velocity": 0, "acceleration": 1, "jerk": 2}[kind]
             np.maximum(worst[index], ratio.max(axis=(0, 1)), out=worst[index])
@@ -116,4 +115,4 @@ def worst_rates(
                     i, d, j = (int(x) for x in over[0])
                     t = float(times[k[i]] + h[i] * u[d])
                     first_over[kind] = (t, j, float(values[i, d, j]))
-    return Rates(*worst, first_over, intervals)
+    return Rates(worst[0], worst[1], worst[2], first_over, intervals)

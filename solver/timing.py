@@ -1,26 +1,26 @@
 """Geometric joint path -> timed trajectory a controller can execute.
 
 `time_segment`: each segment of the path (a task's share, which starts and ends at rest) is
-timed as one 2-arm path by TOPP-RA (solver/topp.py, compiled) under every joint's velocity and
-acceleration limits, so
-the arms stay coordinated and the relative motion keeps exactly its planned shape. Every
-segment is parameterised by its joint-space arc length, so the timed motion can only go
-where the path goes. A keep-speed segment (a screw's thread rate) also carries the
-planner's reference time as a virtual coordinate whose rate is capped at 1: the path speed
-never exceeds the planned rate, and where the reference stood still while the joints
-moved, the joints' own limits set the pace.
+timed as one 2-arm path by TOPP-RA (solver/topp.py, compiled) under every joint's velocity
+and acceleration limits, so the arms stay coordinated and the relative motion keeps exactly
+its planned shape. Every segment is parameterised by its joint-space arc length, so the
+timed motion can only go where the path goes. A paced segment (a move or screw that keeps
+its speeds, an approach capped by them) also carries its pace, the time each point is
+reached at the asked relative speeds, as a virtual coordinate whose rate is capped at 1:
+the relative motion never runs faster than asked, and where the pace stands still while
+the joints move, the joints' own limits set it.
 
-TOPP-RA's path acceleration is bang-bang. Its s(t) is then averaged over a moving window
+TOPP-RA's path acceleration is bang-bang. Its s(t) is averaged over a moving window
 (`SmoothedLaw`): the motion stays on the path, its acceleration becomes continuous and
-starts and ends at zero, and its jerk is bounded by the window; the window is wide enough
-for the jerk limits and for the controller's quintic between samples to follow it (a few
-sample periods). The limits are verified on the timed motion itself (a probe ten times
-denser than the samples) and on the controller's reading of its samples (solver/quintic.py,
-at 1 kHz); where they slip, the segment is timed again with tightened limits, a wider
-window, or at last stretched in time.
+starts and ends at zero, and its jerk is bounded by the window, which is at least two
+sample periods (so the controller's quintic between samples follows it) and wider where the
+jerk limits need. The limits are verified on the controller's reading of the samples
+(solver/quintic.py: the quintic at 1 kHz); where they slip at a sharp bend of the path,
+TOPP-RA runs again with the path speed capped there, and what is left is stretched in time.
 
 `sample`: every leg (a segment, or a move's stretch between waypoints) on its own uniform
-grid with its exact end, so each task and waypoint ends on a sample at rest. `integration_timing`: the planner's own steps, point k at k * step.
+grid with its exact end, so each task and waypoint ends on a sample at rest.
+`integration_timing`: the planner's own steps, point k at k * step.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ PROBE_MARGIN = 1.0 + 1e-3  # for what can lie between the probe's points
 MIN_SPACING = 1e-4  # rad (or m) of joint-space arc length between spline knots
 READING_WINDOW = 2.0  # sample periods: the narrowest window the controller's quintic follows
 WINDOW_TRIES = 4  # widenings of the window for the jerk limits
+WINDOW_BISECTIONS = 5
 LOCAL_TRIES = 8  # rounds of TOPP-RA with the path speed capped where a limit slipped
 STRETCH_TRIES = 6
 
@@ -361,7 +362,12 @@ class SmoothedLaw:
         w, law = self.width, self.law
         later, earlier = self._raw(t), self._raw(t - w)
         s = np.clip((later[0] - earlier[0]) / w, law.ss[0], law.ss[-1])
-        return s, (later[1] - earlier[1]) / w, (later[2] - earlier[2]) / w, (later[3] - earlier[3]) / w
+        return (
+            s,
+            (later[1] - earlier[1]) / w,
+            (later[2] - earlier[2]) / w,
+            (later[3] - earlier[3]) / w,
+        )
 
 
 @dataclass(frozen=True)
@@ -592,6 +598,42 @@ def slowdown_warning(segment: SegmentPath, piece: _TimedPiece, label: str) -> st
     return None
 
 
+def _windowed(arc, v_limit, a_limit, grid, limits: Limits, period: float, deadline: Deadline):
+    """TOPP-RA under (v_limit, a_limit), smoothed over the narrowest window that keeps the
+    jerk limits where the jumps of its path acceleration are what breaks them: (law,
+    window, piece, ratios, spots), or None where TOPP-RA finds no parameterisation."""
+    deadline.check()
+    law = _topp_law(arc, v_limit, a_limit, grid, deadline)
+    if law is None:
+        return None
+    window = READING_WINDOW * period
+    piece = _smoothed_piece(arc, law, window)
+    ratios, spots = _excess(piece, limits, period)
+    narrow = window  # the widest window known to break the jerk limits
+    for _ in range(WINDOW_TRIES):
+        if ratios[2] <= 1.0:
+            break
+        wider_window = window * min(ratios[2], 4.0) * (1.0 + ACCELERATION_SLACK)
+        wider = _smoothed_piece(arc, law, wider_window)
+        wider_ratios, wider_spots = _excess(wider, limits, period)
+        if not wider_ratios[2] < 0.9 * ratios[2]:
+            break  # the jerk is the path's own, not the jumps': slow down where it is
+        narrow = window
+        window, piece, ratios, spots = wider_window, wider, wider_ratios, wider_spots
+    if window > narrow and ratios[2] <= 1.0:
+        # The jerk falls with the window, but not in proportion: the narrowest that holds,
+        # by bisection between one that breaks the limits and one that keeps them.
+        for _ in range(WINDOW_BISECTIONS):
+            middle = 0.5 * (narrow + window)
+            candidate = _smoothed_piece(arc, law, middle)
+            candidate_ratios, candidate_spots = _excess(candidate, limits, period)
+            if candidate_ratios[2] <= 1.0:
+                window, piece, ratios, spots = middle, candidate, candidate_ratios, candidate_spots
+            else:
+                narrow = middle
+    return law, window, piece, ratios, spots
+
+
 def _verified_timing(
     arc: _ArcPath, point_count: int, limits: Limits, period: float, deadline: Deadline
 ) -> _TimedPiece | None:
@@ -604,22 +646,19 @@ def _verified_timing(
     # would take, so most legs are timed once.
     v_limit = limits.velocity * ((1.0 - VELOCITY_SLACK) / PROBE_MARGIN)
     a_limit = limits.acceleration * ((1.0 - ACCELERATION_SLACK) / PROBE_MARGIN)
-    deadline.check()
-    law = _topp_law(arc, v_limit, a_limit, grid, deadline)
-    if law is None:
+    first_try = _windowed(arc, v_limit, a_limit, grid, limits, period, deadline)
+    if first_try is None:
         return None
-    window = READING_WINDOW * period
-    piece = _smoothed_piece(arc, law, window)
-    ratios, spots = _excess(piece, limits, period)
-    for _ in range(WINDOW_TRIES):
-        if ratios[2] <= 1.0:
+    law, window, piece, ratios, spots = first_try
+    # A window widened for the jerk limits costs its width: where it grew, a gentler
+    # acceleration (narrower jumps, a narrower window) may end sooner; keep the fastest.
+    scale = 1.0
+    while window > 2.0 * READING_WINDOW * period and scale > 1.0 / 64.0:
+        scale /= 2.0
+        gentler = _windowed(arc, v_limit, a_limit * scale, grid, limits, period, deadline)
+        if gentler is None or not gentler[2].duration < piece.duration:
             break
-        wider_window = window * min(ratios[2], 4.0) * (1.0 + ACCELERATION_SLACK)
-        wider = _smoothed_piece(arc, law, wider_window)
-        wider_ratios, wider_spots = _excess(wider, limits, period)
-        if not wider_ratios[2] < 0.9 * ratios[2]:
-            break  # the jerk is the path's own, not the jumps': slow down where it is
-        window, piece, ratios, spots = wider_window, wider, wider_ratios, wider_spots
+        law, window, piece, ratios, spots = gentler
     cap = np.full(law.ss.size, np.inf)
     for _ in range(LOCAL_TRIES):
         if ratios.max() <= 1.0:
@@ -634,7 +673,7 @@ def _verified_timing(
             slower = x[first:last] / slowdown**2 * (1.0 - ACCELERATION_SLACK)
             cap[first:last] = np.minimum(cap[first:last], slower)
         cap = np.maximum(cap, 1e-12)
-        capped = _topp_law(arc, v_limit, a_limit, grid, deadline, cap)
+        capped = _topp_law(arc, v_limit, a_limit * scale, grid, deadline, cap)
         if capped is None:
             break
         law = capped

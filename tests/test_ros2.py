@@ -149,3 +149,22 @@ def test_stamps_are_builtin_interfaces_time():
             schemas.Timing(ros2_stamp=stamp)
     assert schemas.Timing(ros2_stamp={"sec": 2**31 - 1, "nanosec": 999_999_999}).ros2_stamp.sec == 2**31 - 1
     assert math.isfinite(schemas.Timing().sample_period)
+
+
+def test_per_arm_messages_carry_each_urdfs_joint_names_by_default():
+    """Without ros2_joint_names each arm's message names its joints as the arm's URDF does
+    (the catalog Panda's panda_joint1..7, for both arms), and still round-trips through CDR;
+    the message of all joints keeps Tandem's prefixed, unique names."""
+    body = example("approach_screw_two_panda")
+    body["timing"] = {"ros2": True}
+    trajectory = run(body)
+    workcell = workcell_from_schema(schemas.Workcell.model_validate(body["workcell"]))
+    urdf_names = [[joint.name for joint in arm.chain.joints] for arm in workcell.arms]
+    assert urdf_names[0] == [f"panda_joint{k}" for k in range(1, 8)] == urdf_names[1]
+    assert [m.joint_names for m in trajectory.ros2_per_arm] == urdf_names
+    assert trajectory.ros2_joint_trajectory.joint_names == trajectory.joint_names
+    for message in trajectory.ros2_per_arm:
+        as_json = message.model_dump(mode="json")
+        built = ROS2_EXECUTE.joint_trajectory(as_json, ROSBAGS_TYPES)
+        back = TYPESTORE.deserialize_cdr(bytes(TYPESTORE.serialize_cdr(built, JOINT_TRAJECTORY)), JOINT_TRAJECTORY)
+        assert back.joint_names == as_json["joint_names"] and len(back.points) == len(as_json["points"])
