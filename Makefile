@@ -51,6 +51,7 @@ bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_plan.py
 	$(BIN)/python bench/bench_hqp.py
 	$(BIN)/python bench/bench_timing.py
+	$(BIN)/python bench/bench_controller.py
 	$(BIN)/python bench/bench_whole.py
 	$(BIN)/python bench/bench_geometry.py
 	$(BIN)/python bench/bench_carry.py

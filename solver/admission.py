@@ -120,7 +120,7 @@ def _apply_jerk_limits(workcell: Workcell, jerk: float | list[float] | None) -> 
     if jerk is None:
         return
     if isinstance(jerk, list):
-        if len(jerk) != workcell.dof:
+        if len(jerk) not in (1, workcell.dof):
             raise InvalidInput(
                 ("timing", "jerk_limits"),
                 f"expected 1 or {workcell.dof} values (one per joint), got {len(jerk)}",

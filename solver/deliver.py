@@ -187,7 +187,11 @@ class _Delivery:
         paced = segment.task >= 0 and (
             segment.type == "approach" or request.tasks[segment.task].keep_speed
         )  # an approach's speeds cap it; the others' are kept where keep_speed asks
-        pace = _pace(workcell, specs[segment.task], points) if paced else None
+        pace = None
+        if paced and segment.reference is not None:  # at the task's own speeds
+            pace = segment.reference.cruise_position(tau) * segment.speed
+        elif paced:  # an approach: the relative motion's own steps
+            pace = _pace(workcell, specs[segment.task], points)
         return SegmentPath(points, tau, pace, _rests(segment.reference, tau))
 
     def at_start(self, q0: np.ndarray) -> None:
@@ -354,14 +358,14 @@ def _truncated(path: SegmentPath, last: int) -> SegmentPath:
 
 
 def _pace(workcell: Workcell, spec: TaskSpec, points: np.ndarray) -> np.ndarray:
-    """The time each point is reached at the task's speeds (s): the running sum, over the
-    path's steps, of the slower of the moved frame's translation over linear_speed and its
-    rotation angle over angular_speed. The moved frame is T_R (tool 2 in tool 1's frame), or
-    a carried object's frame in the world."""
+    """An approach's pace: the time each point is reached at the task's speeds (s), the
+    running sum over the path's steps of the larger of T_R's translation over linear_speed
+    and its rotation angle over angular_speed (a reference's own, where there is one, is its
+    cruise position: `MoveReference.cruise_position`)."""
     R, p = np.empty((len(points), 3, 3)), np.empty((len(points), 3))
     for k, q in enumerate(points):
         T1, T2 = workcell.tool_poses(q)
-        T = T1 * spec.offset if isinstance(spec, CarrySpec) else T1.actInv(T2)
+        T = T1.actInv(T2)
         R[k], p[k] = T.rotation, T.translation
     moved = np.linalg.norm(np.diff(p, axis=0), axis=1)
     turned = rotation_angles(np.einsum("kji,kjl->kil", R[:-1], R[1:]))

@@ -128,6 +128,7 @@ class SegmentOutcome:
     final_orientation_error: float
     reference: MoveReference | ScrewReference | None  # None for approach and recovery
     diagnostics: SegmentDiagnostics | None = None
+    speed: float = 1.0  # the share of the task's speeds the reference ran at (a retry's < 1)
 
 
 @dataclass
@@ -266,7 +267,8 @@ class Planner:
     def _segment(self, index: int, task: TaskSpec) -> tuple[SegmentOutcome, Failure | None]:
         """One task; a reference it could not track (or no step could follow) is planned
         again from the task's start at half the speed, while the step budget allows: the
-        reference is slowed, not lost. The timed trajectory keeps the slower time law."""
+        reference is slowed, not lost. The timed trajectory still runs at the task's own
+        speeds wherever the joints allow."""
         mark, velocity = len(self._path), self.velocity.copy()
         speed = 1.0
         while True:
@@ -456,7 +458,7 @@ class _Segment:
 
     def __init__(self, planner: Planner, index: int, task: TaskSpec, speed: float = 1.0):
         settings = self.settings = planner.settings
-        self.planner, self.index, self.task = planner, index, task
+        self.planner, self.index, self.task, self.speed = planner, index, task, speed
         self.q = planner._path[-1].copy()
         self.start_index = len(planner._path) - 1
         self.phase = planner.phase(task, KinematicState(planner.workcell, self.q), speed)
@@ -685,5 +687,6 @@ class _Segment:
             self.orientation_error,
             self.reference,
             self.diagnostics,
+            self.speed,
         )
         return outcome, self.failure

@@ -65,6 +65,37 @@ class Rates:
         )
 
 
+def _quadratic_roots(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Both real roots of a u^2 + b u + c = 0 per entry (stable formula; the linear root where
+    a vanishes); 0 where there is none (an end of the interval, which is a candidate anyway)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        discriminant = b * b - 4.0 * a * c
+        q = -0.5 * (b + np.copysign(np.sqrt(np.maximum(discriminant, 0.0)), b))
+        first = np.where(a != 0.0, q / a, np.where(b != 0.0, -c / b, 0.0))
+        second = np.where(q != 0.0, c / q, 0.0)
+        real = discriminant >= 0.0
+        first = np.where(real & np.isfinite(first), first, 0.0)
+        second = np.where(real & np.isfinite(second), second, 0.0)
+    return np.clip(first, 0.0, 1.0), np.clip(second, 0.0, 1.0)
+
+
+def _extremes(coefficients: np.ndarray, candidates: list[np.ndarray], h: np.ndarray, order: int):
+    """The largest |d^order q / dt^order| of each interval's quintic (coefficients (6, I, N)
+    of u^0..u^5) over the candidate u's (each (I, N)): (its size, the u where it is, its
+    signed value)."""
+    best = np.full(coefficients.shape[1:], -1.0)
+    where, signed = np.zeros(coefficients.shape[1:]), np.zeros(coefficients.shape[1:])
+    for u in candidates:
+        value = np.zeros_like(u)
+        for p in range(5, order - 1, -1):  # Horner on the order-th derivative
+            value = value * u + math.perm(p, order) * coefficients[p]
+        value = value / (h**order)[:, None]
+        better = np.abs(value) > best
+        best = np.where(better, np.abs(value), best)
+        where, signed = np.where(better, u, where), np.where(better, value, signed)
+    return best, where, signed
+
+
 def worst_rates(
     times: np.ndarray,
     q: np.ndarray,
@@ -77,9 +108,12 @@ def worst_rates(
     last: int | None = None,
     threshold: float = 1.0,
 ) -> Rates:
-    """The reading from sample `first` to `last` at the probe points u = k / D of every
-    interval (D from `probe_density`: every millisecond or denser, the samples included),
-    its rates against the limits. jerk_limit: inf (or None) where a joint has none."""
+    """The reading from sample `first` to `last` against the limits: its velocity at the
+    probe points u = k / D of every interval (D from `probe_density`: every millisecond or
+    denser, the samples included), its acceleration and jerk exactly (their extremes on each
+    interval: the ends, and where the next derivative vanishes), so that the verdict does
+    not depend on a controller's clock phase. jerk_limit: inf (or None) where a joint has
+    none."""
     last = len(times) - 1 if last is None else last
     n = q.shape[1]
     worst = [np.zeros(n), np.zeros(n), np.zeros(n)]
@@ -90,11 +124,9 @@ def worst_rates(
         return Rates(worst[0], worst[1], worst[2], first_over, np.zeros((0, 3)))
     density = probe_density(times[first : last + 1])
     u = np.arange(density + 1) / density  # both ends: the next interval starts on the last
-    derivatives = [_power_derivatives(u, order) @ _BASIS.T for order in (1, 2, 3)]  # (D+1, 6)
+    velocity_basis = _power_derivatives(u, 1) @ _BASIS.T  # (D+1, 6)
     jerk = None if jerk_limit is None else np.asarray(jerk_limit, dtype=float)
-    checks = [("velocity", velocity_limit, 1), ("acceleration", acceleration_limit, 2)]
-    if jerk is not None and np.isfinite(jerk).any():
-        checks.append(("jerk", jerk, 3))
+    with_jerk = jerk is not None and bool(np.isfinite(jerk).any())
     intervals = np.zeros((last - first, 3))
     for start in range(first, last, CHUNK):
         k = np.arange(start, min(start + CHUNK, last))
@@ -102,17 +134,34 @@ def worst_rates(
         hh = (h * h)[:, None]
         hv = h[:, None]
         terms = np.stack([q[k], v[k] * hv, a[k] * hh, a[k + 1] * hh, v[k + 1] * hv, q[k + 1]])
-        for kind, limit, order in checks:
-            values = np.einsum("dc,cin->idn", derivatives[order - 1], terms)
-            values /= (h**order)[:, None, None]
-            ratio = np.abs(values) / limit  # (I, D+1, N); inf limits give 0
-            index = {"velocity": 0, "acceleration": 1, "jerk": 2}[kind]
-            np.maximum(worst[index], ratio.max(axis=(0, 1)), out=worst[index])
-            intervals[k - first, index] = ratio.max(axis=(1, 2))
+        velocities = np.einsum("dc,cin->idn", velocity_basis, terms) / h[:, None, None]
+        ratio = np.abs(velocities) / velocity_limit  # (I, D+1, N)
+        at = np.argmax(ratio, axis=1)  # (I, N)
+        signed = np.take_along_axis(velocities, at[:, None, :], axis=1)[:, 0, :]
+        found = [(ratio.max(axis=1), u[at], signed)]
+        coefficients = np.einsum("cp,cin->pin", _BASIS, terms)  # (6, I, N): u^0 .. u^5
+        zero, one = np.zeros(coefficients.shape[1:]), np.ones(coefficients.shape[1:])
+        roots = _quadratic_roots(
+            60.0 * coefficients[5], 24.0 * coefficients[4], 6.0 * coefficients[3]
+        )
+        peak, where, signed = _extremes(coefficients, [zero, one, *roots], h, 2)
+        found.append((peak / acceleration_limit, where, signed))
+        if with_jerk:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                vertex = np.clip(
+                    np.nan_to_num(-coefficients[4] / (5.0 * coefficients[5])), 0.0, 1.0
+                )
+            peak, where, signed = _extremes(coefficients, [zero, one, vertex], h, 3)
+            found.append((peak / jerk, where, signed))
+        for index, (kind, (ratios, where, values)) in enumerate(
+            zip(("velocity", "acceleration", "jerk"), found)
+        ):
+            np.maximum(worst[index], ratios.max(axis=0), out=worst[index])
+            intervals[k - first, index] = ratios.max(axis=1)
             if kind not in first_over:
-                over = np.argwhere(ratio > threshold)
+                over = np.argwhere(ratios > threshold)
                 if over.size:
-                    i, d, j = (int(x) for x in over[0])
-                    t = float(times[k[i]] + h[i] * u[d])
-                    first_over[kind] = (t, j, float(values[i, d, j]))
+                    i, j = (int(x) for x in over[0])
+                    t = float(times[k[i]] + h[i] * where[i, j])
+                    first_over[kind] = (t, j, float(values[i, j]))
     return Rates(worst[0], worst[1], worst[2], first_over, intervals)

@@ -180,6 +180,20 @@ class MoveReference:
         """C-ordered, as the poses the kernels make (one compiled signature for all)."""
         return np.ascontiguousarray(self.end.rotation), self.end.translation
 
+    def cruise_position(self, tau: np.ndarray) -> np.ndarray:
+        """How far along the reference is at each tau, in seconds at its cruise speeds: the
+        legs before, each its full cruise time, and the time law's progress on the current
+        one (the ramps' time left out). Never decreasing."""
+        out = np.empty(len(tau))
+        for k, t in enumerate(tau):
+            before = 0.0
+            for leg in self.legs:
+                if t < leg.t0 + leg.duration or leg is self.legs[-1]:
+                    out[k] = before + leg.law.at(t - leg.t0)[0]
+                    break
+                before += leg.law.length
+        return out
+
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:
         leg = self._leg(tau)
         if leg is None:
@@ -247,6 +261,11 @@ class ScrewReference(_FromStart):
         if tau >= self.duration:
             return self.end_arrays
         return self._pose_arrays(self.rate * self.law.at(tau)[0])
+
+    def cruise_position(self, tau: np.ndarray) -> np.ndarray:
+        """How far along the thread the reference is at each tau, in seconds at the thread
+        rate (the ramps' time left out)."""
+        return np.array([self.law.at(float(t))[0] for t in tau])
 
     def at(self, tau: float) -> tuple[pin.SE3, np.ndarray]:
         if tau >= self.duration:

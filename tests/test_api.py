@@ -39,7 +39,9 @@ def test_catalog_lists_models_with_limits(client):
     entries = {e["name"]: e for e in client.get("/v1/robots").json()}
     assert {"ur5", "panda", "puma560"} <= set(entries)
     assert entries["ur5"]["joint_count"] == 6 and entries["panda"]["joint_count"] == 7
-    assert entries["panda"]["limits"][3] == {"lower": -3.0718, "upper": -0.0698, "velocity": 2.175, "acceleration": 12.5}
+    assert entries["panda"]["limits"][3] == {"lower": -3.0718, "upper": -0.0698, "velocity": 2.175, "acceleration": 12.5,
+                                             "jerk": 7500.0}
+    assert entries["ur5"]["limits"][0]["jerk"] is None  # UR publishes none
 
 
 def test_kinematics_response_is_consistent(client):

@@ -44,22 +44,22 @@ def quintic_commands(t, q, v, a, rate=1000.0, hold=0.01):
 
 
 def test_the_reading_is_scipys_quintic_hermite(rng):
-    """solver/quintic.py's rates against scipy's piecewise quintic through the same samples,
-    at the same 1 kHz points (uneven intervals, as a segment's last one is)."""
+    """solver/quintic.py's rates against scipy's piecewise quintic through the same samples
+    (uneven intervals, as a segment's last one is), read 2,000 times per interval: the
+    acceleration and jerk maxima are exact (the reading finds each interval's extremes), the
+    velocity is read at 1 kHz (within what a controller's clock phase can add)."""
     times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.005, 0.015, 40))])
     q, v, a = (rng.normal(scale=s, size=(41, 3)) for s in (1.0, 0.5, 5.0))
     limits = np.array([1.0, 2.0, 3.0])
     rates = worst_rates(times, q, v, a, limits, limits, limits)
-    density = int(np.ceil(np.diff(times).max() * 1000 - 1e-9))  # >= 1 kHz in every interval
-    # The same points, a hair inside each interval: the jerk jumps at the samples, and scipy
-    # reads one side of a sample where the reading takes both.
-    u = np.clip(np.arange(density + 1) / density, 1e-9, 1.0 - 1e-9)
+    u = np.clip(np.linspace(0.0, 1.0, 2001), 1e-12, 1.0 - 1e-12)  # inside: the jerk jumps at samples
     probe = (times[:-1, None] + np.diff(times)[:, None] * u).ravel()
     for j in range(3):
         poly = BPoly.from_derivatives(times, np.stack([q[:, j], v[:, j], a[:, j]], axis=1))
-        for order, got in zip((1, 2, 3), (rates.velocity, rates.acceleration, rates.jerk)):
-            expected = np.abs(poly.derivative(order)(probe)).max() / limits[j]
-            assert got[j] == pytest.approx(expected, rel=1e-6)
+        dense = [np.abs(poly.derivative(order)(probe)).max() / limits[j] for order in (1, 2, 3)]
+        assert rates.acceleration[j] == pytest.approx(dense[1], rel=1e-6)
+        assert rates.jerk[j] == pytest.approx(dense[2], rel=1e-6)
+        assert dense[0] * (1.0 - 1e-2) <= rates.velocity[j] <= dense[0] * (1.0 + 1e-9)
 
 
 @pytest.mark.parametrize("mode", ["pinv", "hqp"])
