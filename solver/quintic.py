@@ -96,6 +96,33 @@ def _extremes(coefficients: np.ndarray, candidates: list[np.ndarray], h: np.ndar
     return best, where, signed
 
 
+KINDS = ("velocity", "acceleration", "jerk")
+
+
+def _interval_extremes(times, q, v, a, k, h, u, velocity_basis, limits):
+    """For intervals k: per kind (velocity, acceleration, and jerk where limited), each
+    joint's (worst ratio, u where it is, signed value)."""
+    velocity_limit, acceleration_limit, jerk = limits
+    hh, hv = (h * h)[:, None], h[:, None]
+    terms = np.stack([q[k], v[k] * hv, a[k] * hh, a[k + 1] * hh, v[k + 1] * hv, q[k + 1]])
+    velocities = np.einsum("dc,cin->idn", velocity_basis, terms) / h[:, None, None]
+    ratio = np.abs(velocities) / velocity_limit  # (I, D+1, N)
+    at = np.argmax(ratio, axis=1)  # (I, N)
+    signed = np.take_along_axis(velocities, at[:, None, :], axis=1)[:, 0, :]
+    found = [(ratio.max(axis=1), u[at], signed)]
+    coefficients = np.einsum("cp,cin->pin", _BASIS, terms)  # (6, I, N): u^0 .. u^5
+    zero, one = np.zeros(coefficients.shape[1:]), np.ones(coefficients.shape[1:])
+    roots = _quadratic_roots(60.0 * coefficients[5], 24.0 * coefficients[4], 6.0 * coefficients[3])
+    peak, where, signed = _extremes(coefficients, [zero, one, *roots], h, 2)
+    found.append((peak / acceleration_limit, where, signed))
+    if jerk is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vertex = np.clip(np.nan_to_num(-coefficients[4] / (5.0 * coefficients[5])), 0.0, 1.0)
+        peak, where, signed = _extremes(coefficients, [zero, one, vertex], h, 3)
+        found.append((peak / jerk, where, signed))
+    return found
+
+
 def worst_rates(
     times: np.ndarray,
     q: np.ndarray,
@@ -126,36 +153,15 @@ def worst_rates(
     u = np.arange(density + 1) / density  # both ends: the next interval starts on the last
     velocity_basis = _power_derivatives(u, 1) @ _BASIS.T  # (D+1, 6)
     jerk = None if jerk_limit is None else np.asarray(jerk_limit, dtype=float)
-    with_jerk = jerk is not None and bool(np.isfinite(jerk).any())
+    if jerk is not None and not np.isfinite(jerk).any():
+        jerk = None
+    limits = (velocity_limit, acceleration_limit, jerk)
     intervals = np.zeros((last - first, 3))
     for start in range(first, last, CHUNK):
         k = np.arange(start, min(start + CHUNK, last))
         h = times[k + 1] - times[k]  # (I,)
-        hh = (h * h)[:, None]
-        hv = h[:, None]
-        terms = np.stack([q[k], v[k] * hv, a[k] * hh, a[k + 1] * hh, v[k + 1] * hv, q[k + 1]])
-        velocities = np.einsum("dc,cin->idn", velocity_basis, terms) / h[:, None, None]
-        ratio = np.abs(velocities) / velocity_limit  # (I, D+1, N)
-        at = np.argmax(ratio, axis=1)  # (I, N)
-        signed = np.take_along_axis(velocities, at[:, None, :], axis=1)[:, 0, :]
-        found = [(ratio.max(axis=1), u[at], signed)]
-        coefficients = np.einsum("cp,cin->pin", _BASIS, terms)  # (6, I, N): u^0 .. u^5
-        zero, one = np.zeros(coefficients.shape[1:]), np.ones(coefficients.shape[1:])
-        roots = _quadratic_roots(
-            60.0 * coefficients[5], 24.0 * coefficients[4], 6.0 * coefficients[3]
-        )
-        peak, where, signed = _extremes(coefficients, [zero, one, *roots], h, 2)
-        found.append((peak / acceleration_limit, where, signed))
-        if with_jerk:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                vertex = np.clip(
-                    np.nan_to_num(-coefficients[4] / (5.0 * coefficients[5])), 0.0, 1.0
-                )
-            peak, where, signed = _extremes(coefficients, [zero, one, vertex], h, 3)
-            found.append((peak / jerk, where, signed))
-        for index, (kind, (ratios, where, values)) in enumerate(
-            zip(("velocity", "acceleration", "jerk"), found)
-        ):
+        found = _interval_extremes(times, q, v, a, k, h, u, velocity_basis, limits)
+        for index, (kind, (ratios, where, values)) in enumerate(zip(KINDS, found)):
             np.maximum(worst[index], ratios.max(axis=0), out=worst[index])
             intervals[k - first, index] = ratios.max(axis=1)
             if kind not in first_over:

@@ -45,6 +45,7 @@ WINDOW_TRIES = 4  # widenings of the window for the jerk limits
 WINDOW_BISECTIONS = 5
 LOCAL_TRIES = 8  # rounds of TOPP-RA with the path speed capped where a limit slipped
 STRETCH_TRIES = 6
+MAX_REFINED_SAMPLES = 200_000  # a leg longer than this many periods is not refined
 
 
 @dataclass
@@ -470,6 +471,9 @@ def _excess(piece: _TimedPiece, limits: Limits, period: float):
     1 kHz, solver/quintic.py), with a 0.1% margin; and where they fail, as (from, to,
     slowdown) time spans: the factor the motion must slow by there (velocities scale by it,
     accelerations by its square, jerks by its cube)."""
+    if piece.duration > MAX_REFINED_SAMPLES * period:
+        # Longer than any answer may be (sampling refuses it: TooManyPoints); not refined.
+        return np.zeros(3), []
     times = _segment_times(piece.duration, period)
     q, qd, qdd, _ = _sampled_state(piece, times, period)
     reading = worst_rates(times, q, qd, qdd, limits.velocity, limits.acceleration, limits.jerk)

@@ -16,6 +16,7 @@ cross-field rules the schema cannot state
 - `workcell.model` (one robot with two tips) a real two-tip URDF (a waist, two 6-joint arms);
   exactly one of `robots` / `model` (null is neither);
 - `timing.limits[].joint` and `secondary.absolute[].robot` name joints / robots that exist;
+  `timing.jerk_limits` one value or one per joint;
 - a numeric `secondary.self_clearance` / `arm_clearance` 0 m (a clearance larger than the
   bodies can ever be apart is a 422 naming the field: 999 m between two UR5 links);
   `workcell.allowed_collisions` entries name bodies that exist (the first robot's gripper);
@@ -26,7 +27,8 @@ size (the run must stay within minutes on 2 cores)
   1000 rad bounds); screws
   at most half a turn;
 - speeds at least 0.05 m/s and 0.2 rad/s; `sample_period` at least 0.02 s; scales at least 0.2;
-  joint velocity limits at least 0.5, accelerations at least 1 (DH rows, URDF, overrides);
+  joint velocity limits at least 0.5, accelerations at least 1 (DH rows, URDF, overrides),
+  jerks at least 50;
   at most 7 DH rows an arm; at most 2 obstacles, their positions and sizes scaled into 1 m.
 
 `after_call` counts responses per operation, generation mode and status into
@@ -198,6 +200,15 @@ def _fix(body: dict, path: str) -> list[str]:
     return joints
 
 
+def _fix_jerk_limits(timing: dict, count: int) -> None:
+    """timing.jerk_limits: one value or one per joint, each at least 50 rad/s^3."""
+    jerk = timing.get("jerk_limits")
+    if isinstance(jerk, list):
+        timing["jerk_limits"] = [max(x, 50.0) for x in (jerk[:1] if len(jerk) != count else jerk)]
+    elif jerk is not None:
+        timing["jerk_limits"] = max(jerk, 50.0)
+
+
 def _fix_workcell(body: dict, path: str) -> list[str]:
     workcell = body.get("workcell", {})
     for key in ("robots", "model"):  # null says nothing: the other one decides
@@ -219,6 +230,7 @@ def _fix_workcell(body: dict, path: str) -> list[str]:
             body["workcell"]["allowed_collisions"] = []
             for override in (body.get("timing") or {}).get("limits") or []:
                 override["joint"] = joints[0]
+            _fix_jerk_limits(body.get("timing") or {}, len(joints))
             for constraint in (body.get("secondary") or {}).get("absolute") or []:
                 _fix_absolute(constraint, ["left", "right"])
             _keepable_clearances(body.get("secondary") or {})
@@ -264,9 +276,10 @@ def _fix_workcell(body: dict, path: str) -> list[str]:
             timing[scale] = max(timing[scale], 0.2)
     for override in timing.get("limits") or []:
         override["joint"] = joints[0]
-        for limit, floor in (("velocity", 0.5), ("acceleration", 1.0)):
+        for limit, floor in (("velocity", 0.5), ("acceleration", 1.0), ("jerk", 50.0)):
             if override.get(limit) is not None:
                 override[limit] = max(override[limit], floor)
+    _fix_jerk_limits(timing, len(joints))
     secondary = body.get("secondary") or {}
     for constraint in secondary.get("absolute") or []:
         _fix_absolute(constraint, names)
