@@ -44,6 +44,7 @@ READING_WINDOW = 2.0  # sample periods: the narrowest window the controller's qu
 WINDOW_TRIES = 4  # widenings of the window for the jerk limits
 WINDOW_BISECTIONS = 5
 LOCAL_TRIES = 8  # rounds of TOPP-RA with the path speed capped where a limit slipped
+LOCAL_ONLY = 2  # rounds before the boxes are tightened too
 STRETCH_TRIES = 6
 MAX_REFINED_SAMPLES = 200_000  # a leg longer than this many periods is not refined
 
@@ -664,10 +665,15 @@ def _verified_timing(
             break
         law, window, piece, ratios, spots = gentler
     cap = np.full(law.ss.size, np.inf)
-    for _ in range(LOCAL_TRIES):
+    for round_ in range(LOCAL_TRIES):
         if ratios.max() <= 1.0:
             return piece
         deadline.check()
+        if round_ >= LOCAL_ONLY and len(spots) > 1:
+            # The overshoots keep turning up elsewhere (the path's curvature wiggles all
+            # along): tighten the boxes by them as well.
+            v_limit = v_limit / max(ratios[0], 1.0) * (1.0 - VELOCITY_SLACK)
+            a_limit = a_limit / max(ratios[1], 1.0) * (1.0 - ACCELERATION_SLACK)
         x = law.velocities**2
         for start, end, slowdown in spots:
             # The smoothed motion at [start, end] is TOPP-RA's over [start - window, end].
