@@ -221,6 +221,7 @@ class JointLimitOverride(Strict):
 
 
 Ros2Name = Annotated[str, StringConstraints(min_length=1, max_length=256)]
+JointJerks = Annotated[list[JointJerk], Field(min_length=1, max_length=128)]
 
 
 class Ros2Time(Strict):
@@ -256,7 +257,7 @@ class Timing(Strict):
         "limits); keep-speed tasks run at their speeds; 'integration': the planner's own "
         "steps, untouched.",
     )
-    jerk_limits: JointJerk | Annotated[list[JointJerk], Field(min_length=1, max_length=128)] | None = Field(
+    jerk_limits: JointJerk | JointJerks | None = Field(
         default=None,
         description="Jerk limits, rad/s^3 (m/s^3): one value for every joint or one per joint "
         "(joint_names order). Null: the descriptions' (the catalog Panda's published 7500; "
