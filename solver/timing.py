@@ -674,25 +674,34 @@ def _verified_timing(
             # along): tighten the boxes by them as well.
             v_limit = v_limit / max(ratios[0], 1.0) * (1.0 - VELOCITY_SLACK)
             a_limit = a_limit / max(ratios[1], 1.0) * (1.0 - ACCELERATION_SLACK)
-        x = law.velocities**2
-        for start, end, slowdown in spots:
-            # The smoothed motion at [start, end] is TOPP-RA's over [start - window, end].
-            s_from, s_to = law.state(np.array([start - window, end]))[0]
-            first = max(int(np.searchsorted(law.ss, s_from)) - 1, 0)
-            last = min(int(np.searchsorted(law.ss, s_to, side="right")) + 1, law.ss.size)
-            slower = x[first:last] / slowdown**2 * (1.0 - ACCELERATION_SLACK)
-            cap[first:last] = np.minimum(cap[first:last], slower)
-        cap = np.maximum(cap, 1e-12)
+        cap = _capped_where(law, window, spots, cap)
         capped = _topp_law(arc, v_limit, a_limit * scale, grid, deadline, cap)
         if capped is None:
             break
         law = capped
         piece = _smoothed_piece(arc, law, window)
         ratios, spots = _excess(piece, limits, period)
-    if ratios.max() <= 1.0:
-        return piece
-    # What is left goes by stretching time uniformly: velocities scale by 1/k,
-    # accelerations by 1/k^2 and jerks by 1/k^3; the stretched samples are read again.
+    return piece if ratios.max() <= 1.0 else _stretched_until_kept(piece, ratios, limits, period)
+
+
+def _capped_where(law: Parameterization, window: float, spots, cap: np.ndarray) -> np.ndarray:
+    """`cap` (sdot^2 at TOPP-RA's gridpoints) lowered where the smoothed motion broke a limit:
+    the motion at [start, end] is TOPP-RA's over [start - window, end], slowed there by the
+    spot's factor."""
+    x = law.velocities**2
+    cap = cap.copy()
+    for start, end, slowdown in spots:
+        s_from, s_to = law.state(np.array([start - window, end]))[0]
+        first = max(int(np.searchsorted(law.ss, s_from)) - 1, 0)
+        last = min(int(np.searchsorted(law.ss, s_to, side="right")) + 1, law.ss.size)
+        slower = x[first:last] / slowdown**2 * (1.0 - ACCELERATION_SLACK)
+        cap[first:last] = np.minimum(cap[first:last], slower)
+    return np.maximum(cap, 1e-12)
+
+
+def _stretched_until_kept(piece: _TimedPiece, ratios, limits: Limits, period: float):
+    """What is left goes by stretching time uniformly: velocities scale by 1/k,
+    accelerations by 1/k^2 and jerks by 1/k^3; the stretched samples are read again."""
     base, factor = piece, 1.0
     for _ in range(STRETCH_TRIES):
         factor *= max(ratios[0], math.sqrt(ratios[1]), math.cbrt(ratios[2]), 1.0) * (1.0 + 1e-6)
