@@ -68,6 +68,9 @@ def browser():
         chromium.close()
 
 
+PAGE_LIMIT_MS = 300_000  # a generous bound on a condition, not a duration the test expects
+
+
 class Page:
     """A viewer page with its console watched: errors, failed requests, uncaught throws."""
 
@@ -77,11 +80,14 @@ class Page:
         self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
         self.page.on("pageerror", lambda e: self.errors.append(f"uncaught: {e}"))
         self.page.on("requestfailed", lambda r: self.errors.append(f"request failed: {r.url}"))
-        self.page.goto(url)
+        # Readiness is the page's own condition (wait_ready), not its load event, which a
+        # loaded 2-core machine delivered after Playwright's default 30 s for a 1.8 MB page.
+        self.page.set_default_timeout(PAGE_LIMIT_MS)  # every action's auto-wait, too
+        self.page.goto(url, wait_until="commit")
+        self.page.wait_for_function("window.tandem !== undefined")  # the page's script ran
 
     def wait_ready(self):
-        self.page.wait_for_function("window.tandem.ready || window.tandem.errors.length > 0",
-                                    timeout=90_000)
+        self.page.wait_for_function("window.tandem.ready || window.tandem.errors.length > 0")
         assert self.page.evaluate("window.tandem.errors") == []
         assert self.page.evaluate("window.tandem.ready")
 
@@ -192,7 +198,7 @@ def test_a_stored_job_opened_by_its_id(server, browser, rng):
     _check_against_model(page, request, job["result"], _times(job["result"], rng))
     assert page.errors == []
     missing = Page(browser, f"{server.url}/viewer?job={'0' * 32}")
-    missing.page.wait_for_function("window.tandem.errors.length > 0", timeout=20_000)
+    missing.page.wait_for_function("window.tandem.errors.length > 0")
     assert "404" in " ".join(missing.page.evaluate("window.tandem.errors"))
 
 
