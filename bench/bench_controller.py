@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,7 @@ from scipy.interpolate import BPoly
 import schemas
 import solver.deliver as deliver_module
 import solver.timing as timing_module
-from common import EXAMPLES
+from common import EXAMPLES, plan_share
 from solver.convert import workcell_from_schema
 from solver.plan import plan
 
@@ -141,27 +140,11 @@ def jerk_cost(body: dict) -> tuple[float, float] | None:
 
 
 def timing_share(request) -> float:
-    spent = [0.0]
-    originals = (deliver_module.time_segment, deliver_module.sample)
-
-    def timed(function):
-        def wrapper(*args, **kwargs):
-            started = time.perf_counter()
-            try:
-                return function(*args, **kwargs)
-            finally:
-                spent[0] += time.perf_counter() - started
-
-        return wrapper
-
-    deliver_module.time_segment, deliver_module.sample = (timed(f) for f in originals)
-    try:
-        started = time.perf_counter()
-        plan(request)
-        whole = time.perf_counter() - started
-    finally:
-        deliver_module.time_segment, deliver_module.sample = originals
-    return spent[0] / whole
+    """The share of one plan's wall time spent timing and sampling (common.plan_share)."""
+    whole, timing = plan_share(
+        lambda: plan(request), [(deliver_module, "time_segment"), (deliver_module, "sample")], 1
+    )
+    return timing / whole
 
 
 def leg_speeds(body: dict, trajectory) -> list[float]:
