@@ -38,13 +38,15 @@ test: $(BIN)/.dev
 	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest -n 3 --dist loadfile -p no:randomly
 
 # The test pass as the busiest CI machine would run it: beside a CPU load on both cores
-# (STRESS_LOAD busy processes) and in random order (pytest-randomly; its seed is printed, and
-# STRESS_SEED=<seed> repeats an order; default: a new one). STRESS_LOAD=0: random order only.
+# (STRESS_LOAD busy processes) and in random order (pytest-randomly; the seed is printed first,
+# and STRESS_SEED=<seed> repeats an order; default: a new one). STRESS_LOAD=0: random order only.
 STRESS_LOAD ?= 2
-STRESS_SEED ?= default
+STRESS_SEED ?= new
 test-stress: $(BIN)/.dev
+	seed="$(STRESS_SEED)"; [ "$$seed" = new ] && seed="$$(od -An -N4 -tu4 /dev/urandom | tr -d ' ')"; \
+	echo "stress: random order --randomly-seed=$$seed (STRESS_SEED=$$seed repeats it)"; \
 	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" scripts/stress.sh $(STRESS_LOAD) \
-		$(BIN)/python -m pytest -n 3 --dist loadfile --randomly-seed=$(STRESS_SEED)
+		$(BIN)/python -m pytest -n 3 --dist loadfile --randomly-seed="$$seed"
 
 bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_jacobian.py
