@@ -153,14 +153,17 @@ def test_inline_meshes_replace_files_and_bad_ones_are_refused_naming_the_uri():
     assert unknown.value.loc == ("meshes", prefix + "robots/typo.stl")
 
 
-def _reference_distances(body: dict, q_samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _reference_distances(body: dict, q_samples: np.ndarray, margin: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
     """Per sample, the least obstacle distance and the least distance between the two arms,
     by pinocchio alone: each arm's model and collision GeometryModel from example-robot-data's
     full UR5 URDF and meshes, placed by its base, plus the flange-to-held-part capsule Tandem
     adds per arm and the request's spheres; one GeometryModel holds them all and
     pin.computeDistance measures every arm object against every sphere, and every pair of one
     arm's object and the other's except the two hands (the objects on each arm's last joint:
-    the parts meet by design). Obstacle minima are inf without obstacles."""
+    the parts meet by design). Only pairs that coal's collision check (security margin
+    `margin`) finds within `margin` are measured; a sample with none gets inf, so a minimum
+    above `margin` fails a comparison rather than passing it. Every 25th sample also measures
+    every pair, to show the culling drops no closer pair."""
     model, arm_geometry = reference_geometry(UR5_URDF)
     data, arm_data = model.createData(), pin.GeometryData(arm_geometry)
     robots = body["workcell"]["robots"]
@@ -187,6 +190,9 @@ def _reference_distances(body: dict, q_samples: np.ndarray) -> tuple[np.ndarray,
     for i, j in arm_pairs + obstacle_pairs:
         both.addCollisionPair(pin.CollisionPair(i, j))
     both_data = pin.GeometryData(both)
+    for request in both_data.collisionRequests:
+        request.security_margin = margin
+        request.enable_contact = False
     for k, (owner, _, _) in enumerate(objects):
         if owner == -1:  # the spheres stay where the model put them
             both_data.oMg[k] = both.geometryObjects[k].placement
@@ -208,10 +214,24 @@ def _reference_distances(body: dict, q_samples: np.ndarray) -> tuple[np.ndarray,
                     both_data.oMg[k] = root * data.oMf[tool0] * pin.SE3(np.eye(3), np.array([0.0, 0.0, length / 2]))
                 else:
                     both_data.oMg[k] = root * arm_data.oMg[index]
-        distances = [pin.computeDistance(both, both_data, p).min_distance for p in range(len(arm_pairs) + len(obstacle_pairs))]
-        arm_minima.append(min(distances[: len(arm_pairs)]))
+        distances = _near_pair_distances(both, both_data, margin, full=len(arm_minima) % 25 == 0)
+        arm_minima.append(min(distances[: len(arm_pairs)], default=np.inf))
         obstacle_minima.append(min(distances[len(arm_pairs):], default=np.inf))
     return np.array(obstacle_minima), np.array(arm_minima)
+
+
+def _near_pair_distances(both, both_data, margin: float, full: bool) -> list[float]:
+    """Per collision pair, pinocchio's computeDistance where coal's check with a security
+    margin finds the pair within `margin`, inf elsewhere; `full`: every pair measured, and
+    the culled ones shown to lie beyond `margin`."""
+    pin.computeCollisions(both, both_data, False)
+    near = [result.isCollision() for result in both_data.collisionResults]
+    distances = [pin.computeDistance(both, both_data, p).min_distance if near[p] or full else np.inf
+                 for p in range(len(near))]
+    if full:
+        assert all(d >= margin - 1e-9 for d, close in zip(distances, near) if not close)
+        distances = [d if close else np.inf for d, close in zip(distances, near)]
+    return distances
 
 
 @pytest.mark.parametrize("mode", ["pinv", "hqp"])
@@ -223,7 +243,8 @@ def test_the_reported_arm_distance_is_pinocchios_on_the_returned_samples(mode):
     body = {**example("reversal_then_mate"), "mode": mode}
     trajectory = run(body)
     assert trajectory.status == "succeeded"
-    reference = _reference_distances(body, positions(trajectory))[1]
+    # pairs farther than the reported minimum plus 2 cm cannot hold the true one
+    reference = _reference_distances(body, positions(trajectory), trajectory.metrics.min_arm_distance + 0.02)[1]
     assert trajectory.metrics.min_arm_distance == pytest.approx(reference.min(), abs=1e-3)
     assert reference.min() >= 0.02 - 1e-3  # the requested clearance holds on the real geometry
 
@@ -321,7 +342,7 @@ def test_the_fixture_the_capsules_miss_is_kept_clear_of_the_real_upper_arm():
     for mode in ("pinv", "hqp"):
         trajectory = run({**body, "mode": mode})
         assert trajectory.status == "succeeded"
-        obstacle = _reference_distances(body, positions(trajectory))[0]
+        obstacle = _reference_distances(body, positions(trajectory), trajectory.metrics.min_obstacle_distance + 0.02)[0]
         assert obstacle.min() > 0.0
         assert trajectory.metrics.min_obstacle_distance == pytest.approx(obstacle.min(), abs=1e-3)
 

@@ -84,19 +84,42 @@ class SelfReference:
                     out.append(root * geometry_data.oMg[index])
         return out
 
-    def measure(self, Q: np.ndarray) -> tuple[dict[frozenset[str], np.ndarray], np.ndarray]:
+    @staticmethod
+    def _bounding_box(shape) -> tuple[object, pin.SE3]:
+        """A mesh's box over its vertices in its own frame, and the box's centre (the mesh lies
+        inside it, so distances between boxes bound those between meshes from below); a
+        primitive is its own bound."""
+        if not isinstance(shape, coal.BVHModelBase):
+            return shape, pin.SE3.Identity()
+        vertices = np.array([shape.vertices(k) for k in range(shape.num_vertices)])
+        low, high = vertices.min(axis=0), vertices.max(axis=0)
+        return coal.Box(*(high - low)), pin.SE3(np.eye(3), (low + high) / 2)
+
+    def measure(self, Q: np.ndarray, margin: float = 0.05) -> tuple[dict[frozenset[str], np.ndarray], np.ndarray]:
         """Per pair (by names), its distance at each row of Q (0 where meshes overlap: coal
-        has no signed mesh distance), and per row whether any pair collides."""
-        distances = {self.names(p): np.empty(len(Q)) for p in self.pairs}
+        has no signed mesh distance), and per row whether any pair collides. A pair whose
+        bounding boxes lie `margin` apart (so the meshes inside do too) reads inf; every 50th
+        row measures those as well, to show it."""
+        distances = {self.names(p): np.full(len(Q), np.inf) for p in self.pairs}
         colliding = np.zeros(len(Q), dtype=bool)
+        boxes = [self._bounding_box(shape) for _, _, _, shape, _ in self.objects]
         request, collision = coal.DistanceRequest(), coal.CollisionRequest()
         for k, q in enumerate(Q):
             placed = self._placements(q)
             transforms = [coal.Transform3s(M.rotation, M.translation) for M in placed]
+            box_transforms = [coal.Transform3s((M * centre).rotation, (M * centre).translation)
+                              for M, (_, centre) in zip(placed, boxes)]
             for i, j in self.pairs:
                 a, b = self.objects[i][3], self.objects[j][3]
-                result = coal.DistanceResult()
-                distances[self.names((i, j))][k] = coal.distance(a, transforms[i], b, transforms[j], request, result)
+                bound = coal.distance(boxes[i][0], box_transforms[i], boxes[j][0], box_transforms[j], request,
+                                      coal.DistanceResult())
+                if bound >= margin and k % 50:
+                    continue
+                distance = coal.distance(a, transforms[i], b, transforms[j], request, coal.DistanceResult())
+                assert distance >= bound - 1e-6, (self.names((i, j)), distance, bound)
+                if bound >= margin:
+                    continue
+                distances[self.names((i, j))][k] = distance
                 if not colliding[k]:
                     colliding[k] = coal.collide(a, transforms[i], b, transforms[j], collision, coal.CollisionResult())
         return distances, colliding

@@ -68,6 +68,21 @@ def browser():
         chromium.close()
 
 
+@pytest.fixture
+def open_page(browser):
+    """Page(url) for the test; every page it opened is closed after it (an open viewer keeps
+    rendering, and would slow the tests after it)."""
+    pages: list[Page] = []
+
+    def opened(url: str) -> Page:
+        pages.append(Page(browser, url))
+        return pages[-1]
+
+    yield opened
+    for page in pages:
+        page.page.close()
+
+
 PAGE_LIMIT_MS = 300_000  # a generous bound on a condition, not a duration the test expects
 
 
@@ -164,8 +179,8 @@ def _show(page: Page, request: dict, trajectory: dict) -> None:
     page.wait_ready()
 
 
-def test_square_planned_from_the_page(server, browser, rng):
-    page = Page(browser, f"{server.url}/viewer")
+def test_square_planned_from_the_page(server, open_page, rng):
+    page = open_page(f"{server.url}/viewer")
     request = example("square_two_ur5")
     page.page.fill("#request", json.dumps(request))
     page.page.click("#plan")
@@ -181,7 +196,7 @@ def test_square_planned_from_the_page(server, browser, rng):
     assert page.errors == []
 
 
-def test_a_stored_job_opened_by_its_id(server, browser, rng):
+def test_a_stored_job_opened_by_its_id(server, open_page, rng):
     import httpx
     import time
 
@@ -191,13 +206,13 @@ def test_a_stored_job_opened_by_its_id(server, browser, rng):
     while (job := httpx.get(f"{server.url}/v1/jobs/{job_id}", timeout=10).json())["status"] in ("queued", "running"):
         assert time.monotonic() < deadline, job
         time.sleep(0.1)
-    page = Page(browser, f"{server.url}/viewer?job={job_id}")
+    page = open_page(f"{server.url}/viewer?job={job_id}")
     page.wait_ready()
     assert json.loads(page.page.input_value("#request")) == request
     _check_drawn(page)
     _check_against_model(page, request, job["result"], _times(job["result"], rng))
     assert page.errors == []
-    missing = Page(browser, f"{server.url}/viewer?job={'0' * 32}")
+    missing = open_page(f"{server.url}/viewer?job={'0' * 32}")
     missing.page.wait_for_function("window.tandem.errors.length > 0")
     assert "404" in " ".join(missing.page.evaluate("window.tandem.errors"))
 
@@ -213,7 +228,7 @@ def _inline_meshes(xml: str) -> dict[str, str]:
     return meshes
 
 
-def test_inline_meshes_beside_a_dh_arm_with_a_prismatic_joint(server, browser, rng):
+def test_inline_meshes_beside_a_dh_arm_with_a_prismatic_joint(server, open_page, rng):
     xml = erd_urdf(UR5_URDF)
     ur5 = {"urdf": {"xml": xml, "base_link": "base_link", "tip_link": "tool0",
                     "meshes": _inline_meshes(xml)}}
@@ -226,7 +241,7 @@ def test_inline_meshes_beside_a_dh_arm_with_a_prismatic_joint(server, browser, r
     ], "obstacles": [{"type": "sphere", "center": {"x": 0.5, "y": 0.5, "z": 0.4}, "radius": 0.1}]}
     request = {"workcell": workcell, "tasks": [{"type": "approach", "target": {}}]}
     trajectory = _synthetic(workcell, rng)
-    page = Page(browser, f"{server.url}/viewer")
+    page = open_page(f"{server.url}/viewer")
     _show(page, request, trajectory)
     robots = page.page.evaluate("tandem.robots.map(r => [r.name, r.meshes])")
     assert robots[0] == ["ur5", 7] and robots[1][0] == "stanford" and robots[1][1] == 6
@@ -235,7 +250,7 @@ def test_inline_meshes_beside_a_dh_arm_with_a_prismatic_joint(server, browser, r
     assert page.errors == []
 
 
-def test_one_model_with_two_tips_on_a_waist(server, browser, rng):
+def test_one_model_with_two_tips_on_a_waist(server, open_page, rng):
     workcell = {"model": {
         "description": {"urdf": {"xml": torso_two_ur5_urdf(), "base_link": "base_link"}},
         "base": {"position": {"x": 0.5}}, "link_radius": 0.04,
@@ -244,20 +259,20 @@ def test_one_model_with_two_tips_on_a_waist(server, browser, rng):
     request = {"workcell": workcell, "tasks": [{"type": "approach", "target": {}}]}
     trajectory = _synthetic(workcell, rng)
     assert trajectory["joint_names"][0] == "shared/waist"
-    page = Page(browser, f"{server.url}/viewer")
+    page = open_page(f"{server.url}/viewer")
     _show(page, request, trajectory)
     _check_against_model(page, request, trajectory, _times(trajectory, rng))
     assert page.errors == []
 
 
-def test_the_cli_page_opens_from_disk(browser, rng, tmp_path):
+def test_the_cli_page_opens_from_disk(open_page, rng, tmp_path):
     request_file = tmp_path / "request.json"
     request_file.write_text(json.dumps(example("carry_box_two_ur5")))
     page_file = tmp_path / "carry.html"
     code = tandem_plan([str(request_file), "-o", str(tmp_path / "carry.json"), "--html", str(page_file)])
     assert code == 0
     trajectory = json.loads((tmp_path / "carry.json").read_text())
-    page = Page(browser, page_file.as_uri())
+    page = open_page(page_file.as_uri())
     page.wait_ready()
     _check_drawn(page)
     _check_against_model(page, example("carry_box_two_ur5"), trajectory, _times(trajectory, rng))
@@ -265,7 +280,7 @@ def test_the_cli_page_opens_from_disk(browser, rng, tmp_path):
     assert page.errors == []
 
 
-def test_a_sweep_map_cell_opens_its_variant_in_the_viewer(server, browser, rng, tmp_path):
+def test_a_sweep_map_cell_opens_its_variant_in_the_viewer(server, browser, open_page, rng, tmp_path):
     """tandem-sweep --html: a cell's link carries its variant's request to /viewer, which
     plans and draws it."""
     from service.settings import Settings
@@ -290,7 +305,8 @@ def test_a_sweep_map_cell_opens_its_variant_in_the_viewer(server, browser, rng, 
     cells = map_page.locator("td a")
     assert cells.count() == 2
     href = cells.nth(1).get_attribute("href")
-    page = Page(browser, href)
+    map_page.close()
+    page = open_page(href)
     page.wait_ready()
     expected = sweep.request(sweep.variant(1))
     assert json.loads(page.page.input_value("#request")) == expected
