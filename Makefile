@@ -35,7 +35,7 @@ test: $(BIN)/.dev
 	$(BIN)/ruff check solver schemas service
 	$(BIN)/ruff format --check solver schemas service
 	$(BIN)/mypy
-	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest -n 3 --dist loadfile -p no:randomly
+	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest -n 3 --dist loadfile --no-loadscope-reorder -p no:randomly
 
 # The test pass as the busiest CI machine would run it: beside a CPU load on both cores
 # (STRESS_LOAD busy processes) and in random order (pytest-randomly; the seed is printed first,

@@ -18,6 +18,26 @@ from solver.convert import workcell_from_schema
 os.environ.setdefault("TANDEM_JOBS_DB", ":memory:")
 
 
+# The slowest files first (an idle pass on 2 cores, --durations): `make test` runs
+# `--dist loadfile --no-loadscope-reorder`, so xdist hands the files out in this order and the
+# longest ones do not start last and run alone at the end. In random order (make test-stress,
+# pytest-randomly) the order is left to it.
+SLOWEST_FIRST = (
+    "test_schemathesis.py", "test_viewer_browser.py", "test_hardening_service.py", "test_verify.py",
+    "test_jobs.py", "test_extremes_property.py", "test_deadline_live.py", "test_repeatable.py",
+    "test_sweep.py", "test_cli.py", "test_warmup.py", "test_failure_causes.py",
+    "test_tutorial_pandas.py", "test_self_clearance.py", "test_api_docs.py", "test_golden.py",
+    "test_geometry.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.pluginmanager.hasplugin("randomly"):
+        return
+    rank = {name: k for k, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest as collected
+
+
 def example_robot_data_dir() -> Path:
     for entry in sys.path:
         candidate = Path(entry) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"

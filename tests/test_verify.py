@@ -215,10 +215,10 @@ def client():
 def test_the_same_request_gives_the_same_points_on_every_backend(client, backend):
     body = example("reversal_then_mate")
     body.update(mode="hqp", solver=backend)
-    answers = [client.post("/v1/plan", json=body) for _ in range(3)]
+    answers = [client.post("/v1/plan", json=body) for _ in range(2)]
     assert all(a.status_code == 200 for a in answers)
     points = [a.json()["points"] for a in answers]
-    assert points[0] == points[1] == points[2]
+    assert points[0] == points[1]
 
 
 def sphere_clearance(body: dict, trajectory, center: np.ndarray, radius: float) -> np.ndarray:

@@ -52,9 +52,10 @@ ACTIVE_TOLERANCE = 1e-7  # a hard constraint within this (relative) of its bound
 POLISH_ACTIVE = (
     1e-6  # a constraint this close (relative) to its bound is taken as active by the polish
 )
-POLISH_DUAL = (
-    1e-6  # multipliers down to -this are a weakly active bound (solver tolerance), not a wrong one
-)
+# A multiplier below this pulls away from its bound: the exact KKT sign. Any slack would keep
+# a weakly active bound (multiplier ~ -1e-12) on one solver's answer and drop it on another's,
+# and the polished bits would then depend on which solver answered.
+POLISH_DUAL = 0.0
 POLISH_STEPS = 6
 # Bounds on one proxqp solve. Its defaults, 10^4 outer x 1500 inner iterations, let one
 # ill-conditioned step (a schemathesis case: a 7-joint DH arm with 1e-300 lengths and 505 m
@@ -114,7 +115,7 @@ def _polished(
         violation = (G @ x - h) / scale
         if violation.max(initial=-np.inf) > 1e-9:  # a bound the set missed: add the worst
             active[int(np.argmax(violation))] = True
-        elif multipliers.size and multipliers.min() < -POLISH_DUAL:  # one that pulls: drop it
+        elif multipliers.size and multipliers.min() < POLISH_DUAL:  # one that pulls: drop it
             active[np.flatnonzero(active)[int(np.argmin(multipliers))]] = False
         else:
             return x
@@ -372,8 +373,11 @@ class HierarchicalQP:
     def _proxqp_polished(self, P, q, G, h, C, c_low, c_high) -> np.ndarray:
         """proxqp's answer polished to the exact optimum of its active set. Where proxqp stops
         short (its iterations are bounded) or no polish settles, DAQP (an exact active-set
-        solver) answers the same QP: the level's optimum either way, the same bits for the
-        same request (proxqp's own last bits follow the heap's layout)."""
+        solver) answers the same QP, and its answer is polished too: the level's optimum
+        either way, the same bits for the same request. proxqp's own last bits, and even
+        whether it converges within its iterations, follow the heap's layout; DAQP's
+        factorisation rounds differently from the polish's KKT solve (1e-12 apart), so an
+        unpolished DAQP answer would make the bits depend on what the process did before."""
         z = _proxqp(P, q, G, h, self.tolerance)
         x = None if z is None else _polished(P, q, G, h, z)
         if x is not None:
@@ -386,7 +390,9 @@ class HierarchicalQP:
         )
         if flag < 0:
             raise InfeasibleStep(f"proxqp and DAQP found no solution (DAQP exit flag {flag})")
-        return np.asarray(solution)
+        z = np.asarray(solution)
+        x = _polished(P, q, G, h, z)
+        return z if x is None else x
 
     def _feasible_start(self, hard: Constraints) -> np.ndarray:
         """The joint velocity closest to rest within the hard constraints (the box, then
