@@ -13,6 +13,7 @@ from prometheus_client import (
     CONTENT_TYPE_LATEST,
     CollectorRegistry,
     Counter,
+    Gauge,
     Histogram,
     generate_latest,
     multiprocess,
@@ -39,6 +40,12 @@ PLAN_FAILURES = Counter(
     ["mode", "reason"],
 )
 REJECTIONS = Counter("tandem_rejections_total", "Requests refused before planning", ["reason"])
+WORK_IN_FLIGHT = Gauge(
+    "tandem_work_in_flight",
+    "Requests running or queued in a worker pool",
+    ["pool"],
+    multiprocess_mode="livesum",
+)
 
 
 KNOWN_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"})

@@ -29,6 +29,7 @@ from typing import Any
 from solver.errors import DeadlineExceeded
 
 from . import worker
+from .observability import WORK_IN_FLIGHT
 
 GRACE = 0.5  # s past a job's deadline before its worker is killed
 HEARTBEAT = 1.0  # s between two calls of a job's message callback when the worker is silent
@@ -184,6 +185,7 @@ class WorkPool:
         self.deadline = deadline
         self.capacity = threading.BoundedSemaphore(processes + queue_size)
         self._in_flight = 0
+        self._in_flight_gauge = WORK_IN_FLIGHT.labels(name)
         self._lock = threading.Lock()
         self._local = threading.local()
         self._workers: list[Worker] = []
@@ -222,11 +224,13 @@ class WorkPool:
             raise QueueFull(f"{self._in_flight} {self.name} requests already running or queued")
         with self._lock:
             self._in_flight += 1
+        self._in_flight_gauge.inc()
         expires = None if self.deadline is None else time.monotonic() + self.deadline
 
         def done(_future) -> None:
             with self._lock:
                 self._in_flight -= 1
+            self._in_flight_gauge.dec()
             self.capacity.release()
 
         future = self.pool.submit(

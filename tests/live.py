@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import httpx
+from prometheus_client.parser import text_string_to_metric_families
 
 ROOT = Path(__file__).resolve().parent.parent
 # s a started server may take to be ready: its workers warm up, on a machine that may be busy
@@ -59,6 +60,14 @@ def peak_rss_kib(pid: int) -> tuple[int, int]:
     return own, own + sum(rss_kib(child) for child in descendants(pid))
 
 
+def work_in_flight(metrics: str, pool: str) -> float:
+    for family in text_string_to_metric_families(metrics):
+        for sample in family.samples:
+            if sample.name == "tandem_work_in_flight" and sample.labels.get("pool") == pool:
+                return sample.value
+    return 0.0
+
+
 class LiveServer:
     """`with LiveServer(TANDEM_DEADLINE="5") as server:` ... server.url, server.output()."""
 
@@ -91,6 +100,17 @@ class LiveServer:
         self.log.flush()
         self.log.seek(0)
         return self.log.read()
+
+    def wait_for_work(self, pool: str = "plan", count: int = 1) -> None:
+        """Return once `count` requests are running or queued in the worker pool (the server's
+        tandem_work_in_flight gauge): a request is in flight by the server's own account,
+        however long the client and the machine took to get it there."""
+        deadline = time.monotonic() + READY_WITHIN
+        while time.monotonic() < deadline:
+            if work_in_flight(httpx.get(self.url + "/metrics", timeout=10).text, pool) >= count:
+                return
+            time.sleep(0.02)
+        raise AssertionError(f"no {pool} request in flight within {READY_WITHIN} s")
 
     def terminate(self) -> None:
         self.process.send_signal(signal.SIGTERM)

@@ -22,7 +22,7 @@ import time
 import httpx
 import pytest
 
-from live import ROOT, LiveServer, children, peak_rss_kib
+from live import ROOT, LiveServer, children, peak_rss_kib, work_in_flight
 from planning import SLOW, example, long_plan
 
 BODY_TIMEOUT = 1.0
@@ -156,13 +156,14 @@ def test_cheap_refusals_and_kinematics_do_not_wait_behind_plans(server):
     kinematics = {"workcell": in_flight["workcell"], "positions": in_flight["start"]}
     with concurrent.futures.ThreadPoolExecutor(1) as pool:
         running = pool.submit(httpx.post, server.url + "/v1/plan", json=in_flight, timeout=30)
-        time.sleep(0.3)  # the only planning thread is busy, and the queue holds nothing
+        server.wait_for_work("plan")  # the only planning thread is busy, and the queue holds nothing
         with httpx.Client(base_url=server.url, timeout=10) as client:
             refused = client.post("/v1/plan", json=wrong_count)
             refused_while_planning = not running.done()  # it did not wait for the plan
             evaluated = client.post("/v1/kinematics", json=kinematics)
             busy = client.post("/v1/plan", json=in_flight)
         assert running.result().status_code == 200
+        assert work_in_flight(httpx.get(server.url + "/metrics").text, "plan") == 0  # counted out
     assert problem(refused, 422)["errors"][0]["loc"] == ["body", "start"] and refused_while_planning
     assert evaluated.status_code == 200, evaluated.text
     assert problem(busy, 503) and busy.headers["retry-after"] == "1"
@@ -271,16 +272,18 @@ def test_a_500_keeps_the_connection_and_logs_one_json_line():
 
 
 def test_sigterm_lets_the_request_in_flight_finish():
-    with LiveServer(TANDEM_DEADLINE="10", **SLOW) as live:
+    # The deadline (and with it uvicorn's graceful-shutdown bound, deadline + 2 s) far beyond
+    # the plan's compute on a busy machine: the test is about the shutdown, not the deadline.
+    with LiveServer(TANDEM_DEADLINE="120", **SLOW) as live:
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
-            in_flight = pool.submit(httpx.post, live.url + "/v1/plan", json=long_plan(), timeout=30)
-            time.sleep(0.3)
+            in_flight = pool.submit(httpx.post, live.url + "/v1/plan", json=long_plan(), timeout=240)
+            live.wait_for_work("plan")
             live.terminate()
             started = time.monotonic()
             response = in_flight.result()
         assert response.status_code == 200 and response.json()["points"]
         # uvicorn re-raises the signal once it has shut down: the exit status says "terminated".
-        assert live.process.wait(timeout=12) in (0, -signal.SIGTERM)
+        assert live.process.wait(timeout=130) in (0, -signal.SIGTERM)
         drained = time.monotonic() - started
         with pytest.raises(httpx.ConnectError):
             httpx.get(live.url + "/healthz", timeout=1)
@@ -316,7 +319,7 @@ def test_a_worker_that_stops_answering_is_killed_at_the_deadline_and_replaced():
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
             started = time.monotonic()
             frozen = pool.submit(httpx.post, live.url + "/v1/plan", json=long_plan(), timeout=30)
-            time.sleep(0.3)  # the plan runs for seconds
+            live.wait_for_work("plan")  # the plan runs for seconds
             _signal_all(workers, signal.SIGSTOP)
             response = frozen.result()
             elapsed = time.monotonic() - started
@@ -333,7 +336,7 @@ def test_a_worker_that_dies_is_a_500_problem_and_is_replaced():
         workers = children(live.process.pid)
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
             crashed = pool.submit(httpx.post, live.url + "/v1/plan", json=long_plan(), timeout=30)
-            time.sleep(0.3)
+            live.wait_for_work("plan")
             _signal_all(workers, signal.SIGKILL)  # as a segfault in a C library would end it
             response = crashed.result()
         assert problem(response, 500)["detail"]
