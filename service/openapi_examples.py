@@ -10,7 +10,7 @@ from typing import Any
 
 from fastapi.openapi.models import Example
 
-# The plan examples, in the order /docs lists them (the three of the README first).
+# The plan examples, in the order /docs lists them (the square, the screw and the carry first).
 PLAN_EXAMPLES = {
     "square_two_ur5": "Two UR5s: a square of relative waypoints",
     "screw_nut_bolt": "Two UR5s: approach, then screw the nut onto the bolt",

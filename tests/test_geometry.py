@@ -362,7 +362,7 @@ def _standard_dh(rows, q):
 
 def test_a_prismatic_links_capsule_covers_its_travel():
     """The Stanford arm's boom (joint 3, prismatic, -0.3..0.6 m) at 0.5 m: its capsule runs
-    from the boom's tip back over the whole stroke (README). A 3 cm sphere on the boom's
+    from the boom's tip back over the whole stroke (docs/choices.md). A 3 cm sphere on the boom's
     middle, computed here by DH in numpy, collides at the start: start_collision naming it
     (once the boom was a sphere at its tip, 0.45 m away)."""
     from fastapi.testclient import TestClient

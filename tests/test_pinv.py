@@ -158,7 +158,7 @@ def test_approach_as_printed_misses_an_attainable_position_rate(workcell, rng):
     (J_RP P_RD)^+ (v - J_RP J_RD^+ r) (scipy's null-space basis here). For a v_R that J_R can
     meet together with r, the latter meets it exactly and the printed form does not: pinv
     reproduces the paper (the closed loop still converges: the error feeds back), and hqp
-    solves the levels in order. The README says so."""
+    solves the levels in order. docs/choices.md says so."""
     also = [lambda state, J_R: _approach_rows(state, J_R)[0]]
     for state, J_R in regular_states(workcell, rng, count=3, also=also):
         J_RD, J_RP = _approach_rows(state, J_R)

@@ -129,7 +129,7 @@ def random_pose(rng, near: np.ndarray, spread: float = 0.2) -> pin.SE3:
 
 
 def test_levels_and_names_are_the_documented_ones(workcell):
-    """Each task's level and name as the task docstrings and README give them: primary levels
+    """Each task's level and name as the task docstrings and docs/choices.md give them: primary levels
     RELATIVE / RELATIVE_POSITION, absolute constraints ABSOLUTE (= SECONDARY), clearance,
     limits and posture on one level, damping last."""
     q0 = np.zeros(workcell.dof)

@@ -15,7 +15,7 @@ orthonormal basis of what the solved rows leave free); daqp through its own dens
 in joint space, the solved rows kept as equality constraints and level 1 tried exactly inside
 level 2's QP. DAQP's native hierarchical mode (break_points) is not used: it normalises each
 row, so an overdetermined level minimises a row-weighted residual instead of the unweighted
-one (the README gives the gap), and it has no per-level damping.
+one (docs/choices.md gives the gap), and it has no per-level damping.
 """
 
 from __future__ import annotations
