@@ -31,9 +31,11 @@ JSON = {"content-type": "application/json"}
 
 @pytest.fixture(scope="module")
 def server():
-    # One planning thread and no queue: a second plan is refused while one runs.
+    # One planning thread and no queue: a second plan is refused while one runs. The deadline
+    # far beyond long_plan() on a busy machine (at 20 s it was hit beside a CPU load and a
+    # second install): no test here is about the deadline.
     with LiveServer(TANDEM_BODY_TIMEOUT=str(BODY_TIMEOUT), TANDEM_HEADER_TIMEOUT=str(BODY_TIMEOUT),
-                    TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="0", TANDEM_DEADLINE="20", **SLOW) as live:
+                    TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="0", TANDEM_DEADLINE="600", **SLOW) as live:
         yield live
         own, total = peak_rss_kib(live.process.pid)
         print(f"\n[figure] peak RSS over the abuse cases: server process {own / 1024:.0f} MiB, "
@@ -155,7 +157,7 @@ def test_cheap_refusals_and_kinematics_do_not_wait_behind_plans(server):
     wrong_count["start"] = wrong_count["start"][:5]
     kinematics = {"workcell": in_flight["workcell"], "positions": in_flight["start"]}
     with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        running = pool.submit(httpx.post, server.url + "/v1/plan", json=in_flight, timeout=30)
+        running = pool.submit(httpx.post, server.url + "/v1/plan", json=in_flight, timeout=600)
         server.wait_for_work("plan")  # the only planning thread is busy, and the queue holds nothing
         with httpx.Client(base_url=server.url, timeout=10) as client:
             refused = client.post("/v1/plan", json=wrong_count)

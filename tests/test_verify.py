@@ -206,8 +206,11 @@ def test_each_task_ends_on_a_sample_at_rest_at_its_goal(name, mode):
 @pytest.fixture(scope="module")
 def client():
     from service.app import create_app
+    from service.settings import Settings
 
-    with TestClient(create_app()) as c:
+    # A deadline far beyond these plans on a busy machine: the tests are about the answers
+    # (a 504 at the default 30 s was hit beside a CPU load and a second install).
+    with TestClient(create_app(Settings.from_env().model_copy(update={"deadline": 600.0}))) as c:
         yield c
 
 
@@ -216,7 +219,7 @@ def test_the_same_request_gives_the_same_points_on_every_backend(client, backend
     body = example("reversal_then_mate")
     body.update(mode="hqp", solver=backend)
     answers = [client.post("/v1/plan", json=body) for _ in range(2)]
-    assert all(a.status_code == 200 for a in answers)
+    assert all(a.status_code == 200 for a in answers), [a.text[:300] for a in answers]
     points = [a.json()["points"] for a in answers]
     assert points[0] == points[1]
 
