@@ -70,6 +70,7 @@ def _tetrahedron_stl() -> str:
 
 
 TETRAHEDRON_STL = _tetrahedron_stl()
+SAMPLE_SRDF = '<robot name="arm"><disable_collisions link1="a0" link2="a1" reason="Adjacent"/></robot>'
 ARM_JOINTS = [f"j{i}" for i in range(6)]
 BODY_OPERATIONS = {"/v1/plan", "/v1/compare", "/v1/kinematics", "/v1/scene", "/v1/jobs"}
 COUNTS: Counter = Counter()
@@ -108,6 +109,8 @@ def _fix_robot(robot: dict) -> None:
         robot["collision"] = "auto"  # 'urdf' needs <collision> elements (the sample arm has none)
     if robot.get("collision") == "urdf" and "urdf" in description:
         robot["collision"] = "auto"
+    if robot.get("srdf") is not None:  # a readable SRDF; its pair names no body here (skipped)
+        robot["srdf"] = SAMPLE_SRDF
     tool = robot.get("tool") or {}
     if tool.get("geometry"):  # a part's mesh must be a real file: a small STL stands in
         for part in tool["geometry"]:

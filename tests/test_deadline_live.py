@@ -9,27 +9,33 @@ import time
 
 import httpx
 
-from live import LiveServer, peak_rss_kib
+from live import LiveServer, peak_rss_kib, work_in_flight
 from planning import example
 
-DEADLINE = 1.5  # well under the long screw's ~3 s
+DEADLINE = 1.5
+# The planner sleeps this long after each step (TANDEM_TEST_STEP_PAUSE): the 40-turn screw's
+# ~6,000 steps to its collision then last 12 s at least on any machine, far beyond DEADLINE
+STEP_PAUSE = "0.002"
 
 
 def test_a_40_turn_screw_is_a_504_within_a_second_of_the_deadline_and_frees_its_thread():
     long_screw = example("screw_nut_bolt")
-    long_screw["tasks"][1]["turns"] = 40.0  # ~250 s of thread: ~3 s to its collision here
-    with LiveServer(TANDEM_DEADLINE=str(DEADLINE), TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="1") as server:
+    long_screw["tasks"][1]["turns"] = 40.0  # ~250 s of thread
+    # Fails before its first step (the parts 4 m apart), in the one planning thread
+    out_of_reach = {**example("square_two_ur5"), "tasks": [{"type": "approach", "target": {"position": {"z": 4.0}}}]}
+    with LiveServer(TANDEM_DEADLINE=str(DEADLINE), TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="1",
+                    TANDEM_TEST_STEP_PAUSE=STEP_PAUSE) as server:
         with httpx.Client(base_url=server.url, timeout=DEADLINE + 20) as client:
             started = time.monotonic()
             answer = client.post("/v1/plan", json=long_screw)
             late = time.monotonic() - started - DEADLINE
             assert answer.status_code == 504 and answer.headers["content-type"].startswith("application/problem+json")
             assert 0.0 <= late <= 1.0, late
-            # The one planning thread is free: a short plan answers at once.
-            started = time.monotonic()
-            square = client.post("/v1/plan", json=example("square_two_ur5"))
-            assert square.status_code == 200 and square.json()["status"] == "succeeded"
-            assert time.monotonic() - started < 5.0
+            # The one planning thread is free by the server's own account, and answers: had
+            # the screw kept it, the next plan would wait behind it to its own 504
+            assert work_in_flight(client.get("/metrics").text, "plan") == 0
+            failed = client.post("/v1/plan", json=out_of_reach)
+            assert failed.status_code == 200 and failed.json()["failure"]["cause"] == "reach", failed.text[:300]
         print(f"504 {late:.2f} s past the {DEADLINE:g} s deadline; peak RSS (server and workers) {peak_rss_kib(server.process.pid)[1] / 1024:.0f} MiB")
 
 

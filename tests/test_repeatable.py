@@ -58,7 +58,7 @@ REQUESTS = {
 
 
 def _answer(url: str, name: str) -> tuple[str, str]:
-    response = httpx.post(url + "/v1/plan", json=REQUESTS[name][0], timeout=120)
+    response = httpx.post(url + "/v1/plan", json=REQUESTS[name][0], timeout=600)
     assert response.status_code == 200, response.text[:500]
     trajectory = response.json()
     trajectory["metrics"].pop("compute_time")  # the one field that is the clock's
@@ -72,7 +72,9 @@ def test_the_same_request_gives_the_same_points_whatever_ran_before():
         random.Random(round_).shuffle(names)
         order += names
     answers: dict[str, set[str]] = {name: set() for name in REQUESTS}
-    with LiveServer(TANDEM_PLAN_THREADS="2", TANDEM_QUEUE_SIZE="8") as live:
+    # The deadline far beyond any plan here (30 s was hit beside a CPU load): no test here is
+    # about the deadline, and a 504 would hide the answer the test compares
+    with LiveServer(TANDEM_PLAN_THREADS="2", TANDEM_QUEUE_SIZE="8", TANDEM_DEADLINE="600") as live:
         with concurrent.futures.ThreadPoolExecutor(4) as pool:
             for name, answer in pool.map(lambda n: _answer(live.url, n), order):
                 answers[name].add(answer)

@@ -45,7 +45,9 @@ def random_request(rng) -> dict:
 def test_random_valid_requests_end_as_trajectories(seed):
     rng = np.random.default_rng(1000 + seed)
     body = random_request(rng)
-    trajectory = plan(schemas.PlanRequest.model_validate(body), Deadline(30))
+    # A deadline far beyond these plans (~1-8 s here; 30 s was hit beside a CPU load): the
+    # test is about how a plan ends, and a plan that never ends still meets it
+    trajectory = plan(schemas.PlanRequest.model_validate(body), Deadline(600))
     assert trajectory.status in ("succeeded", "failed")
     assert trajectory.status == "succeeded" or trajectory.reason
     times = [p.time_from_start for p in trajectory.points]

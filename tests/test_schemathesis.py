@@ -34,7 +34,13 @@ def test_schemathesis_all_checks_and_plans_reach_the_solver(tmp_path):
     with live_server(jobs_max="5000", job_deadline="2") as server:
         result = subprocess.run(
             [schemathesis, "run", f"{server.url}/openapi.json", "--max-examples", "30", "--seed", "7",
-             "--checks", "all", "--request-timeout", "40",
+             "--checks", "all", "--request-timeout", "90",
+             # A hang is what a response time can show: each plan has its deadline (30 s),
+             # and a machine twice as slow and busy must not fail the run (the default is 10 s)
+             "--max-response-time", "90",
+             # No examples database: every clone and run sends the seed's cases, not the
+             # replayed finds of the runs before it
+             "--generation-database", "none",
              # DELETE /v1/jobs/{id} cancels and keeps the job (API.md): a GET after it is a 200
              "--exclude-checks", "use_after_free"],
             capture_output=True, text=True, timeout=600, cwd=TESTS, env=env,
@@ -47,7 +53,8 @@ def test_schemathesis_all_checks_and_plans_reach_the_solver(tmp_path):
     print(f"schemathesis: {cases} cases sent; POST /v1/plan positive: {positive_plans}, of which "
           f"{plans.get('200', 0)} answered 200 (reached the solver); statuses {plans}")
     rejected = rejected_file.read_text()[:3000] if rejected_file.exists() else ""
-    assert result.returncode == 0, result.stdout[-6000:] + rejected
+    failures = result.stdout[result.stdout.find("= FAILURES ="):]  # each failure, from its first
+    assert result.returncode == 0, failures[:6000] + failures[-1500:] + rejected
     assert positive_plans >= 100 and plans.get("200", 0) >= 0.9 * positive_plans, (plans, rejected)
     server_errors = {key: n for key, n in counts.items() if key.rsplit(" ", 1)[1].startswith("5")}
     assert not server_errors, (server_errors, rejected)

@@ -91,7 +91,7 @@ class SelfReference:
         primitive is its own bound."""
         if not isinstance(shape, coal.BVHModelBase):
             return shape, pin.SE3.Identity()
-        vertices = np.array([shape.vertices(k) for k in range(shape.num_vertices)])
+        vertices = np.asarray(shape.vertices(), dtype=np.float64)
         low, high = vertices.min(axis=0), vertices.max(axis=0)
         return coal.Box(*(high - low)), pin.SE3(np.eye(3), (low + high) / 2)
 
