@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -111,6 +112,19 @@ class LiveServer:
                 return
             time.sleep(0.02)
         raise AssertionError(f"no {pool} request in flight within {READY_WITHIN} s")
+
+    def served_seconds(self, response: httpx.Response) -> float:
+        """The server's own time for this answer (its access log's `duration_ms`, from the
+        request's arrival to the answer's end), without the client's and the scheduler's time
+        around it. The line is written as the answer ends: waited for, bounded."""
+        marker = f'"request_id": "{response.headers["x-request-id"]}"'
+        give_up = time.monotonic() + READY_WITHIN
+        while time.monotonic() < give_up:
+            for line in self.output().splitlines():
+                if marker in line and '"logger": "tandem.access"' in line:
+                    return json.loads(line)["duration_ms"] / 1000.0
+            time.sleep(0.05)
+        raise AssertionError(f"no access log line for {marker}")
 
     def terminate(self) -> None:
         self.process.send_signal(signal.SIGTERM)

@@ -26,10 +26,9 @@ def test_a_40_turn_screw_is_a_504_within_a_second_of_the_deadline_and_frees_its_
     with LiveServer(TANDEM_DEADLINE=str(DEADLINE), TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="1",
                     TANDEM_TEST_STEP_PAUSE=STEP_PAUSE) as server:
         with httpx.Client(base_url=server.url, timeout=DEADLINE + 20) as client:
-            started = time.monotonic()
             answer = client.post("/v1/plan", json=long_screw)
-            late = time.monotonic() - started - DEADLINE
             assert answer.status_code == 504 and answer.headers["content-type"].startswith("application/problem+json")
+            late = server.served_seconds(answer) - DEADLINE  # by the server's own clock
             assert 0.0 <= late <= 1.0, late
             # The one planning thread is free by the server's own account, and answers: had
             # the screw kept it, the next plan would wait behind it to its own 504

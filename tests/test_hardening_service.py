@@ -314,7 +314,9 @@ def _plans_again(url: str) -> None:
 
 def test_a_worker_that_stops_answering_is_killed_at_the_deadline_and_replaced():
     """A job that never checks the deadline (here: its worker frozen by SIGSTOP, as a C call
-    that never returns would hold it) still gets its 504 within a second of the deadline."""
+    that never returns would hold it) still gets its 504 within a second of the deadline, by
+    the server's own clock (the client's also counts its own time and the scheduler's: 3.02 s
+    beside a CPU load, against the server's 2.67 s)."""
     deadline = 2.0
     with LiveServer(TANDEM_DEADLINE=str(deadline), **SLOW) as live:
         workers = children(live.process.pid)
@@ -327,8 +329,10 @@ def test_a_worker_that_stops_answering_is_killed_at_the_deadline_and_replaced():
             elapsed = time.monotonic() - started
         _signal_all(workers, signal.SIGCONT)
         problem(response, 504)
-        print(f"\n[figure] a frozen worker: 504 after {elapsed:.2f} s (deadline {deadline:g} s)")
-        assert deadline < elapsed < deadline + 1.0
+        served = live.served_seconds(response)
+        print(f"\n[figure] a frozen worker: 504 after {served:.2f} s by the server's clock, "
+              f"{elapsed:.2f} s by the client's (deadline {deadline:g} s)")
+        assert deadline < served < deadline + 1.0
         _plans_again(live.url)
         assert live.process.poll() is None and len(children(live.process.pid)) == len(workers)
 
