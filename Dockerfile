@@ -14,19 +14,20 @@ ENV PYTHONDONTWRITEBYTECODE=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 WORKDIR /app
 RUN if ! ldconfig -p | grep -q libgomp.so.1; then \
       apt-get update && apt-get install -y --no-install-recommends libgomp1 && rm -rf /var/lib/apt/lists/*; fi
-COPY pyproject.toml constraints.txt README.md ./
+COPY pyproject.toml README.md LICENSE NOTICE ./
+COPY requirements/runtime.txt ./requirements/
 COPY docker/ca/ /tmp/ca/
+# The runtime lock, every file checked against its hash (setuptools, the build backend, too).
 RUN if [ -f /tmp/ca/host.crt ]; then export PIP_CERT=/tmp/ca/host.crt; fi \
  && python3 -m venv /opt/venv && pip install --quiet --upgrade pip \
- && python3 -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" > /tmp/runtime.txt \
- && pip install -c constraints.txt -r /tmp/runtime.txt "setuptools>=68"
+ && pip install --require-hashes --no-deps -r requirements/runtime.txt
 COPY schemas ./schemas
 COPY solver ./solver
 COPY service ./service
 # Installed (not editable) into the venv, so the kernels' source paths, which key numba's
 # cache, are the same here and in the final image. Then the warm-up compiles them.
 RUN pip install --no-deps --no-build-isolation . \
- && cd / && python3 -c "from service.warmup import warm_up; warm_up()"
+ && cd / && python3 -m service.warmup
 
 # The image: the base, the OpenMP runtime, /opt from the build stage; nothing else.
 FROM ${BASE_IMAGE}

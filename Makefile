@@ -1,5 +1,5 @@
 # The two set-up commands: `make run` (the service on 127.0.0.1:8000) and `make test`.
-# Each builds .venv from pyproject.toml pinned by constraints.txt.
+# Each builds .venv from the hashed lock in requirements/ (`make lock` makes it).
 PYTHON ?= python3.11
 VENV ?= .venv
 HOST ?= 127.0.0.1
@@ -10,19 +10,30 @@ BIN := $(VENV)/bin
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
 
-# One stamp per set of extras: the service needs only the runtime dependencies. Each install
-# compiles the step kernels into numba's cache (the warm-up plans), so the first start is warm.
-WARM_UP := $(BIN)/python -c "from service.warmup import warm_up; warm_up()"
+# uv (its hashed wheels, requirements/uv.txt) installs the locks: it fetches and installs in
+# parallel, several times faster than pip.
+$(BIN)/uv: requirements/uv.txt | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --require-hashes --no-deps -r requirements/uv.txt
+	touch $@
 
-$(BIN)/.runtime: pyproject.toml constraints.txt | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e .
+# The locks (requirements/*.txt, `make lock`): every package with its version and the hashes
+# of its files, for every platform and Python; uv installs exactly them (--require-hashes),
+# then the project itself without build isolation (setuptools is in the lock). One stamp per
+# lock: the service needs only the runtime one. Each install compiles the step kernels into
+# numba's cache (the warm-up plans), so the first start is warm.
+# The warm-up prints a line per phase and per kernel it compiles.
+WARM_UP := $(BIN)/python -m service.warmup
+UV_PIP := $(BIN)/uv pip install --python $(BIN)/python --no-deps
+INSTALL_LOCKED = $(UV_PIP) --require-hashes -r $(1) && $(UV_PIP) --no-build-isolation -e .
+
+$(BIN)/.runtime: pyproject.toml requirements/runtime.txt | $(BIN)/uv
+	$(call INSTALL_LOCKED,requirements/runtime.txt)
 	$(WARM_UP)
 	touch $@
 
-$(BIN)/.dev: pyproject.toml constraints.txt | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test,bench,plot,sweep]'
+$(BIN)/.dev: pyproject.toml requirements/dev.txt | $(BIN)/uv
+	$(call INSTALL_LOCKED,requirements/dev.txt)
 	$(WARM_UP)
 	touch $@ $(BIN)/.runtime
 
@@ -66,12 +77,20 @@ bench: $(BIN)/.dev
 wheels-check: $(BIN)/.runtime
 	$(BIN)/python scripts/wheels_check.py
 
-# Re-resolve the lock from pyproject.toml's ranges (then commit constraints.txt).
+# Re-resolve both locks from pyproject.toml's ranges with uv (universal: every platform and
+# Python the project supports, with hashes), then commit requirements/. LOCK_FLAGS="-c
+# requirements/dev.txt" keeps today's pins and only fills in what changed.
+UV_VERSION := 0.13.8
+LOCK_FLAGS ?=
+UV_COMPILE = /tmp/tandem-lock/bin/uv pip compile pyproject.toml requirements/build.in --universal \
+	--python-version 3.11 --generate-hashes --quiet $(LOCK_FLAGS)
 lock:
 	rm -rf /tmp/tandem-lock && $(PYTHON) -m venv /tmp/tandem-lock
-	/tmp/tandem-lock/bin/python -m pip install --quiet --upgrade pip
-	/tmp/tandem-lock/bin/python -m pip install --quiet -e '.[test,bench,plot,sweep]'
-	/tmp/tandem-lock/bin/python -m pip freeze --exclude-editable | grep -v '^-e' > constraints.txt
+	/tmp/tandem-lock/bin/python -m pip install --quiet uv==$(UV_VERSION)
+	$(UV_COMPILE) -o requirements/runtime.txt
+	$(UV_COMPILE) --all-extras -o requirements/dev.txt
+	echo "uv==$(UV_VERSION)" | /tmp/tandem-lock/bin/uv pip compile - --universal --generate-hashes \
+		--quiet --no-header -o requirements/uv.txt
 
 clean:
 	rm -rf $(VENV)

@@ -1,7 +1,7 @@
-"""Prove that every runtime dependency, at its constraints.txt pin, has a wheel on PyPI for
+"""Prove that every runtime dependency, at its requirements/runtime.txt pin (the hashed lock), has a wheel on PyPI for
 Linux x86-64, Linux aarch64 and macOS arm64, each under CPython 3.11, 3.12 and 3.13.
 
-The runtime closure is what `pip install -c constraints.txt .` installs (no extras): pyproject's
+The runtime closure is what `pip install .` installs (no extras): pyproject's
 [project].dependencies, followed through each installed distribution's Requires-Dist with the
 markers evaluated for the TARGET (so a darwin- or aarch64-only dependency counts only there),
 then through each downloaded wheel's own Requires-Dist. The wheels are fetched with
@@ -122,7 +122,7 @@ class Result:
 def read_lock(path: Path) -> dict[NormalizedName, str]:
     pins: dict[NormalizedName, str] = {}
     for line in path.read_text().splitlines():
-        line = line.split("#", 1)[0].split(";", 1)[0].strip()
+        line = line.split("#", 1)[0].split(";", 1)[0].strip().removesuffix("\\").strip()
         if "==" in line and not line.startswith("-"):
             name, version = line.split("==", 1)
             pins[canonicalize_name(name.split("[")[0].strip())] = version.strip()
@@ -287,7 +287,7 @@ def main() -> int:
     started = time.monotonic()
 
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    pins = read_lock(ROOT / "constraints.txt")
+    pins = read_lock(ROOT / "requirements" / "runtime.txt")
     targets = [Target(p, py) for p in platforms(args.max_glibc) for py in PYTHONS]
     closures: dict[Target, dict[NormalizedName, Need]] = {t: {} for t in targets}
     for t in targets:
@@ -338,7 +338,7 @@ def main() -> int:
         except importlib.metadata.PackageNotFoundError:
             here = ""
         newest = ", ".join(sorted(found))
-        print(f"* not in constraints.txt: {name}, checked at its newest: {newest}{here}")
+        print(f"* not in requirements/runtime.txt: {name}, checked at its newest: {newest}{here}")
     outside = {
         f"note: {name}=={pins[name]} is outside {need.spec}, asked by {sorted(need.required_by)}"
         for c in closures.values()

@@ -261,7 +261,9 @@ def plot(
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise SystemExit("--plot needs matplotlib: pip install 'tandem[plot]'") from None
+        raise SystemExit(
+            "--plot needs matplotlib: pip install '.[plot]' (from the repository root)"
+        ) from None
     directory.mkdir(parents=True, exist_ok=True)
     written = []
     for name, figure in figures(plt, trajectory, scene, workcell).items():

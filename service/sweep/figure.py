@@ -139,7 +139,9 @@ def write_map(table: pa.Table, sweep: Sweep, path: Path) -> None:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise SystemExit("--map needs matplotlib: pip install 'tandem[sweep]'") from None
+        raise SystemExit(
+            "--map needs matplotlib: pip install '.[sweep]' (from the repository root)"
+        ) from None
     grids = _grid(table, sweep)
     scale = _margin_scale(grids)
     figure, panels = plt.subplots(
