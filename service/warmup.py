@@ -3,9 +3,19 @@ tasks of every type in both modes with every secondary criterion, and take the s
 fallback once, so the compiled step kernels (numba, beside the tasks, the limits and the
 HQP) are loaded, or compiled once into NUMBA_CACHE_DIR, before a request waits on them: a
 request that compiled one would stall on it, and fail where the cache is read-only (the
-image). tests/test_warmup.py holds that true."""
+image). tests/test_warmup.py holds that true.
+
+`python -m service.warmup` (what make runs after an install) prints a line per phase and per
+kernel compiled, with its time: a first install compiles them all, a warm cache none."""
 
 from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from collections.abc import Callable, Iterator
+
+from numba.core.event import Listener, install_listener
 
 import schemas
 from solver.catalog import CATALOG, catalog_chain
@@ -115,9 +125,53 @@ def warm_kinematics() -> None:
     _WARMED.add("kinematics")
 
 
-def warm_up() -> None:
+Report = Callable[[str], None]
+
+
+def _quiet(line: str) -> None:
+    pass
+
+
+class _CompileReporter(Listener):
+    """A numba compile listener: one report per kernel compiled (a cache miss), with its
+    time; kernels compiled inside another's compile count in the outer one."""
+
+    def __init__(self, report: Report):
+        self.report, self.depth, self.started, self.count = report, 0, 0.0, 0
+
+    def on_start(self, event) -> None:
+        self.depth += 1
+        if self.depth == 1:
+            self.started = time.monotonic()
+
+    def on_end(self, event) -> None:
+        self.depth -= 1
+        if self.depth == 0:
+            self.count += 1
+            kernel = event.data["dispatcher"].py_func
+            seconds = time.monotonic() - self.started
+            self.report(f"  compiled {kernel.__module__}.{kernel.__qualname__} in {seconds:.1f} s")
+
+
+@contextlib.contextmanager
+def _phase(report: Report, name: str) -> Iterator[None]:
+    report(f"warm-up: {name}")
+    started = time.monotonic()
+    yield
+    report(f"warm-up: {name}: {time.monotonic() - started:.1f} s")
+
+
+def warm_up(report: Report = _quiet) -> None:
     if "plan" in _WARMED:  # a worker forked from the warm fork server (service.preload)
         return
+    reporter = _CompileReporter(report)
+    with install_listener("numba:compile", reporter):
+        _warm_everything(report)
+    report(f"warm-up: {reporter.count} kernels compiled (0: all from numba's cache)")
+    _WARMED.add("plan")
+
+
+def _warm_everything(report: Report) -> None:
     import numpy as np
 
     from schemas.scene import SceneRequest
@@ -125,15 +179,28 @@ def warm_up() -> None:
     from solver.plan import plan  # the planner's imports: only the planning workers need them
     from solver.scene import build_scene
 
-    warm_kinematics()
-    for request in _warm_plans():
-        trajectory = plan(request)
-    # The viewer's scene of the last: its closest approaches, of every kind.
-    body = {
-        "request": request.model_dump(mode="json"),
-        "trajectory": trajectory.model_dump(mode="json"),
-    }
-    build_scene(SceneRequest.model_validate(body))
-    # The singular fallback (an SVD), which regular plans rarely reach.
-    damped_pseudo_inverse(np.zeros((6, 12)))
-    _WARMED.add("plan")
+    with _phase(report, "catalog models and one workcell's kinematics"):
+        warm_kinematics()
+    requests = _warm_plans()
+    for k, request in enumerate(requests, 1):
+        solver = f", {request.solver}" if request.mode == "hqp" else ""
+        criteria = "every criterion" if request.secondary.posture else "default criteria"
+        with _phase(report, f"plan {k}/{len(requests)} ({request.mode}{solver}, {criteria})"):
+            trajectory = plan(request)
+    with _phase(report, "the viewer's scene and the singular fallback"):
+        body = {  # the viewer's scene of the last plan: its closest approaches, of every kind
+            "request": request.model_dump(mode="json"),
+            "trajectory": trajectory.model_dump(mode="json"),
+        }
+        build_scene(SceneRequest.model_validate(body))
+        damped_pseudo_inverse(np.zeros((6, 12)))  # an SVD, which regular plans rarely reach
+
+
+def main() -> None:
+    started = time.monotonic()
+    warm_up(lambda line: print(line, file=sys.stderr, flush=True))
+    print(f"warm-up: done in {time.monotonic() - started:.1f} s", file=sys.stderr, flush=True)
+
+
+if __name__ == "__main__":
+    main()

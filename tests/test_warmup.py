@@ -61,3 +61,29 @@ def test_after_the_warm_up_no_request_compiles_a_kernel():
     out = subprocess.run([sys.executable, "-c", CODE], cwd=ROOT, capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip().splitlines()[-1] == "{}", out.stdout
+
+
+def test_the_warm_up_reports_each_kernel_it_compiles_once():
+    """`python -m service.warmup` prints a line per kernel compiled: one for a kernel and the
+    kernel it calls (compiled inside it), none for a signature already compiled."""
+    import numba
+    from numba.core.event import install_listener
+
+    from service.warmup import _CompileReporter
+
+    @numba.njit
+    def inner(x):
+        return x + 1.0
+
+    @numba.njit
+    def outer(x):
+        return inner(x) * 2.0
+
+    lines: list[str] = []
+    reporter = _CompileReporter(lines.append)
+    with install_listener("numba:compile", reporter):
+        outer(1.0)
+        outer(2.0)
+    assert outer(1.0) == 4.0
+    assert reporter.count == 1 and len(lines) == 1, lines
+    assert "outer" in lines[0] and lines[0].endswith(" s"), lines
