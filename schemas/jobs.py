@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
 from typing import Any, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, computed_field
 
 from .plan import Trajectory
 from .problem import Problem
 
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 JobStage = Literal["queued", "planning", "timing", "done"]
+_AS_RFC3339 = "`{}` as an RFC 3339 UTC time (e.g. '2026-12-22T13:45:07.123456Z'); null with it."
 
 
 class JobCreated(BaseModel):
@@ -39,6 +41,30 @@ class JobProgress(BaseModel):
     created: float = Field(description="When the job was queued, Unix time, s.")
     started: float | None = Field(description="When planning started, Unix time, s.")
     finished: float | None = Field(description="When the job ended, Unix time, s.")
+
+    @computed_field(description=_AS_RFC3339.format("created"))  # type: ignore[prop-decorator]
+    @property
+    def created_at(self) -> str:
+        return rfc3339(self.created)
+
+    @computed_field(description=_AS_RFC3339.format("started"))  # type: ignore[prop-decorator]
+    @property
+    def started_at(self) -> str | None:
+        return None if self.started is None else rfc3339(self.started)
+
+    @computed_field(description=_AS_RFC3339.format("finished"))  # type: ignore[prop-decorator]
+    @property
+    def finished_at(self) -> str | None:
+        return None if self.finished is None else rfc3339(self.finished)
+
+
+def rfc3339(unix_time: float) -> str:
+    """'2026-12-22T13:45:07.123456Z': UTC, microseconds, as RFC 3339 writes it."""
+    return (
+        datetime.fromtimestamp(unix_time, UTC)
+        .isoformat(timespec="microseconds")
+        .replace("+00:00", "Z")
+    )
 
 
 class Job(JobProgress):

@@ -15,6 +15,7 @@ from starlette.routing import Match, Route
 
 from schemas import FieldError, Problem
 from schemas.plan import ABSOLUTE_TYPES, TASK_TYPES
+from schemas.problem import problem_type
 from schemas.robot import DESCRIPTION_KEYS
 from solver.errors import DeadlineExceeded, InvalidInput
 
@@ -26,10 +27,18 @@ PROBLEM_MEDIA_TYPE = "application/problem+json"
 
 
 def problem_response(
-    status: int, detail: str, errors: list[FieldError] | None = None, headers: dict | None = None
+    status: int,
+    detail: str,
+    errors: list[FieldError] | None = None,
+    headers: dict | None = None,
+    kind: str | None = None,
 ) -> JSONResponse:
+    """A problem+json answer; its `type` is the kind's (schemas.problem.PROBLEM_KINDS), by
+    default the status's."""
     title = HTTPStatus(status).phrase
-    body = Problem(title=title, status=status, detail=detail, errors=errors)
+    body = Problem(
+        type=problem_type(status, kind), title=title, status=status, detail=detail, errors=errors
+    )
     return JSONResponse(
         body.model_dump(exclude_none=True),
         status_code=status,
@@ -120,7 +129,10 @@ async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResp
 async def _queue_full(request: Request, exc: QueueFull) -> JSONResponse:
     REJECTIONS.labels("queue_full").inc()
     return problem_response(
-        503, f"the planner is busy ({exc}); retry shortly", headers={"Retry-After": "1"}
+        503,
+        f"the planner is busy ({exc}); retry shortly",
+        headers={"Retry-After": "1"},
+        kind="queue-full",
     )
 
 
@@ -158,7 +170,13 @@ def problem_of(error: BaseException) -> Problem:
         detail = f"invalid input at {'.'.join(map(str, loc))}: {error.msg}"
     elif isinstance(error, DeadlineExceeded):
         status, detail = 504, f"{error}; the work was stopped"
-    return Problem(title=HTTPStatus(status).phrase, status=status, detail=detail, errors=errors)
+    return Problem(
+        type=problem_type(status),
+        title=HTTPStatus(status).phrase,
+        status=status,
+        detail=detail,
+        errors=errors,
+    )
 
 
 def install_problem_handlers(app: FastAPI) -> None:

@@ -13,6 +13,8 @@ import threading
 import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
+from schemas.problem import problem_type
+
 from .problems import PROBLEM_MEDIA_TYPE
 
 # Set when uvicorn begins its graceful shutdown (it shuts every connection down first): open
@@ -22,7 +24,7 @@ SHUTTING_DOWN = threading.Event()
 
 def _problem_bytes(status: int, title: str, detail: str) -> bytes:
     return json.dumps(
-        {"type": "about:blank", "title": title, "status": status, "detail": detail}
+        {"type": problem_type(status), "title": title, "status": status, "detail": detail}
     ).encode()
 
 

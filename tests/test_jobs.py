@@ -6,7 +6,9 @@ record of events, on their own."""
 from __future__ import annotations
 
 import copy
+import datetime
 import json
+import re
 import statistics
 import time
 
@@ -93,6 +95,11 @@ def test_a_job_reports_progress_in_order_and_ends_with_the_plan_of_v1_plan(tmp_p
     assert max(gaps) < 1.5  # one a second at least while nothing changes
     assert events[-1][1] == {"id": job_id, "status": "succeeded", "problem": None}
     assert job["status"] == "succeeded" and job["problem"] is None and job["request"] is None
+    for when in ("created", "started", "finished"):  # RFC 3339 UTC beside the Unix time
+        assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{6}Z", job[f"{when}_at"]), job
+        parsed = datetime.datetime.fromisoformat(job[f"{when}_at"].replace("Z", "+00:00"))
+        assert abs(parsed.timestamp() - job[when]) < 1e-6 and parsed.utcoffset().total_seconds() == 0
+    assert job["created"] <= job["started"] <= job["finished"]
     assert direct.status_code == 200
     assert _without_compute_time(job["result"]) == _without_compute_time(direct.json())
     print(f"\n[figure] screw as a job: {job_seconds:.2f} s to its done event against "

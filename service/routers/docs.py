@@ -1,14 +1,18 @@
 """GET /docs: Swagger UI on the service's OpenAPI document, from vendored assets
 (service/apidocs, swagger-ui-dist from npm, pinned in scripts/vendor_docs.sh): it works on a
-cell network with no way out."""
+cell network with no way out. GET /problems/<kind>: the page each problem `type` names."""
 
 from __future__ import annotations
 
+import html
+from http import HTTPStatus
 from importlib import resources
 
 from fastapi import APIRouter, HTTPException
 from fastapi.openapi.docs import get_swagger_ui_html
 from starlette.responses import FileResponse, HTMLResponse
+
+from schemas.problem import PROBLEM_KINDS
 
 ASSETS = {  # what /docs/assets/ serves, and its media type
     "swagger-ui-bundle.js": "text/javascript",
@@ -38,4 +42,16 @@ def asset(name: str) -> FileResponse:
     path = resources.files("service") / "apidocs" / name
     return FileResponse(
         str(path), media_type=ASSETS[name], headers={"Cache-Control": "public, max-age=3600"}
+    )
+
+
+@router.get("/problems/{kind}")
+def problem_kind(kind: str) -> HTMLResponse:
+    """The page a problem's `type` (/problems/<kind>) names: its status and meaning."""
+    if kind not in PROBLEM_KINDS:
+        raise HTTPException(404, f"no problem kind {kind[:64]!r}; docs/api.md lists them")
+    status, meaning = PROBLEM_KINDS[kind]
+    return HTMLResponse(
+        f"<!doctype html><title>{kind}</title><h1>{kind}</h1>"
+        f"<p>HTTP {status} {HTTPStatus(status).phrase}</p><p>{html.escape(meaning)}</p>"
     )

@@ -24,7 +24,7 @@ async def readyz(request: Request) -> JSONResponse:
     """200 once the solver has been warmed up and can plan."""
     if getattr(request.app.state, "ready", False):
         return JSONResponse({"status": "ready"})
-    return problem_response(503, "warming up", headers={"Retry-After": "1"})
+    return problem_response(503, "warming up", headers={"Retry-After": "1"}, kind="not-ready")
 
 
 @router.head("/metrics", include_in_schema=False)
