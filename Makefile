@@ -24,7 +24,9 @@ $(BIN)/uv: requirements/uv.txt | $(BIN)/python
 # numba's cache (the warm-up plans), so the first start is warm.
 # The warm-up prints a line per phase and per kernel it compiles.
 WARM_UP := $(BIN)/python -m service.warmup
-UV_PIP := $(BIN)/uv pip install --python $(BIN)/python --no-deps
+# --compile-bytecode: as pip does, so that no process compiles the packages' sources again
+# at each import (PYTHONDONTWRITEBYTECODE machines never write them back).
+UV_PIP := $(BIN)/uv pip install --python $(BIN)/python --no-deps --compile-bytecode
 INSTALL_LOCKED = $(UV_PIP) --require-hashes -r $(1) && $(UV_PIP) --no-build-isolation -e .
 
 $(BIN)/.runtime: pyproject.toml requirements/runtime.txt | $(BIN)/uv

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+import schemas
 from live import ROOT, LiveServer
 
 README = ROOT / "README.md"
@@ -74,9 +75,10 @@ def test_the_first_requests_pieces_are_the_shipped_example():
     section = text[text.index("## Your first request"):text.index("Post it:")]
     pieces = [json.loads("{" + body + "}") for language, body, _ in _blocks(section) if language == "json"]
     assert [key for piece in pieces for key in piece] == ["workcell", "start", "tasks"]
-    for piece in pieces:
-        for key, value in piece.items():
-            assert value == example[key], key
+    # The README leaves defaults out (zero positions, a unit quaternion's w): the pieces and
+    # the file must be the same request once the service has read them
+    from_readme = {**example, **{key: value for piece in pieces for key, value in piece.items()}}
+    assert schemas.PlanRequest.model_validate(from_readme) == schemas.PlanRequest.model_validate(example)
     assert example["secondary"] == {"joint_limit_avoidance": True, "arm_clearance": 0.0424}
     assert '`"joint_limit_avoidance": true` and `"arm_clearance": 0.0424`' in text
     assert example["mode"] == "pinv" and set(example) == {"workcell", "start", "tasks", "secondary", "mode"}
