@@ -1,22 +1,25 @@
 """`python -m service`: serve with the TANDEM_* settings (host, port, workers, ...), which are
-validated first: a bad value stops start-up with a message naming it (exit status 1)."""
+validated first: a bad value stops start-up with a message naming it (exit status 1).
+
+The workers' fork server (service.runner) starts right after the settings, before uvicorn and
+the app are imported: its imports and kernel loads, the longest part of a start, run on the
+other core while the server imports."""
 
 from __future__ import annotations
 
 import os
 import tempfile
 
-import uvicorn
-
 from .observability import uvicorn_log_config
 from .runner import start_fork_server
-from .server import ProblemH11Protocol
 from .settings import Settings
 
 
 def uvicorn_options(settings: Settings) -> dict:
     """uvicorn's options for these settings: JSON logs, bounded keep-alive and header times,
     and a graceful shutdown (SIGTERM) that lets a request in flight finish within its deadline."""
+    from .server import ProblemH11Protocol  # the HTTP layer: imported after the fork server starts
+
     return dict(
         host=settings.host,
         port=settings.port,
@@ -38,6 +41,8 @@ def main(app: str = "service.app:app") -> None:
         os.environ["PROMETHEUS_MULTIPROC_DIR"] = tempfile.mkdtemp(prefix="tandem-metrics-")
     if settings.workers == 1:  # the worker processes' fork server imports while the app does
         start_fork_server()
+    import uvicorn  # after the fork server has started (the module docstring)
+
     uvicorn.run(app, **uvicorn_options(settings))
 
 

@@ -22,6 +22,7 @@ from solver.errors import DeadlineExceeded, InvalidInput
 from .body import BodyTimedOut, UnsupportedMediaType
 from .observability import REJECTIONS
 from .runner import QueueFull
+from .validation import InvalidBody
 
 PROBLEM_MEDIA_TYPE = "application/problem+json"
 
@@ -82,7 +83,9 @@ def _field_errors(errors) -> list[FieldError]:
     return [FieldError(loc=_field_path(e["loc"]), msg=e["msg"]) for e in errors]
 
 
-async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+async def _validation_error(
+    request: Request, exc: RequestValidationError | InvalidBody
+) -> JSONResponse:
     errors = _field_errors(exc.errors())
     first = errors[0] if errors else None
     detail = (
@@ -160,7 +163,7 @@ def problem_of(error: BaseException) -> Problem:
     """The problem /v1/plan would answer for this error (a stored job's `problem`)."""
     status, errors = 500, None
     detail = "the worker process stopped while planning; see the server log"
-    if isinstance(error, RequestValidationError):
+    if isinstance(error, (RequestValidationError, InvalidBody)):
         status, errors = 422, _field_errors(error.errors())
         first = errors[0] if errors else None
         detail = f"invalid input at {'.'.join(map(str, first.loc))}: {first.msg}" if first else ""
@@ -185,6 +188,7 @@ def install_problem_handlers(app: FastAPI) -> None:
     re-raises after answering: a second, plain-text traceback and a closed connection)."""
     handlers: dict[type[Exception], Callable[[Request, Any], Awaitable[Response]]] = {
         RequestValidationError: _validation_error,
+        InvalidBody: _validation_error,  # a worker's (service.validation)
         InvalidInput: _invalid_input,
         StarletteHTTPException: _http_error,
         QueueFull: _queue_full,

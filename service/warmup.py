@@ -6,16 +6,25 @@ request that compiled one would stall on it, and fail where the cache is read-on
 image). tests/test_warmup.py holds that true.
 
 `python -m service.warmup` (what make runs after an install) prints a line per phase and per
-kernel compiled, with its time: a first install compiles them all, a warm cache none."""
+kernel compiled, with its time: a first install compiles them all, a warm cache none. It then
+records the kernel signatures it loaded, beside numba's cache: a start whose solver sources
+are those of the record loads exactly those from the cache (load_recorded_kernels, under a
+second) instead of planning the warm-up plans again (about 4 s here)."""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import importlib
+import pickle
 import sys
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
+import numba
 from numba.core.event import Listener, install_listener
+from numba.core.registry import CPUDispatcher
 
 import schemas
 from solver.catalog import CATALOG, catalog_chain
@@ -196,10 +205,90 @@ def _warm_everything(report: Report) -> None:
         damped_pseudo_inverse(np.zeros((6, 12)))  # an SVD, which regular plans rarely reach
 
 
+_SOLVER = Path(__file__).resolve().parent.parent / "solver"
+KernelRecord = list[tuple[str, str, list[tuple]]]  # (module, kernel, signatures) per kernel
+
+
+def record_path() -> Path:
+    """Beside numba's cache: NUMBA_CACHE_DIR, else the solver's __pycache__ (numba's default),
+    one file per Python and numba version."""
+    cache = numba.config.CACHE_DIR  # type: ignore[attr-defined]  # set from the environment
+    directory = Path(cache) if cache else _SOLVER / "__pycache__"
+    versions = f"{sys.implementation.cache_tag}.numba-{numba.__version__}"
+    return directory / f"tandem-kernels.{versions}.pickle"
+
+
+def _solver_fingerprint() -> str:
+    """The solver's sources: a record is used only for the sources it was made from."""
+    digest = hashlib.sha256()
+    for source in sorted(_SOLVER.rglob("*.py")):
+        digest.update(str(source.relative_to(_SOLVER)).encode() + b"\0" + source.read_bytes())
+    return digest.hexdigest()
+
+
+def loaded_kernels() -> KernelRecord:
+    """Every solver kernel this process has loaded or compiled, with its signatures."""
+    kernels = []
+    for name, module in list(sys.modules.items()):
+        if name == "solver" or name.startswith("solver."):
+            for attribute, value in vars(module).items():
+                if isinstance(value, CPUDispatcher) and value.__module__ == name:
+                    if value.overloads:
+                        kernels.append((name, attribute, list(value.overloads)))
+    return kernels
+
+
+def record_kernels() -> Path:
+    path = record_path()
+    record = {"solver": _solver_fingerprint(), "kernels": loaded_kernels()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_suffix(".tmp")
+    temporary.write_bytes(pickle.dumps(record))
+    temporary.replace(path)
+    return path
+
+
+def load_recorded_kernels(report: Report = _quiet) -> bool:
+    """Load the recorded kernels from numba's cache; False (nothing done) without a record of
+    these sources. A kernel missing from the cache is compiled, as the warm-up would."""
+    try:
+        record = pickle.loads(record_path().read_bytes())
+        if record["solver"] != _solver_fingerprint():
+            return False
+        kernels = [
+            (getattr(importlib.import_module(module), name), signatures)
+            for module, name, signatures in record["kernels"]
+        ]
+    except Exception:  # no record, another numba's or a kernel renamed since: warm up instead
+        return False
+    import solver.plan  # noqa: F401  # the planner's imports, as the warm-up has them
+
+    reporter = _CompileReporter(report)
+    with install_listener("numba:compile", reporter):
+        for kernel, signatures in kernels:
+            for signature in signatures:
+                kernel.compile(signature)
+    report(f"warm-up: {len(kernels)} recorded kernels loaded, {reporter.count} compiled")
+    _WARMED.add("plan")
+    return True
+
+
+def warm_start() -> None:
+    """The fork server's warm-up: the recorded kernels, else the warm-up plans (and a record
+    of them where the cache is writable)."""
+    if load_recorded_kernels():
+        warm_kinematics()  # the catalog's models, built once for every worker
+        return
+    warm_up()
+    with contextlib.suppress(OSError):
+        record_kernels()
+
+
 def main() -> None:
     started = time.monotonic()
     warm_up(lambda line: print(line, file=sys.stderr, flush=True))
     print(f"warm-up: done in {time.monotonic() - started:.1f} s", file=sys.stderr, flush=True)
+    print(f"warm-up: kernels recorded in {record_kernels()}", file=sys.stderr, flush=True)
 
 
 if __name__ == "__main__":

@@ -31,8 +31,8 @@ from solver.errors import Deadline
 from solver.kinematics import evaluate_kinematics
 from solver.urdf import URDFLimits
 
-from .body import validate_body
 from .jobs import COMPRESSION
+from .validation import validate_body
 from .warmup import warm_kinematics, warm_up
 from .worker import PlanRecord
 

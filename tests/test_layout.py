@@ -53,3 +53,23 @@ def test_the_server_and_its_checking_workers_import_no_planner():
             f"print(sorted(m for m in sys.modules if m in {heavy!r}))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert out.stdout.split("\n")[:2] == ["[]", "[]"], out.stdout
+
+
+def test_the_workers_import_no_web_framework():
+    """A worker's imports are on a start's path to its first plan: the fork server's modules
+    (service.work, service.warmup) import neither FastAPI, Starlette nor uvicorn, and nor does
+    a job as the server sends it (a RawBody that imported FastAPI cost each worker's first
+    job 0.5 s)."""
+    import pickle
+    import subprocess
+    import sys
+
+    from service.settings import Settings
+    from service.validation import RawBody
+
+    job = pickle.dumps(("check_plan", None, None, (RawBody(b"{}"), Settings().plan_limits())))
+    code = ("import pickle, sys, service.work, service.warmup, solver.plan\n"
+            "pickle.loads(sys.stdin.buffer.read())\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('fastapi', 'starlette', 'uvicorn')))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, input=job, capture_output=True, check=True)
+    assert out.stdout.decode().strip() == "[]", out.stdout

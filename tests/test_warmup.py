@@ -1,5 +1,5 @@
-"""The warm-up (service.warmup) compiles every kernel signature the requests use: after it,
-the examples in every mode, backend and self-motion, with and without their secondary
+"""The warm-up (service.warmup) compiles every kernel signature the requests use, and a start
+from its record loads them all: after it, the examples in every mode, backend and self-motion, with and without their secondary
 criteria, a keep-speed move, every other example (meshes, parts, self-clearance, a carry) in
 both modes and the two-tip waist model, and the viewer's scenes of them, compile nothing new. A compile at request time would stall
 the request and, where numba's cache is read-only (the image), fail it."""
@@ -15,7 +15,7 @@ CODE = """
 import sys
 sys.path.insert(0, "tests")
 import numba
-from service.warmup import warm_up
+from service.warmup import load_recorded_kernels
 from planning import example, run
 
 def signatures():
@@ -27,7 +27,7 @@ def signatures():
                     found[f"{value.__module__}.{value.__name__}"] = len(value.signatures)
     return found
 
-warm_up()
+assert load_recorded_kernels(), "no record of these sources"  # what a start does
 before = signatures()
 variants = [{"mode": "pinv"}, {"mode": "pinv", "secondary": {}}, {"mode": "hqp", "solver": "daqp"},
             {"mode": "hqp", "secondary": {}}, {"mode": "hqp", "solver": "osqp"}]
@@ -57,10 +57,46 @@ print({name: (before.get(name, 0), count) for name, count in after.items() if co
 """
 
 
-def test_after_the_warm_up_no_request_compiles_a_kernel():
+def test_after_a_start_from_the_warm_ups_record_no_request_compiles_a_kernel():
+    """The warm-up's record (`python -m service.warmup`, as make runs it), loaded in a fresh
+    process as a start loads it, holds every kernel the requests use."""
+    subprocess.run([sys.executable, "-m", "service.warmup"], cwd=ROOT, capture_output=True,
+                   check=True)
     out = subprocess.run([sys.executable, "-c", CODE], cwd=ROOT, capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip().splitlines()[-1] == "{}", out.stdout
+
+
+def test_a_record_of_other_sources_or_of_a_kernel_gone_is_not_loaded(tmp_path, monkeypatch):
+    """A start loads the record only for the sources it was made from; else (a source
+    edited, a kernel renamed, no record) it plans the warm-up plans instead."""
+    import pickle
+
+    from service import warmup
+
+    record = tmp_path / "record.pickle"
+    monkeypatch.setattr(warmup, "record_path", lambda: record)
+    monkeypatch.setattr(warmup, "_WARMED", set())  # this process's own, left as it was
+    assert not warmup.load_recorded_kernels()  # none
+    fingerprint = warmup._solver_fingerprint()
+    kernel = ("solver.linalg", "_damped_by_svd", [])
+    for solver, kernels in ((fingerprint[::-1], [kernel]), (fingerprint, [("solver.linalg", "gone", [])])):
+        record.write_bytes(pickle.dumps({"solver": solver, "kernels": kernels}))
+        assert not warmup.load_recorded_kernels()
+    record.write_bytes(pickle.dumps({"solver": fingerprint, "kernels": [kernel]}))
+    assert warmup.load_recorded_kernels()
+
+
+def test_the_fingerprint_follows_every_solver_source(tmp_path, monkeypatch):
+    from service import warmup
+
+    for name in ("a.py", "resolve/b.py"):
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text("x = 1\n")
+    monkeypatch.setattr(warmup, "_SOLVER", tmp_path)
+    before = warmup._solver_fingerprint()
+    (tmp_path / "resolve/b.py").write_text("x = 2\n")
+    assert warmup._solver_fingerprint() != before
 
 
 def test_the_warm_up_reports_each_kernel_it_compiles_once():
