@@ -1,24 +1,29 @@
 """`python -m service`: serve with the TANDEM_* settings (host, port, workers, ...), which are
-validated first: a bad value stops start-up with a message naming it (exit status 1).
+validated before anything is served: a bad value stops start-up with a message naming it
+(exit status 1).
 
-The workers' fork server (service.runner) starts right after the settings, before uvicorn and
+The workers' fork server (service.forkserver) starts first, before the settings, uvicorn and
 the app are imported: its imports and kernel loads, the longest part of a start, run on the
-other core while the server imports."""
+other core while the server imports. A bad setting still stops start-up (the fork server
+ends with it)."""
 
 from __future__ import annotations
 
 import os
 import tempfile
+from typing import TYPE_CHECKING
 
-from .observability import uvicorn_log_config
-from .runner import start_fork_server
-from .settings import Settings
+from .forkserver import start_fork_server
+
+if TYPE_CHECKING:
+    from .settings import Settings
 
 
 def uvicorn_options(settings: Settings) -> dict:
     """uvicorn's options for these settings: JSON logs, bounded keep-alive and header times,
     and a graceful shutdown (SIGTERM) that lets a request in flight finish within its deadline."""
-    from .server import ProblemH11Protocol  # the HTTP layer: imported after the fork server starts
+    from .observability import uvicorn_log_config
+    from .server import ProblemH11Protocol
 
     return dict(
         host=settings.host,
@@ -34,15 +39,22 @@ def uvicorn_options(settings: Settings) -> dict:
     )
 
 
+def _one_server_process() -> bool:
+    """TANDEM_WORKERS unset or 1, read as the settings read it (any case), before they are
+    imported: the fork server serves one server process's pools."""
+    return all(v.strip() == "1" for k, v in os.environ.items() if k.upper() == "TANDEM_WORKERS")
+
+
 def main(app: str = "service.app:app") -> None:
+    if _one_server_process():
+        start_fork_server()
+    from .settings import Settings  # the imports from here on overlap the fork server's
+
     settings = Settings.from_env()
     if settings.workers > 1 and not os.environ.get("PROMETHEUS_MULTIPROC_DIR"):
         # prometheus-client's multiprocess mode: each worker writes here, /metrics sums them.
         os.environ["PROMETHEUS_MULTIPROC_DIR"] = tempfile.mkdtemp(prefix="tandem-metrics-")
-    if settings.workers == 1:  # the worker processes' fork server imports while the app does
-        start_fork_server()
-    import uvicorn  # after the fork server has started (the module docstring)
-
+    import uvicorn
     uvicorn.run(app, **uvicorn_options(settings))
 
 

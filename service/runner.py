@@ -19,7 +19,6 @@ and the checks that answer bad bodies before the planning queue."""
 from __future__ import annotations
 
 import asyncio
-import multiprocessing
 import threading
 import time
 from collections.abc import Callable
@@ -29,6 +28,7 @@ from typing import Any
 from solver.errors import DeadlineExceeded
 
 from . import worker
+from .forkserver import CONTEXT
 from .observability import WORK_IN_FLIGHT
 
 GRACE = 0.5  # s past a job's deadline before its worker is killed
@@ -53,22 +53,6 @@ class Cancelled(RuntimeError):
 MessageCallback = Callable[[Any], bool]
 
 
-# Workers fork from one fork server (a fresh interpreter, sharing no state with the server)
-# that has imported the solver and run the warm-up once (service.preload): each start, and
-# each replacement, begins warm.
-_PRELOAD = ["service.work", "service.preload"]
-_CONTEXT = multiprocessing.get_context("forkserver")
-_CONTEXT.set_forkserver_preload(_PRELOAD)
-
-
-def start_fork_server() -> None:
-    """Start the fork server now (its import overlaps the server's own); else the first
-    worker starts it."""
-    from multiprocessing import forkserver
-
-    forkserver.ensure_running()
-
-
 class Worker:
     """One worker process (forked from the fork server: no state shared with the server) and
     its pipe."""
@@ -78,7 +62,7 @@ class Worker:
         self._start()
 
     def _start(self) -> None:
-        context = _CONTEXT
+        context = CONTEXT
         self.connection, child = context.Pipe()
         self.process = context.Process(
             target=worker.serve,

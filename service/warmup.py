@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import importlib
+import os
 import pickle
 import sys
 import time
@@ -242,7 +243,7 @@ def record_kernels() -> Path:
     path = record_path()
     record = {"solver": _solver_fingerprint(), "kernels": loaded_kernels()}
     path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_suffix(".tmp")
+    temporary = path.with_name(f"{path.name}.{os.getpid()}.tmp")  # one per writer
     temporary.write_bytes(pickle.dumps(record))
     temporary.replace(path)
     return path

@@ -1,0 +1,21 @@
+"""The workers' fork server: a fresh interpreter, sharing no state with the server, that has
+imported the solver and loaded its kernels (service.preload), and forks every worker
+(service.runner): each start, and each replacement, begins warm.
+
+Light on purpose (the standard library only): `python -m service` starts it before it
+imports anything else, so the fork server's imports and kernel loads, the longest part of a
+start, run on the other core while the server imports its settings, uvicorn and the app."""
+
+from __future__ import annotations
+
+import multiprocessing
+from multiprocessing import forkserver
+
+PRELOAD = ["service.work", "service.preload"]
+CONTEXT = multiprocessing.get_context("forkserver")
+CONTEXT.set_forkserver_preload(PRELOAD)
+
+
+def start_fork_server() -> None:
+    """Start the fork server now; else the first worker starts it."""
+    forkserver.ensure_running()
