@@ -55,6 +55,7 @@ def main(app: str = "service.app:app") -> None:
         # prometheus-client's multiprocess mode: each worker writes here, /metrics sums them.
         os.environ["PROMETHEUS_MULTIPROC_DIR"] = tempfile.mkdtemp(prefix="tandem-metrics-")
     import uvicorn
+
     uvicorn.run(app, **uvicorn_options(settings))
 
 

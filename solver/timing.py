@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from scipy.interpolate import PchipInterpolator
 
 from .errors import NO_DEADLINE, Deadline
 from .quintic import worst_rates
@@ -163,6 +162,14 @@ def _not_a_knot_spline(x, y):
         m[n - 1] = rhs[n - 1] / diagonal[n - 1]
         for i in range(n - 2, -1, -1):
             m[i] = (rhs[i] - upper[i] * m[i + 1]) / diagonal[i]
+    return _hermite_cubics(y, dx, slope, m)
+
+
+@njit(cache=True)
+def _hermite_cubics(y, dx, slope, m):
+    """The cubic Hermite pieces through the points y with knot slopes m, as PPoly
+    coefficients (4, n - 1, coords), in scipy's CubicHermiteSpline's operations."""
+    n, d = y.shape
     c = np.empty((4, n - 1, d))
     for i in range(n - 1):
         h = dx[i]
@@ -173,6 +180,46 @@ def _not_a_knot_spline(x, y):
             c[2, i, j] = m[i, j]
             c[3, i, j] = y[i, j]
     return c
+
+
+@njit(cache=True)
+def _pchip(x, y):
+    """The monotone cubic (PCHIP, Fritsch-Carlson) through (x_i, y_i), as PPoly coefficients
+    (4, n - 1, coords): scipy's PchipInterpolator, operation for operation (the test
+    oracle). A knot's slope is 0 where the secants on either side differ in sign or one is
+    flat, else their weighted harmonic mean; each end's is the one-sided three-point
+    estimate, kept within the shape (Moler's pchiptx); two points give the line."""
+    n, d = y.shape
+    dx = np.diff(x)
+    slope = np.empty((n - 1, d))
+    for i in range(n - 1):
+        slope[i] = (y[i + 1] - y[i]) / dx[i]
+    m = np.zeros((n, d))
+    if n == 2:
+        m[0], m[1] = slope[0], slope[0]
+        return _hermite_cubics(y, dx, slope, m)
+    for i in range(1, n - 1):
+        w1, w2 = 2 * dx[i] + dx[i - 1], dx[i] + 2 * dx[i - 1]
+        for j in range(d):
+            before, after = slope[i - 1, j], slope[i, j]
+            if before == 0 or after == 0 or not np.sign(before) == np.sign(after):  # NaN too
+                continue
+            m[i, j] = 1.0 / ((w1 / before + w2 / after) / (w1 + w2))
+    for j in range(d):
+        m[0, j] = _pchip_end(dx[0], dx[1], slope[0, j], slope[1, j])
+        m[n - 1, j] = _pchip_end(dx[n - 2], dx[n - 3], slope[n - 2, j], slope[n - 3, j])
+    return _hermite_cubics(y, dx, slope, m)
+
+
+@njit(cache=True)
+def _pchip_end(h0, h1, m0, m1):
+    """An end knot's PCHIP slope from its two nearest secants (scipy's _edge_case)."""
+    d = ((2 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
+    if not np.sign(d) == np.sign(m0):
+        return 0.0
+    if not np.sign(m0) == np.sign(m1) and abs(d) > 3.0 * abs(m0):
+        return 3.0 * m0
+    return d
 
 
 @njit(cache=True)
@@ -231,7 +278,7 @@ class MonotonePath(SplinePath):
 
     @staticmethod
     def _interpolant(s: np.ndarray, points: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(PchipInterpolator(s, points, axis=0).c)
+        return _pchip(s, np.ascontiguousarray(points, dtype=np.float64))
 
 
 class TooManyPoints(ValueError):

@@ -248,6 +248,27 @@ def test_the_compiled_spline_is_scipys_not_a_knot_cubic_spline(rng):
             assert np.abs(ours(at, order) - expected).max() <= 1e-9 * (1.0 + np.abs(expected).max())
 
 
+def test_the_compiled_monotone_path_is_scipys_pchip_to_the_last_bit(rng):
+    # MonotonePath's coefficients (PCHIP in compiled code, so that a plan imports no
+    # scipy.interpolate: half a second of every start) against scipy's PchipInterpolator:
+    # identical, for two knots (the line), three, and more; with flat pieces, sign changes,
+    # monotone runs and the ends' shape rule reached.
+    from scipy.interpolate import PchipInterpolator
+
+    from solver.timing import MonotonePath
+
+    for trial in range(200):
+        count = [2, 3, 4][trial] if trial < 3 else int(rng.integers(2, 30))
+        s = np.cumsum(rng.uniform(0.001, 1.0, count))
+        points = rng.normal(size=(count, 4))
+        points[rng.random(points.shape) < 0.2] = 0.0  # flat pieces, and zero secants
+        if trial % 3 == 0:
+            points = np.cumsum(np.abs(points), axis=0)  # monotone runs
+        ours = MonotonePath(s, points).coefficients
+        theirs = PchipInterpolator(s, points, axis=0).c
+        assert ours.shape == theirs.shape and np.array_equal(ours, theirs), trial
+
+
 def test_the_exact_range_check_of_a_spline_finds_the_extremes_scipy_finds(rng):
     # SplinePath.within against each coordinate's extremes from scipy's own root finder on the
     # derivative (PPoly.roots), plus the ends: bounds a hair outside pass, a hair inside fail.
