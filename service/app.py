@@ -11,11 +11,17 @@ from http import HTTPStatus
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from sqlalchemy.exc import SQLAlchemyError
-from starlette.middleware.cors import CORSMiddleware
 
 from .jobs.runner import JobRunner, Jobs
 from .jobs.store import JobStore
-from .middleware import BearerAuth, BodyLimit, BodyTimeout, RequestContext, ServerErrors
+from .middleware import (
+    BearerAuth,
+    BodyLimit,
+    BodyTimeout,
+    ProblemCORS,
+    RequestContext,
+    ServerErrors,
+)
 from .observability import configure_logging
 from .problems import (
     PROBLEM_MEDIA_TYPE,
@@ -137,9 +143,9 @@ def _add_middleware(app: FastAPI, settings: Settings) -> None:
     app.add_middleware(BearerAuth, digests=settings.api_key_digests)
     if settings.cors_origins:  # closed by default: no CORS headers, browsers keep to same-origin
         app.add_middleware(
-            CORSMiddleware,
+            ProblemCORS,
             allow_origins=list(settings.cors_origins),
-            allow_methods=["GET", "HEAD", "POST"],
+            allow_methods=["GET", "HEAD", "POST", "DELETE"],  # DELETE: cancel a job
             allow_headers=["authorization", "content-type", "x-request-id"],
             expose_headers=["x-request-id"],
         )

@@ -10,6 +10,10 @@ import logging
 import time
 import uuid
 
+from starlette.datastructures import Headers
+from starlette.middleware.cors import CORSMiddleware
+from starlette.responses import Response
+
 from .body import BodyTimedOut
 from .observability import LATENCY, REJECTIONS, REQUESTS, metric_labels, request_id
 from .problems import problem_response
@@ -221,3 +225,15 @@ class BearerAuth:
         else:
             return await self.app(scope, receive, send)
         await response(scope, receive, send)
+
+
+class ProblemCORS(CORSMiddleware):
+    """Starlette's CORS, with its preflight refusals (a disallowed origin, method or header)
+    as problem+json, like every other refusal here."""
+
+    def preflight_response(self, request_headers: Headers) -> Response:
+        response = super().preflight_response(request_headers)
+        if response.status_code != 400:
+            return response
+        headers = {k: v for k, v in response.headers.items() if k.startswith("access-control-")}
+        return problem_response(400, bytes(response.body).decode(), headers=headers)

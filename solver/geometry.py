@@ -91,14 +91,18 @@ def shaped(
 
 
 class FlatMesh(ValueError):
-    """A mesh whose points span no volume (a plate, a line): it has no convex hull."""
+    """A mesh whose points span no volume (a plate, a line, a vertex at NaN or infinity): it
+    has no convex hull."""
 
 
 def _check_solid(mesh: coal.BVHModelBase) -> None:
-    """Refuse a mesh whose points lie in a plane (qhull, which builds the hull, would fail on
-    it, and on a plate can bring the process down): the spread of its points across their
-    flattest direction must be a millionth of their extent at least."""
+    """Refuse a mesh with a vertex that is not finite, or whose points lie in a plane (qhull,
+    which builds the hull, would fail on them, and on a plate can bring the process down): the
+    spread of its points across their flattest direction must be a millionth of their extent
+    at least."""
     points = np.asarray(mesh.vertices(), dtype=np.float64)
+    if not np.isfinite(points).all():
+        raise FlatMesh("a vertex is not a finite number (NaN or infinite)")
     if len(points) < 4:
         raise FlatMesh(f"{len(points)} points span no volume")
     centered = points - points.mean(axis=0)

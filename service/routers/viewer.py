@@ -59,8 +59,12 @@ def asset(name: str) -> FileResponse:
 def mesh(path: str) -> FileResponse:
     """A catalog robot's mesh (solver/models/example-robot-data), as its URDF names it."""
     models = Path(str(resources.files("solver").joinpath("models"))).resolve()
-    file = (models / path).resolve()
-    if not (file.is_relative_to(models / "example-robot-data") and file.is_file()):
+    try:
+        file = (models / path).resolve()
+        found = file.is_relative_to(models / "example-robot-data") and file.is_file()
+    except (ValueError, OSError):  # a NUL byte, a name too long: no such file
+        found = False
+    if not found:
         raise HTTPException(404, f"no mesh {path!r}")
     return FileResponse(
         file, media_type="application/octet-stream", headers={"cache-control": CACHE}

@@ -1,0 +1,72 @@
+"""Hostile input that used to reach a 500, on a live server: an STL with a vertex at NaN or
+infinity (on /v1/plan and /v1/scene), a NUL byte in a /viewer/meshes/ path, and a CORS
+preflight that is refused (problem+json) or that asks to DELETE a job (allowed)."""
+
+from __future__ import annotations
+
+import base64
+import math
+import struct
+
+import httpx
+import pytest
+
+from live import LiveServer
+from planning import example
+
+ORIGIN = "https://cell.example"
+
+
+def _stl_with(vertex: tuple[float, float, float]) -> bytes:
+    """A binary STL of a tetrahedron, one of whose vertices is `vertex`."""
+    corners = [(0.0, 0.0, 0.0), (0.05, 0.0, 0.0), (0.0, 0.05, 0.0), vertex]
+    faces = [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)]
+    data = b"\0" * 80 + struct.pack("<I", len(faces))
+    for face in faces:
+        data += struct.pack("<3f", 0, 0, 0)
+        data += b"".join(struct.pack("<3f", *corners[k]) for k in face) + b"\0\0"
+    return data
+
+
+@pytest.fixture(scope="module")
+def live():
+    with LiveServer(TANDEM_CORS_ORIGINS=ORIGIN) as server:
+        yield server
+
+
+def _problem(response: httpx.Response, status: int) -> dict:
+    assert response.status_code == status, response.text[:400]
+    assert response.headers["content-type"] == "application/problem+json"
+    return response.json()
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf])
+def test_a_mesh_vertex_that_is_not_finite_is_a_422_naming_the_part(live, value):
+    body = example("square_two_ur5")
+    mesh = {"type": "mesh", "data": base64.b64encode(_stl_with((0.0, 0.0, value))).decode()}
+    body["workcell"]["robots"][0]["tool"]["geometry"] = [mesh]
+    field = ["workcell", "robots", 0, "tool", "geometry", 0, "data"]
+    for path, sent, under in (("/v1/plan", body, []), ("/v1/scene", {"request": body}, ["request"])):
+        problem = _problem(httpx.post(live.url + path, json=sent, timeout=60), 422)
+        assert problem["errors"][0]["loc"] == ["body", *under, *field], problem
+        assert "finite" in problem["errors"][0]["msg"], problem
+
+
+def test_a_nul_byte_in_a_mesh_path_is_a_404(live):
+    for path in ("/viewer/meshes/a%00b.stl", "/viewer/meshes/ur_description/%00"):
+        problem = _problem(httpx.get(live.url + path, timeout=10), 404)
+        assert problem["type"] == "/problems/not-found", problem
+    assert "Traceback" not in live.output()
+
+
+def test_a_browser_may_cancel_a_job_and_a_refused_preflight_is_a_problem(live):
+    def preflight(method: str, origin: str = ORIGIN) -> httpx.Response:
+        headers = {"origin": origin, "access-control-request-method": method}
+        return httpx.options(live.url + "/v1/jobs/" + "0" * 32, headers=headers, timeout=10)
+
+    allowed = preflight("DELETE")
+    assert allowed.status_code == 200, allowed.text
+    assert "DELETE" in allowed.headers["access-control-allow-methods"]
+    for refused, what in ((preflight("PUT"), "method"), (preflight("GET", "https://x.example"), "origin")):
+        problem = _problem(refused, 400)
+        assert what in problem["detail"], problem
