@@ -1,7 +1,8 @@
-"""uvicorn's HTTP/1.1 protocol (h11) with two changes: a request's headers must arrive within
+"""uvicorn's HTTP/1.1 protocol (h11) with three changes: a request's headers must arrive within
 a time limit (uvicorn times idle keep-alive connections only, so a client trickling header
-bytes held its connection forever), and its protocol errors are problem+json like every
-other error."""
+bytes held its connection forever), its protocol errors are problem+json like every other
+error, and a request with both Content-Length and Transfer-Encoding closes its connection
+once answered."""
 
 from __future__ import annotations
 
@@ -56,6 +57,11 @@ class ProblemH11Protocol(H11Protocol):
         super().handle_events()
         if self.cycle is not cycle:  # a request's headers were read
             self._stop_header_timer()
+            names = {name for name, _ in self.headers}
+            if b"content-length" in names and b"transfer-encoding" in names:
+                # Framed by its Transfer-Encoding (h11), then the connection closes: what
+                # follows on it is never read as another request (RFC 9112, 6.1).
+                self.cycle.keep_alive = False
 
     def connection_lost(self, exc) -> None:
         self._stop_header_timer()

@@ -70,3 +70,25 @@ def test_a_browser_may_cancel_a_job_and_a_refused_preflight_is_a_problem(live):
     for refused, what in ((preflight("PUT"), "method"), (preflight("GET", "https://x.example"), "origin")):
         problem = _problem(refused, 400)
         assert what in problem["detail"], problem
+
+
+def test_a_request_with_both_content_length_and_transfer_encoding_closes_its_connection(live):
+    """Framed by its chunks, answered, then the connection closes: the bytes after it are never
+    answered as a second request (RFC 9112, 6.1; a proxy in front that framed it by its
+    Content-Length would have passed them on as the smuggled request)."""
+    import socket
+
+    host, port = live.url.removeprefix("http://").split(":")
+    smuggled = b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
+    request = (
+        b"POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b"Content-Length: 7\r\nTransfer-Encoding: chunked\r\n\r\n2\r\n{}\r\n0\r\n\r\n" + smuggled
+    )
+    with socket.create_connection((host, int(port)), timeout=30) as connection:
+        connection.sendall(request)
+        received = b""
+        while chunk := connection.recv(65536):  # until the server closes the connection
+            received += chunk
+    assert received.startswith(b"HTTP/1.1 422 "), received[:300]
+    assert b"connection: close" in received.lower()
+    assert received.count(b"HTTP/1.1 ") == 1, received
