@@ -13,7 +13,7 @@ import os
 import tempfile
 from typing import TYPE_CHECKING
 
-from .forkserver import start_fork_server
+from .forkserver import start_fork_server, stop_fork_server
 
 if TYPE_CHECKING:
     from .settings import Settings
@@ -45,12 +45,30 @@ def _one_server_process() -> bool:
     return all(v.strip() == "1" for k, v in os.environ.items() if k.upper() == "TANDEM_WORKERS")
 
 
-def main(app: str = "service.app:app") -> None:
-    if _one_server_process():
-        start_fork_server()
+def _checked_settings() -> Settings:
+    """The settings, and the jobs' store opened once: SystemExit naming the setting for a bad
+    value, or a store that cannot open (before any worker starts)."""
     from .settings import Settings  # the imports from here on overlap the fork server's
 
     settings = Settings.from_env()
+    if settings.job_workers:
+        from .app import open_job_store
+
+        try:
+            open_job_store(settings).close()
+        except RuntimeError as error:
+            raise SystemExit(str(error)) from None
+    return settings
+
+
+def main(app: str = "service.app:app") -> None:
+    if _one_server_process():
+        start_fork_server()
+    try:
+        settings = _checked_settings()
+    except SystemExit:
+        stop_fork_server()
+        raise
     if settings.workers > 1 and not os.environ.get("PROMETHEUS_MULTIPROC_DIR"):
         # prometheus-client's multiprocess mode: each worker writes here, /metrics sums them.
         os.environ["PROMETHEUS_MULTIPROC_DIR"] = tempfile.mkdtemp(prefix="tandem-metrics-")

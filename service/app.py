@@ -83,15 +83,19 @@ def _work_pools(settings: Settings) -> tuple[WorkPool, ...]:
     )
 
 
-def _jobs(settings: Settings, pool: WorkPool) -> Jobs:
-    """The store (TANDEM_JOBS_DB) and the runner that plans its queued jobs in `pool`."""
+def open_job_store(settings: Settings) -> JobStore:
+    """The jobs' store (TANDEM_JOBS_DB); RuntimeError naming the setting if it cannot open."""
     try:
-        store = JobStore(settings.jobs_db, settings.jobs_max, settings.jobs_max_age)
+        return JobStore(settings.jobs_db, settings.jobs_max, settings.jobs_max_age)
     except (OSError, SQLAlchemyError) as error:
         raise RuntimeError(
             f"TANDEM_JOBS_DB={settings.jobs_db}: cannot open the jobs' store ({error}); give a "
             "writable file, or ':memory:'"
         ) from None
+
+
+def _jobs(settings: Settings, store: JobStore, pool: WorkPool) -> Jobs:
+    """The store and the runner that plans its queued jobs in `pool`."""
     limits = settings.plan_limits()
     runner = JobRunner(store, pool, limits, settings.job_workers, plan.record_plan, problem_of)
     return Jobs(store, runner)
@@ -100,11 +104,12 @@ def _jobs(settings: Settings, pool: WorkPool) -> Jobs:
 @asynccontextmanager
 async def _lifespan(app: FastAPI):
     settings = app.state.settings
+    store = open_job_store(settings) if settings.job_workers else None  # before any worker
     pools = _work_pools(settings)
     app.state.runner, app.state.kinematics, app.state.checker = pools[:3]
     for pool in pools:  # the workers warm up in parallel
         pool.wait_ready()
-    app.state.jobs = _jobs(settings, pools[3]) if settings.job_workers else None
+    app.state.jobs = _jobs(settings, store, pools[3]) if store else None
     if app.state.jobs:
         app.state.jobs.runner.start()
     # What start-up built lives as long as the process: keep it out of every collection.

@@ -8,7 +8,10 @@ start, run on the other core while the server imports its settings, uvicorn and 
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import os
+import signal
 from multiprocessing import forkserver
 
 PRELOAD = ["service.work", "service.preload"]
@@ -19,3 +22,13 @@ CONTEXT.set_forkserver_preload(PRELOAD)
 def start_fork_server() -> None:
     """Start the fork server now; else the first worker starts it."""
     forkserver.ensure_running()
+
+
+def stop_fork_server() -> None:
+    """Kill the fork server at once: for a start-up that stops (a bad setting), whose fork
+    server, still importing, would hold the process's output open for seconds after it."""
+    pid = getattr(forkserver._forkserver, "_forkserver_pid", None)  # CPython 3.11-3.13
+    if pid:
+        with contextlib.suppress(ProcessLookupError, ChildProcessError):
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)

@@ -238,6 +238,19 @@ def test_bad_settings_stop_start_up_with_a_message():
         assert "my-plain-key" not in stderr  # a key put there by mistake is not echoed
 
 
+def test_a_jobs_store_that_cannot_open_stops_start_up_before_any_worker(tmp_path):
+    """A message naming TANDEM_JOBS_DB and exit status 1, before the pools start: no worker's
+    line in the output, and no traceback."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    env = {**os.environ, "TANDEM_PORT": "1", "TANDEM_JOBS_DB": str(blocker / "jobs.sqlite")}
+    run = subprocess.run([sys.executable, "-m", "service"], cwd=ROOT, capture_output=True, text=True, env=env,
+                         timeout=60)
+    assert run.returncode == 1, run.stderr
+    assert "TANDEM_JOBS_DB" in run.stderr and "cannot open" in run.stderr, run.stderr
+    assert "Traceback" not in run.stderr and "Started server process" not in run.stderr, run.stderr
+
+
 CRASHING_APP = """
 from service.app import app
 from service.__main__ import main
