@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import asyncio
 import copy
 import gc
+import logging
+import os
+import signal
 import sys
 from contextlib import asynccontextmanager
 from http import HTTPStatus
@@ -12,6 +16,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from sqlalchemy.exc import SQLAlchemyError
 
+from .forkserver import stop_fork_server
 from .jobs.runner import JobRunner, Jobs
 from .jobs.store import JobStore
 from .middleware import (
@@ -107,22 +112,40 @@ async def _lifespan(app: FastAPI):
     store = open_job_store(settings) if settings.job_workers else None  # before any worker
     pools = _work_pools(settings)
     app.state.runner, app.state.kinematics, app.state.checker = pools[:3]
-    for pool in pools:  # the workers warm up in parallel
-        pool.wait_ready()
     app.state.jobs = _jobs(settings, store, pools[3]) if store else None
+    coming_up = asyncio.create_task(_come_up(app, pools))  # serving (503 not-ready) meanwhile
+    yield
+    app.state.ready = False
+    starting = not coming_up.done()
+    if starting:
+        coming_up.cancel()
+    elif app.state.jobs:
+        await app.state.jobs.runner.stop()
+    if app.state.jobs:
+        app.state.jobs.store.close()
+    for pool in pools:
+        pool.shutdown()
+    if starting:  # its threads still wait on the fork server
+        stop_fork_server()
+
+
+async def _come_up(app: FastAPI, pools: tuple[WorkPool, ...]) -> None:
+    """Ready (/readyz 200) once every pool's workers are warm, however long a busy machine
+    takes; until then the routes that need a worker answer 503 not-ready. A worker that
+    fails to start stops the service (its log says why)."""
+    try:
+        for pool in pools:  # the workers warm up in parallel
+            await asyncio.to_thread(pool.wait_ready)
+    except Exception:
+        logging.getLogger("tandem").exception("a worker process failed to start; stopping")
+        os.kill(os.getpid(), signal.SIGTERM)
+        return
     if app.state.jobs:
         app.state.jobs.runner.start()
     # What start-up built lives as long as the process: keep it out of every collection.
     gc.collect()
     gc.freeze()
     app.state.ready = True
-    yield
-    app.state.ready = False
-    if app.state.jobs:
-        await app.state.jobs.runner.stop()
-        app.state.jobs.store.close()
-    for pool in pools:
-        pool.shutdown()
 
 
 def _use_own_openapi(app: FastAPI, settings: Settings) -> None:

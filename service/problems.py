@@ -21,7 +21,7 @@ from solver.errors import DeadlineExceeded, InvalidInput
 
 from .body import BodyTimedOut, UnsupportedMediaType
 from .observability import REJECTIONS
-from .runner import QueueFull
+from .runner import NotReady, QueueFull
 from .validation import InvalidBody
 
 PROBLEM_MEDIA_TYPE = "application/problem+json"
@@ -139,6 +139,13 @@ async def _queue_full(request: Request, exc: QueueFull) -> JSONResponse:
     )
 
 
+async def _not_ready(request: Request, exc: NotReady) -> JSONResponse:
+    REJECTIONS.labels("not_ready").inc()
+    return problem_response(
+        503, f"{exc}; retry shortly", headers={"Retry-After": "1"}, kind="not-ready"
+    )
+
+
 async def _deadline(request: Request, exc: DeadlineExceeded) -> JSONResponse:
     REJECTIONS.labels("deadline").inc()
     return problem_response(504, f"{exc}; the work was stopped")
@@ -192,6 +199,7 @@ def install_problem_handlers(app: FastAPI) -> None:
         InvalidInput: _invalid_input,
         StarletteHTTPException: _http_error,
         QueueFull: _queue_full,
+        NotReady: _not_ready,
         DeadlineExceeded: _deadline,
         UnsupportedMediaType: _unsupported_media_type,
         BodyTimedOut: _body_timed_out,

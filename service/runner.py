@@ -40,6 +40,11 @@ class QueueFull(RuntimeError):
     pass
 
 
+class NotReady(RuntimeError):
+    """The pool's workers are still starting (503 not-ready: a start on a busy machine is
+    slow, never fatal)."""
+
+
 class WorkerStopped(RuntimeError):
     """The worker process died during the job (it was replaced)."""
 
@@ -174,27 +179,37 @@ class WorkPool:
         self._local = threading.local()
         self._workers: list[Worker] = []
 
+        self._closing = False
+
         def own_worker() -> None:
-            self._local.worker = Worker(warm, log_level)
+            try:
+                self._local.worker = Worker(warm, log_level)
+            except (EOFError, OSError):
+                if self._closing:  # shut down while starting: the fork server is gone
+                    return
+                raise
             with self._lock:
                 self._workers.append(self._local.worker)
 
         self.pool = ThreadPoolExecutor(
             max_workers=processes, thread_name_prefix=name, initializer=own_worker
         )
-        # Every thread and its process started now, warming up in parallel (wait_ready); a
-        # thread started on demand would wait for the GIL, and the event loop with it.
-        started = threading.Barrier(processes + 1)
+        # Every thread and its process started now, warming up in parallel (wait_ready): the
+        # barrier puts each start on a thread of its own. No time limit: on a busy machine a
+        # start takes longer, and the pool answers NotReady meanwhile.
+        self._started = started = threading.Barrier(processes)
         self._ready = [
-            self.pool.submit(lambda: (started.wait(), self._local.worker.wait_ready(START_TIMEOUT)))
+            self.pool.submit(lambda: (started.wait(), self._local.worker.wait_ready(None)))
             for _ in range(processes)
         ]
-        started.wait(timeout=START_TIMEOUT)
+        self._warm = False
 
     def wait_ready(self) -> None:
-        """Return once every worker has warmed up (or raise what stopped one)."""
+        """Return once every worker has warmed up, however long it takes (or raise what
+        stopped one)."""
         for future in self._ready:
-            future.result(timeout=START_TIMEOUT)
+            future.result()
+        self._warm = True
 
     @property
     def in_flight(self) -> int:
@@ -202,8 +217,11 @@ class WorkPool:
         return self._in_flight
 
     async def run(self, job: str, *arguments, on_message: MessageCallback | None = None) -> Any:
-        """service.work's <job>(deadline, *arguments) in a worker; QueueFull when the pool is full,
-        DeadlineExceeded when the budget (queueing included) runs out."""
+        """service.work's <job>(deadline, *arguments) in a worker; NotReady before its workers
+        have started, QueueFull when the pool is full, DeadlineExceeded when the budget
+        (queueing included) runs out."""
+        if not self._warm:
+            raise NotReady(f"the {self.name} workers are still starting")
         if not self.capacity.acquire(blocking=False):
             raise QueueFull(f"{self._in_flight} {self.name} requests already running or queued")
         with self._lock:
@@ -224,6 +242,8 @@ class WorkPool:
         return await asyncio.wrap_future(future)
 
     def shutdown(self) -> None:
+        self._closing = True
+        self._started.abort()  # threads still waiting for the others to start: released
         self.pool.shutdown(wait=False, cancel_futures=True)
         for each in self._workers:
             each.stop()

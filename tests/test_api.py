@@ -9,15 +9,15 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from fastapi.testclient import TestClient
-
 from conftest import PANDA_URDF, erd_urdf, two_ur5_workcell_dict
+from in_process import ready_client
+
 from service.app import app
 
 
 @pytest.fixture(scope="module")
 def client():
-    with TestClient(app) as test_client:
+    with ready_client(app) as test_client:
         yield test_client
 
 

@@ -6,16 +6,16 @@ import json
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
-
+from in_process import ready_client
 from planning import EXAMPLES, example
+
 from service.app import app
 from service.cli import main as cli_main
 
 
 @pytest.fixture(scope="module")
 def client():
-    with TestClient(app) as test_client:
+    with ready_client(app) as test_client:
         yield test_client
 
 

@@ -19,13 +19,13 @@ import re
 from pathlib import Path
 
 import pytest
-from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from in_process import ready_client
+from urdf_samples import arm_urdf
 
 from service.app import create_app
 from service.settings import Settings
-from urdf_samples import arm_urdf
 
 ROOT = Path(__file__).resolve().parent.parent
 EXTREMES = [5e-324, -5e-324, 2.2250738585072014e-308, 1e-300, 1e-12, 1e300, -1e300, 1e308, -1e308,
@@ -37,7 +37,7 @@ extreme_floats = st.one_of(st.sampled_from(EXTREMES), st.floats(allow_nan=False,
 def client():
     # Small plans only: a valid request with extreme values must answer quickly either way.
     app = create_app(Settings(deadline=10.0, max_steps=3000, max_path_length=5.0, log_level="warning"))
-    with TestClient(app) as test_client:
+    with ready_client(app) as test_client:
         yield test_client
 
 

@@ -12,8 +12,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from conftest import PANDA_URDF, UR5_URDF, build, erd_urdf, example_robot_data_dir, pose, robot
+from in_process import ready_client
+
 from solver.catalog import model_urdf
 from solver.errors import InvalidInput
 from solver.geometry import GeometryLimits, catalog_mesh_folder, collision_geometry
@@ -277,13 +278,12 @@ MESHES = ["body", "workcell", "robots", 1, "description", "urdf", "meshes"]
     ],
 )
 def test_bad_meshes_are_422_naming_the_mesh(change, loc, words):
-    from fastapi.testclient import TestClient
-
+    
     from service.app import app
 
     request = _inline_ur5_request()
     change(request["workcell"]["robots"][1]["description"]["urdf"]["meshes"])
-    with TestClient(app) as client:
+    with ready_client(app) as client:
         response = client.post("/v1/plan", json=request)
     assert response.status_code == 422 and response.headers["content-type"] == "application/problem+json", response.text
     errors = response.json()["errors"]
@@ -310,8 +310,8 @@ def test_inline_meshes_plan_like_the_catalogs_and_a_missing_one_falls_back_to_ca
 
 
 def test_too_many_triangles_is_refused_before_planning():
-    from solver.convert import workcell_from_schema
     import schemas
+    from solver.convert import workcell_from_schema
 
     request = _inline_ur5_request()
     limits = GeometryLimits(max_triangles=1000)
@@ -365,9 +365,8 @@ def test_a_prismatic_links_capsule_covers_its_travel():
     from the boom's tip back over the whole stroke (docs/choices.md). A 3 cm sphere on the boom's
     middle, computed here by DH in numpy, collides at the start: start_collision naming it
     (once the boom was a sphere at its tip, 0.45 m away)."""
-    from fastapi.testclient import TestClient
-
     from conftest import STANFORD_DH, dh_description
+
     from service.app import app
 
     rows = [(*row[:3], row[3] if len(row) > 3 else "revolute") for row in STANFORD_DH]
@@ -387,7 +386,7 @@ def test_a_prismatic_links_capsule_covers_its_travel():
         "start": q_arm + [0.0, -1.5, 1.5, -1.5, -1.5, 0.0],
         "tasks": [{"type": "move", "waypoints": [{"position": {"z": 0.5}}]}],
     }
-    with TestClient(app) as client:
+    with ready_client(app) as client:
         answer = client.post("/v1/plan", json=body).json()
     assert answer["failure"]["kind"] == "start_collision", answer["failure"]
     # on the capsule's axis: the distance is minus both radii (0.03 + link_radius 0.05)

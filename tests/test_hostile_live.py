@@ -1,17 +1,20 @@
 """Hostile input that used to reach a 500, on a live server: an STL with a vertex at NaN or
 infinity (on /v1/plan and /v1/scene), a NUL byte in a /viewer/meshes/ path, and a CORS
-preflight that is refused (problem+json) or that asks to DELETE a job (allowed)."""
+preflight that is refused (problem+json) or that asks to DELETE a job (allowed), a request
+with both Content-Length and Transfer-Encoding; and a start slower than any time limit."""
 
 from __future__ import annotations
 
 import base64
 import math
+import signal
 import struct
+import time
 
 import httpx
 import pytest
 
-from live import LiveServer
+from live import READY_WITHIN, LiveServer
 from planning import example
 
 ORIGIN = "https://cell.example"
@@ -92,3 +95,36 @@ def test_a_request_with_both_content_length_and_transfer_encoding_closes_its_con
     assert received.startswith(b"HTTP/1.1 422 "), received[:300]
     assert b"connection: close" in received.lower()
     assert received.count(b"HTTP/1.1 ") == 1, received
+
+
+def test_a_slow_start_serves_503_not_ready_until_warm_and_then_plans(tmp_path):
+    """However long the workers take to start (a busy machine), the server answers at once:
+    /healthz 200, /readyz and the routes that need a worker 503 not-ready with Retry-After;
+    then ready, and it plans. The start is held here (TANDEM_TEST_HOLD_START) past the old
+    120 s start limit's share of a test: the hold ends when the test says so."""
+    hold = tmp_path / "hold"
+    hold.write_text("")
+    with LiveServer(ready_path="/healthz", TANDEM_TEST_HOLD_START=str(hold)) as live:
+        not_ready = _problem(httpx.get(live.url + "/readyz", timeout=10), 503)
+        assert not_ready["type"] == "/problems/not-ready"
+        refused = httpx.post(live.url + "/v1/plan", json=example("square_two_ur5"), timeout=10)
+        assert _problem(refused, 503)["type"] == "/problems/not-ready"
+        assert refused.headers["retry-after"] == "1"
+        hold.unlink()
+        give_up = time.monotonic() + READY_WITHIN
+        while httpx.get(live.url + "/readyz", timeout=10).status_code != 200:
+            assert time.monotonic() < give_up, "never ready"
+            time.sleep(0.1)
+        planned = httpx.post(live.url + "/v1/plan", json=example("square_two_ur5"), timeout=60)
+        assert planned.status_code == 200 and planned.json()["status"] == "succeeded"
+        assert "Traceback" not in live.output()
+
+
+def test_a_server_stopped_while_it_starts_exits_promptly(tmp_path):
+    """SIGTERM while the workers still start: a graceful exit (uvicorn re-raises the signal
+    it handled), not the kill that LiveServer.stop sends after 15 s."""
+    hold = tmp_path / "hold"
+    hold.write_text("")
+    with LiveServer(ready_path="/healthz", TANDEM_TEST_HOLD_START=str(hold)) as live:
+        assert live.stop() == -signal.SIGTERM, live.output()[-2000:]
+        assert "Traceback" not in live.output(), live.output()[-3000:]

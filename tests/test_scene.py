@@ -11,11 +11,11 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from fastapi.testclient import TestClient
+from conftest import PANDA_MDH, STANFORD_DH, dh_description
+from in_process import ready_client
+from planning import example, run
 
 import schemas
-from conftest import PANDA_MDH, STANFORD_DH, dh_description
-from planning import example, run
 from service.app import app
 from solver.catalog import catalog_chain
 from solver.convert import workcell_from_schema
@@ -24,7 +24,7 @@ from solver.scene import NEAR_LIMIT, dh_urdf
 
 @pytest.fixture(scope="module")
 def client():
-    with TestClient(app) as test_client:
+    with ready_client(app) as test_client:
         yield test_client
 
 

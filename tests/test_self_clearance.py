@@ -11,11 +11,13 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import UR5_URDF
 from fastapi.testclient import TestClient
+from in_process import ready_client
+from planning import example, positions, run
+from test_geometry import reference_geometry
 
 import schemas
-from conftest import UR5_URDF
-from planning import example, positions, run
 from service.app import app
 from solver.clearance import Clearance, SelfCheck
 from solver.convert import workcell_from_schema
@@ -23,7 +25,6 @@ from solver.plan import prepare, workcell_clearance
 from solver.request_limits import PlanLimits
 from solver.self_pairs import NEVER_MARGIN
 from solver.verify import CheckedSegment, CommandedGoal, PathTolerance, Verifier
-from test_geometry import reference_geometry
 
 FOLD = "folded_arm_two_ur5"  # the left tool pulled to its own base: the wrist into the upper arm
 
@@ -215,7 +216,7 @@ def test_the_verifier_names_the_self_collision_and_its_time():
 
 def test_allowed_collisions_name_bodies_of_one_arm():
     body = _fold("hqp", 0.02)
-    with TestClient(app) as client:
+    with ready_client(app) as client:
         _refused(client, body)
 
 

@@ -12,15 +12,17 @@ import time
 
 import httpx
 import pytest
-from fastapi.testclient import TestClient
-
+from in_process import ready_client
+from live import READY_WITHIN
 from planning import example
+
 from service.app import create_app
 from service.settings import Settings
 
 
-def client_for(**settings) -> TestClient:
-    return TestClient(create_app(Settings(**settings)))
+def client_for(**settings):
+    """The app with these settings, in process, once ready (a context manager)."""
+    return ready_client(create_app(Settings(**settings)))
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +60,10 @@ def test_full_queue_is_a_503_with_retry_after():
         transport = httpx.ASGITransport(app=app)
         async with app.router.lifespan_context(app):
             async with httpx.AsyncClient(transport=transport, base_url="http://tandem") as client:
+                give_up = time.monotonic() + READY_WITHIN
+                while (await client.get("/readyz")).status_code != 200:  # the workers warm up
+                    assert time.monotonic() < give_up, "never ready"
+                    await asyncio.sleep(0.05)
                 return await asyncio.gather(*[client.post("/v1/plan", json=example("square_two_ur5")) for _ in range(3)])
 
     responses = asyncio.run(burst())

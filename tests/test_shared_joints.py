@@ -10,16 +10,16 @@ import copy
 import numpy as np
 import pinocchio as pin
 import pytest
-from fastapi.testclient import TestClient
+from conftest import example_robot_data_dir
+from in_process import ready_client
+from planning import example, positions, run
+from urdf_samples import torso_two_ur5_urdf
 
 import schemas
-from conftest import example_robot_data_dir
-from planning import example, positions, run
 from service.app import app
 from solver.convert import workcell_from_schema
 from solver.errors import InvalidInput
 from solver.jacobians import KinematicState, relative_jacobian_from_u_chain
-from urdf_samples import torso_two_ur5_urdf
 
 
 def _pr2_workcell() -> dict:
@@ -118,7 +118,7 @@ def test_bad_shared_models_are_422s_naming_the_field():
         with pytest.raises(InvalidInput) as refused:
             workcell_from_schema(schemas.Workcell.model_validate({"model": model}))
         assert refused.value.loc == loc, refused.value
-    with TestClient(app) as client:
+    with ready_client(app) as client:
         body = _torso_screw("pinv")
         both = copy.deepcopy(body)
         both["workcell"]["robots"] = example("screw_nut_bolt")["workcell"]["robots"]
@@ -135,7 +135,7 @@ def test_bad_shared_models_are_422s_naming_the_field():
 def test_clearances_no_shared_model_can_keep_are_422s_naming_the_field():
     """A torso's bodies count against both arms' bounds (once a 500: the shared bodies had no
     place among the arms' reaches); a clearance within them still plans."""
-    with TestClient(app) as client:
+    with ready_client(app) as client:
         for field, metres in (("arm_clearance", 910.0), ("self_clearance", 67.0)):
             body = _torso_screw("hqp")
             body["secondary"][field] = metres

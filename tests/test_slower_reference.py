@@ -11,10 +11,10 @@ import copy
 import numpy as np
 import pinocchio as pin
 import pytest
-from fastapi.testclient import TestClient
-
 from conftest import UR5_URDF, example_robot_data_dir
+from in_process import ready_client
 from planning import example
+
 from service.app import create_app
 from service.settings import Settings
 
@@ -28,7 +28,7 @@ def test_keep_speed_moves_at_the_speed_caps_are_slowed_not_lost(mode):
             task.update(linear_speed=5.0, angular_speed=10.0, keep_speed=True)
     # a deadline out of the way: four attempts' time, twice as long beside a CPU load, is not
     # what is tested
-    with TestClient(create_app(Settings(deadline=600.0))) as client:
+    with ready_client(create_app(Settings(deadline=600.0))) as client:
         answer = client.post("/v1/plan", json=body).json()
     assert answer["status"] == "succeeded", answer["reason"]
     assert any("of its speed" in w for w in answer["warnings"]), answer["warnings"]

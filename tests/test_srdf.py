@@ -7,11 +7,11 @@ from __future__ import annotations
 import copy
 import xml.etree.ElementTree as ET
 
-from fastapi.testclient import TestClient
+from conftest import example_robot_data_dir
+from in_process import ready_client
+from planning import example
 
 import schemas
-from conftest import example_robot_data_dir
-from planning import example
 from service.app import app
 from solver.admission import PlanLimits, prepare
 from solver.plan import workcell_clearance
@@ -52,7 +52,7 @@ def test_an_srdf_disables_its_pairs_and_only_those():
 
 
 def test_an_unreadable_srdf_is_a_422_naming_it():
-    with TestClient(app) as client:
+    with ready_client(app) as client:
         for srdf in ("<robot", "<not_robot/>"):
             response = client.post("/v1/plan", json=_pandas(srdf))
             assert response.status_code == 422, response.text

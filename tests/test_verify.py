@@ -10,10 +10,10 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from fastapi.testclient import TestClient
-
 from conftest import pose
+from in_process import ready_client
 from planning import example, positions, relative_poses, run
+
 from solver.verify import CommandedMove, CommandedScrew, PathTolerance, quintic_probe, rotation_logs
 
 TOLERANCE = PathTolerance()  # the contract's default: 0.5 mm, 1 mrad
@@ -210,7 +210,7 @@ def client():
 
     # A deadline far beyond these plans on a busy machine: the tests are about the answers
     # (a 504 at the default 30 s was hit beside a CPU load and a second install).
-    with TestClient(create_app(Settings.from_env().model_copy(update={"deadline": 600.0}))) as c:
+    with ready_client(create_app(Settings.from_env().model_copy(update={"deadline": 600.0}))) as c:
         yield c
 
 
@@ -262,6 +262,7 @@ def test_a_plan_through_an_obstacle_fails_as_a_collision_and_returns_only_clear_
 
 def test_the_verifier_names_a_limit_crossed_between_samples_and_a_rate_past_its_limit():
     from conftest import build, two_ur5_workcell_dict
+
     from solver.clearance import Clearance
     from solver.verify import CheckedSegment, CommandedGoal, Verifier
 
