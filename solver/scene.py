@@ -8,12 +8,15 @@ places base_link at the robot's base and sets the joints, so its drawing is the 
 
 from __future__ import annotations
 
+import base64
 import math
 from pathlib import PurePosixPath
-from xml.etree.ElementTree import Element, SubElement, tostring
+from xml.etree.ElementTree import Element, ParseError, SubElement, register_namespace, tostring
 
 import numpy as np
 import pinocchio as pin
+from defusedxml import DefusedXmlException
+from defusedxml.ElementTree import fromstring
 
 import schemas
 from schemas.scene import (
@@ -80,14 +83,37 @@ def _catalog_meshes(document: Element) -> dict[str, SceneMesh]:
 
 
 def _inline_meshes(document: Element, meshes: dict[str, str]) -> dict[str, SceneMesh]:
-    """A request's own meshes (base64, by their URI) as data: URLs."""
-    return {
-        uri: SceneMesh(
-            url="data:application/octet-stream;base64," + meshes[uri], format=_mesh_format(uri)
-        )
-        for uri in _mesh_uris(document)
-        if uri in meshes
-    }
+    """A request's own meshes (base64, by their URI) as data: URLs; a DAE without its images
+    (`_without_images`), one that cannot be read so not drawn."""
+    drawn = {}
+    for uri in _mesh_uris(document):
+        if uri not in meshes:
+            continue
+        data, form = meshes[uri], _mesh_format(uri)
+        if form == "dae":
+            cleaned = _without_images(base64.b64decode(data))
+            if cleaned is None:
+                continue
+            data = base64.b64encode(cleaned).decode()
+        drawn[uri] = SceneMesh(url="data:application/octet-stream;base64," + data, format=form)
+    return drawn
+
+
+def _without_images(dae: bytes) -> bytes | None:
+    """A COLLADA document without its images (textures): an image's URL would have the
+    viewer fetch from wherever it points, and the viewer draws shapes only. None for a
+    document defusedxml refuses (a DTD, an entity) or cannot parse."""
+    try:
+        root = fromstring(dae, forbid_dtd=True)
+    except (ParseError, DefusedXmlException, ValueError):
+        return None
+    namespace = root.tag[1:].partition("}")[0] if root.tag.startswith("{") else ""
+    for parent in list(root.iter()):
+        for child in list(parent):
+            if child.tag.rpartition("}")[2] in ("library_images", "image"):
+                parent.remove(child)
+    register_namespace("", namespace)  # written back unprefixed, as the viewer's loader reads it
+    return tostring(root, encoding="utf-8", xml_declaration=True)
 
 
 def _origin(parent: Element, placement: pin.SE3) -> None:

@@ -278,7 +278,6 @@ MESHES = ["body", "workcell", "robots", 1, "description", "urdf", "meshes"]
     ],
 )
 def test_bad_meshes_are_422_naming_the_mesh(change, loc, words):
-    
     from service.app import app
 
     request = _inline_ur5_request()

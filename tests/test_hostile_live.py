@@ -128,3 +128,39 @@ def test_a_server_stopped_while_it_starts_exits_promptly(tmp_path):
     with LiveServer(ready_path="/healthz", TANDEM_TEST_HOLD_START=str(hold)) as live:
         assert live.stop() == -signal.SIGTERM, live.output()[-2000:]
         assert "Traceback" not in live.output(), live.output()[-3000:]
+
+
+# A tetrahedron in COLLADA, with a texture image that points elsewhere.
+TRACKED_DAE = b"""<?xml version="1.0" encoding="utf-8"?>
+<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
+  <asset><unit name="meter" meter="1"/><up_axis>Z_UP</up_axis></asset>
+  <library_images><image id="skin"><init_from>http://tracker.example/skin.png</init_from></image></library_images>
+  <library_geometries><geometry id="tetra"><mesh>
+    <source id="p"><float_array id="pa" count="12">0 0 0 0.05 0 0 0 0.05 0 0 0 0.05</float_array>
+      <technique_common><accessor source="#pa" count="4" stride="3"><param name="X" type="float"/>
+        <param name="Y" type="float"/><param name="Z" type="float"/></accessor></technique_common></source>
+    <vertices id="v"><input semantic="POSITION" source="#p"/></vertices>
+    <triangles count="4"><input semantic="VERTEX" source="#v" offset="0"/><p>0 2 1 0 1 3 0 3 2 1 2 3</p></triangles>
+  </mesh></geometry></library_geometries>
+  <library_visual_scenes><visual_scene id="s"><node id="n"><instance_geometry url="#tetra"/></node></visual_scene>
+  </library_visual_scenes>
+  <scene><instance_visual_scene url="#s"/></scene>
+</COLLADA>"""
+
+
+def test_a_dae_meshs_external_image_urls_never_reach_the_viewer(live):
+    from test_geometry import FOREARM, _inline_ur5_request
+
+    request = _inline_ur5_request()
+    urdf = request["workcell"]["robots"][1]["description"]["urdf"]
+    dae = FOREARM.replace(".stl", ".dae")
+    urdf["xml"] = urdf["xml"].replace(FOREARM, dae)
+    del urdf["meshes"][FOREARM]
+    urdf["meshes"][dae] = base64.b64encode(TRACKED_DAE).decode()
+    scene = httpx.post(live.url + "/v1/scene", json={"request": request}, timeout=60)
+    assert scene.status_code == 200, scene.text[:500]
+    mesh = scene.json()["robots"][1]["meshes"][dae]
+    assert mesh["format"] == "dae" and mesh["url"].startswith("data:application/octet-stream;base64,")
+    drawn = base64.b64decode(mesh["url"].partition(",")[2])
+    assert b"tracker.example" not in drawn and b"<image" not in drawn
+    assert b"<library_geometries>" in drawn and b"ns0:" not in drawn  # the shape, unprefixed
