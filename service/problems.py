@@ -9,6 +9,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import SQLAlchemyError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import Response
 from starlette.routing import Match, Route
@@ -139,6 +140,15 @@ async def _queue_full(request: Request, exc: QueueFull) -> JSONResponse:
     )
 
 
+async def _store_error(request: Request, exc: SQLAlchemyError) -> JSONResponse:
+    """The jobs' store failing (locked past its busy timeout, full, corrupt): 503, retry."""
+    REJECTIONS.labels("store").inc()
+    reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return problem_response(
+        503, f"the jobs' store is unavailable ({reason}); retry later", headers={"Retry-After": "5"}
+    )
+
+
 async def _not_ready(request: Request, exc: NotReady) -> JSONResponse:
     REJECTIONS.labels("not_ready").inc()
     return problem_response(
@@ -200,6 +210,7 @@ def install_problem_handlers(app: FastAPI) -> None:
         StarletteHTTPException: _http_error,
         QueueFull: _queue_full,
         NotReady: _not_ready,
+        SQLAlchemyError: _store_error,
         DeadlineExceeded: _deadline,
         UnsupportedMediaType: _unsupported_media_type,
         BodyTimedOut: _body_timed_out,

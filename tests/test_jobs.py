@@ -306,3 +306,35 @@ def test_an_event_stream_outlives_the_body_timeout():
         assert events[-1][0] == "done" and events[-1][1]["status"] == "succeeded", events[-3:]
         assert events[-1][2] > 1.5  # longer than the body timeout
         assert "unhandled error" not in live.output()
+
+
+def test_the_runner_outlives_a_store_locked_past_its_busy_timeout(tmp_path):
+    """Another connection holds the store's write lock longer than the 5 s busy timeout (a
+    backup, a second server on the file): /readyz turns 503 naming the store, a new job is a
+    503 problem (not a 500), and once the lock is gone the runner plans again."""
+    import sqlite3
+
+    database = tmp_path / "jobs.sqlite"
+    with LiveServer(TANDEM_JOBS_DB=str(database)) as live:
+        holder = sqlite3.connect(database, isolation_level=None, timeout=30)
+        holder.execute("BEGIN EXCLUSIVE")
+        try:
+            give_up = time.monotonic() + 120
+            while (ready := httpx.get(live.url + "/readyz", timeout=10)).status_code == 200:
+                assert time.monotonic() < give_up, "the runner never met the lock"
+                time.sleep(0.1)
+            assert ready.status_code == 503 and "jobs' store" in ready.json()["detail"], ready.text
+            refused = httpx.post(live.url + "/v1/jobs", json=example("square_two_ur5"), timeout=60)
+            assert refused.status_code == 503, refused.text
+            assert refused.headers["content-type"] == "application/problem+json"
+            assert "store" in refused.json()["detail"] and refused.headers["retry-after"]
+        finally:
+            holder.execute("ROLLBACK")
+            holder.close()
+        give_up = time.monotonic() + 120
+        while httpx.get(live.url + "/readyz", timeout=10).status_code != 200:
+            assert time.monotonic() < give_up, "never ready again"
+            time.sleep(0.1)
+        planned = _wait(live.url, _create(live.url, example("square_two_ur5")), timeout=120)
+        assert planned["status"] == "succeeded", planned
+        assert "database is locked" in live.output() and "Traceback" not in live.output()

@@ -21,10 +21,14 @@ async def healthz() -> dict:  # on the event loop: its latency is the loop's
 @router.head("/readyz", include_in_schema=False)
 @router.get("/readyz", operation_id="ready", responses=problem_responses(503))
 async def readyz(request: Request) -> JSONResponse:
-    """200 once the solver has been warmed up and can plan."""
-    if getattr(request.app.state, "ready", False):
-        return JSONResponse({"status": "ready"})
-    return problem_response(503, "warming up", headers={"Retry-After": "1"}, kind="not-ready")
+    """200 once the solver has been warmed up and can plan, and stored jobs can run; else
+    503, with the reason."""
+    if not getattr(request.app.state, "ready", False):
+        return problem_response(503, "warming up", headers={"Retry-After": "1"}, kind="not-ready")
+    jobs = getattr(request.app.state, "jobs", None)
+    if jobs and jobs.runner.store_error:
+        return problem_response(503, jobs.runner.store_error, headers={"Retry-After": "5"})
+    return JSONResponse({"status": "ready"})
 
 
 @router.head("/metrics", include_in_schema=False)
