@@ -338,3 +338,40 @@ def test_the_runner_outlives_a_store_locked_past_its_busy_timeout(tmp_path):
         planned = _wait(live.url, _create(live.url, example("square_two_ur5")), timeout=120)
         assert planned["status"] == "succeeded", planned
         assert "database is locked" in live.output() and "Traceback" not in live.output()
+
+
+def test_readers_of_a_large_result_that_never_read_hold_slices_not_copies(tmp_path):
+    """Twenty connections ask for a job's result (megabytes of JSON) and stop reading after
+    its first bytes: the server streams it inflated slice by slice as each client reads, so
+    its peak memory grows by what each reader holds (a slice, its inflated bytes, the
+    connection's buffer: about 1 MB here), not by a copy of the result each (each GET used to
+    inflate its own, and join another: two results per reader)."""
+    import socket
+
+    from live import rss_kib
+
+    readers = 20
+    with LiveServer(TANDEM_JOBS_DB=str(tmp_path / "jobs.sqlite")) as live:
+        body = {**example("screw_nut_bolt"), "timing": {"sample_period": 0.001}}
+        job = _wait(live.url, _create(live.url, body), timeout=240)
+        assert job["status"] == "succeeded", job
+        size = len(json.dumps(job["result"]))
+        host, port = live.url.removeprefix("http://").split(":")
+        before = rss_kib(live.process.pid)
+        connections = []
+        try:
+            for _ in range(readers):
+                connection = socket.create_connection((host, int(port)), timeout=60)
+                connection.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+                connection.sendall(f"GET /v1/jobs/{job['id']} HTTP/1.1\r\nHost: x\r\n\r\n".encode())
+                assert connection.recv(16).startswith(b"HTTP/1.1 200"), "no answer"
+                connections.append(connection)
+            growth = (rss_kib(live.process.pid) - before) * 1024
+        finally:
+            for connection in connections:
+                connection.close()
+        print(f"\n[figure] {readers} stalled readers of a {size / 1e6:.1f} MB result: the server's "
+              f"peak RSS grew {growth / 1e6:.1f} MB")
+        assert size > 5e6, size  # a result large enough to tell slices from copies
+        assert growth < readers * size / 4, (growth, size)  # a copy each was 2 results each
+        assert httpx.get(live.url + "/healthz", timeout=10).status_code == 200

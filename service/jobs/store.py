@@ -264,6 +264,19 @@ class JobStore:
             blob = db.execute(select(jobs.c.result).where(jobs.c.id == job_id)).scalar()
         return None if blob is None else zlib.decompress(blob)
 
+    def result_size(self, job_id: str) -> int | None:
+        """The stored (compressed) result's length in bytes; None without one."""
+        with self._lock, self.engine.connect() as db:
+            query = select(func.length(jobs.c.result)).where(jobs.c.id == job_id)
+            return db.execute(query).scalar()
+
+    def result_slice(self, job_id: str, start: int, size: int) -> bytes:
+        """`size` bytes of the stored (compressed) result from `start`: a reader holds one
+        slice at a time, whatever the result's size."""
+        with self._lock, self.engine.connect() as db:
+            piece = func.substr(jobs.c.result, start + 1, size)  # SQL counts from 1
+            return bytes(db.execute(select(piece).where(jobs.c.id == job_id)).scalar() or b"")
+
     def claim(self) -> Claimed | None:
         """The oldest queued job, now running here (one atomic UPDATE: no other process
         gets it)."""

@@ -8,12 +8,13 @@ from __future__ import annotations
 import asyncio
 import json
 import time
+import zlib
 from collections.abc import AsyncIterator
 from typing import Annotated
 
 from fastapi import APIRouter, Body, Depends, HTTPException, Path, Query, Request
 from fastapi.sse import EventSourceResponse, ServerSentEvent
-from starlette.responses import Response
+from starlette.responses import Response, StreamingResponse
 
 from schemas import PlanRequest
 from schemas.jobs import Job, JobCreated, JobProgress
@@ -31,6 +32,7 @@ router = APIRouter(prefix="/v1", tags=["jobs"])
 EVENT_POLL = 0.1  # s between two reads of a followed job's state and new events
 EVENT_PERIOD = 1.0  # s between two progress events while no task finishes
 MAX_STREAMS = 64  # event streams open at once per server process
+RESULT_SLICE = 64 * 1024  # stored (compressed) bytes a result's reader holds at a time
 JOB_ID = Path(
     pattern=r"^[0-9a-f]{32}$",
     description="The job's id, as POST /v1/jobs gave it.",
@@ -132,17 +134,37 @@ async def get_job(
     it)."""
     store = _jobs(request).store
     state = await _state(request, job_id)
-    result = await asyncio.to_thread(store.result, job_id) if state.done else None
+    size = await asyncio.to_thread(store.result_size, job_id) if state.done else None
     plan_request = await asyncio.to_thread(store.request, job_id) if include_request else None
-    head = _progress(state).model_dump_json().encode()
-    parts = [
-        head[:-1],
-        b',"result":' + (result or b"null"),
-        b',"problem":' + (state.problem.encode() if state.problem else b"null"),
-        b',"request":' + (plan_request or b"null"),
-        b"}",
-    ]
-    return Response(b"".join(parts), media_type="application/json")
+    head = _progress(state).model_dump_json().encode()[:-1] + b',"result":'
+    tail = b"".join(
+        [
+            b',"problem":' + (state.problem.encode() if state.problem else b"null"),
+            b',"request":' + (plan_request or b"null"),
+            b"}",
+        ]
+    )
+    if not size:
+        return Response(head + b"null" + tail, media_type="application/json")
+    return StreamingResponse(
+        _streamed(store, job_id, size, head, tail), media_type="application/json"
+    )
+
+
+async def _streamed(
+    store: JobStore, job_id: str, size: int, head: bytes, tail: bytes
+) -> AsyncIterator[bytes]:
+    """The job's JSON with its result inflated on the way, slice by slice, as the client
+    reads (the server's send waits on the connection): a reader holds RESULT_SLICE stored
+    bytes and what they inflate to, never the whole result."""
+    yield head
+    inflater = zlib.decompressobj()
+    for start in range(0, size, RESULT_SLICE):
+        piece = await asyncio.to_thread(store.result_slice, job_id, start, RESULT_SLICE)
+        while piece:
+            yield inflater.decompress(piece, RESULT_SLICE * 4)
+            piece = inflater.unconsumed_tail
+    yield inflater.flush() + tail
 
 
 @router.delete(
