@@ -172,7 +172,8 @@ class WorkPool:
     ):
         self.name = name
         self.deadline = deadline
-        self.capacity = threading.BoundedSemaphore(processes + queue_size)
+        self.places = processes + queue_size  # requests running or queued at most
+        self.capacity = threading.BoundedSemaphore(self.places)
         self._in_flight = 0
         self._in_flight_gauge = WORK_IN_FLIGHT.labels(name)
         self._lock = threading.Lock()
@@ -216,12 +217,19 @@ class WorkPool:
         """Requests running or queued."""
         return self._in_flight
 
+    def refuse_if_full(self) -> None:
+        """NotReady or QueueFull now, where run() would raise it: a route refuses overload
+        before it validates anything."""
+        if not self._warm:
+            raise NotReady(f"the {self.name} workers are still starting")
+        if self._in_flight >= self.places:
+            raise QueueFull(f"{self._in_flight} {self.name} requests already running or queued")
+
     async def run(self, job: str, *arguments, on_message: MessageCallback | None = None) -> Any:
         """service.work's <job>(deadline, *arguments) in a worker; NotReady before its workers
         have started, QueueFull when the pool is full, DeadlineExceeded when the budget
         (queueing included) runs out."""
-        if not self._warm:
-            raise NotReady(f"the {self.name} workers are still starting")
+        self.refuse_if_full()
         if not self.capacity.acquire(blocking=False):
             raise QueueFull(f"{self._in_flight} {self.name} requests already running or queued")
         with self._lock:

@@ -152,6 +152,9 @@ def test_big_bodies_are_validated_off_the_event_loop(server, tmp_path):
 
 
 def test_cheap_refusals_and_kinematics_do_not_wait_behind_plans(server):
+    """While the only planning place is taken: a bad body is refused at once, with a 503 (an
+    overloaded planner refuses before it validates: tests/test_hostile_live.py), kinematics
+    answers, another plan is a 503; then the bad body gets its 422."""
     in_flight = long_plan()
     wrong_count = copy.deepcopy(in_flight)
     wrong_count["start"] = wrong_count["start"][:5]
@@ -166,9 +169,11 @@ def test_cheap_refusals_and_kinematics_do_not_wait_behind_plans(server):
             busy = client.post("/v1/plan", json=in_flight)
         assert running.result().status_code == 200
         assert work_in_flight(httpx.get(server.url + "/metrics").text, "plan") == 0  # counted out
-    assert problem(refused, 422)["errors"][0]["loc"] == ["body", "start"] and refused_while_planning
+    assert problem(refused, 503)["type"] == "/problems/queue-full" and refused_while_planning
     assert evaluated.status_code == 200, evaluated.text
     assert problem(busy, 503) and busy.headers["retry-after"] == "1"
+    refused = httpx.post(server.url + "/v1/plan", json=wrong_count, timeout=30)
+    assert problem(refused, 422)["errors"][0]["loc"] == ["body", "start"]
 
 
 def test_one_error_format_415_parse_errors_and_head(server):

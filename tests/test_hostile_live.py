@@ -164,3 +164,23 @@ def test_a_dae_meshs_external_image_urls_never_reach_the_viewer(live):
     drawn = base64.b64decode(mesh["url"].partition(",")[2])
     assert b"tracker.example" not in drawn and b"<image" not in drawn
     assert b"<library_geometries>" in drawn and b"ns0:" not in drawn  # the shape, unprefixed
+
+
+def test_overload_is_refused_before_the_body_is_validated():
+    """One planning place, taken by a long plan: the next request is a 503 queue-full at once,
+    without its body being checked (a bad body still gets the 503, not its 422), and once the
+    place is free the bad body gets its 422."""
+    import concurrent.futures
+
+    from planning import SLOW, long_plan
+
+    bad = {**example("square_two_ur5"), "start": [0.0]}
+    with LiveServer(TANDEM_PLAN_THREADS="1", TANDEM_QUEUE_SIZE="0", **SLOW) as live:
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            running = pool.submit(httpx.post, live.url + "/v1/plan", json=long_plan(), timeout=120)
+            live.wait_for_work("plan")
+            refused = httpx.post(live.url + "/v1/plan", json=bad, timeout=30)
+            assert _problem(refused, 503)["type"] == "/problems/queue-full", refused.text
+            assert refused.headers["retry-after"] == "1"
+            assert running.result().status_code == 200
+        assert _problem(httpx.post(live.url + "/v1/plan", json=bad, timeout=30), 422)["errors"]

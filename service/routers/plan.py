@@ -28,6 +28,7 @@ def plan_limits(request: Request) -> PlanLimits:
 
 async def _planned(job: str, body: RawBody, request: Request) -> Response:
     limits = plan_limits(request)
+    request.app.state.runner.refuse_if_full()  # overload: a 503 before the body is validated
     await request.app.state.checker.run("check_plan", body, limits)  # never behind plans
     payload, records = await request.app.state.runner.run(job, body, limits)
     for record in records:
