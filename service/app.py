@@ -6,8 +6,6 @@ import asyncio
 import copy
 import gc
 import logging
-import os
-import signal
 import sys
 from contextlib import asynccontextmanager
 from http import HTTPStatus
@@ -132,13 +130,14 @@ async def _lifespan(app: FastAPI):
 async def _come_up(app: FastAPI, pools: tuple[WorkPool, ...]) -> None:
     """Ready (/readyz 200) once every pool's workers are warm, however long a busy machine
     takes; until then the routes that need a worker answer 503 not-ready. A worker that
-    fails to start stops the service (its log says why)."""
+    fails to start leaves the service unready for good: /readyz names the error (an
+    orchestrator's startup probe then replaces the process) and the log has its traceback."""
     try:
         for pool in pools:  # the workers warm up in parallel
             await asyncio.to_thread(pool.wait_ready)
-    except Exception:
-        logging.getLogger("tandem").exception("a worker process failed to start; stopping")
-        os.kill(os.getpid(), signal.SIGTERM)
+    except Exception as error:
+        logging.getLogger("tandem").exception("a worker process failed to start")
+        app.state.start_error = f"a worker process failed to start: {error}"
         return
     if app.state.jobs:
         app.state.jobs.runner.start()

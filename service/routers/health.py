@@ -23,6 +23,9 @@ async def healthz() -> dict:  # on the event loop: its latency is the loop's
 async def readyz(request: Request) -> JSONResponse:
     """200 once the solver has been warmed up and can plan, and stored jobs can run; else
     503, with the reason."""
+    start_error = getattr(request.app.state, "start_error", None)
+    if start_error:
+        return problem_response(503, start_error)
     if not getattr(request.app.state, "ready", False):
         return problem_response(503, "warming up", headers={"Retry-After": "1"}, kind="not-ready")
     jobs = getattr(request.app.state, "jobs", None)
