@@ -43,12 +43,14 @@ run: $(BIN)/.runtime
 	TANDEM_HOST=$(HOST) TANDEM_PORT=$(PORT) $(BIN)/python -m service
 
 # Lint and format (ruff, line length 100), types (mypy, pyproject's files), then the tests;
-# the viewer's browser test drives a Chromium that scripts/chromium.sh finds (or installs).
+# the viewer's browser test drives a Chromium that scripts/chromium.sh finds (or installs), and
+# the job store's tests start PostgreSQL servers from the bin directory scripts/postgresql.sh
+# prints (TANDEM_POSTGRES_BIN; it finds one or installs Debian's).
 test: $(BIN)/.dev
 	$(BIN)/ruff check solver schemas service
 	$(BIN)/ruff format --check solver schemas service
 	$(BIN)/mypy
-	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" $(BIN)/python -m pytest -n 3 --dist loadfile --no-loadscope-reorder -p no:randomly
+	chromium="$$(scripts/chromium.sh)" && postgres="$$(scripts/postgresql.sh)" && TANDEM_CHROMIUM="$$chromium" TANDEM_POSTGRES_BIN="$$postgres" $(BIN)/python -m pytest -n 3 --dist loadfile --no-loadscope-reorder -p no:randomly
 
 # The test pass as the busiest CI machine would run it: beside a CPU load on both cores
 # (STRESS_LOAD busy processes) and in random order (pytest-randomly; the seed is printed first,
@@ -58,7 +60,8 @@ STRESS_SEED ?= new
 test-stress: $(BIN)/.dev
 	seed="$(STRESS_SEED)"; [ "$$seed" = new ] && seed="$$(od -An -N4 -tu4 /dev/urandom | tr -d ' ')"; \
 	echo "stress: random order --randomly-seed=$$seed (STRESS_SEED=$$seed repeats it)"; \
-	chromium="$$(scripts/chromium.sh)" && TANDEM_CHROMIUM="$$chromium" scripts/stress.sh $(STRESS_LOAD) \
+	chromium="$$(scripts/chromium.sh)" && postgres="$$(scripts/postgresql.sh)" && TANDEM_CHROMIUM="$$chromium" \
+		TANDEM_POSTGRES_BIN="$$postgres" scripts/stress.sh $(STRESS_LOAD) \
 		$(BIN)/python -m pytest -n 3 --dist loadfile --randomly-seed="$$seed"
 
 bench: $(BIN)/.dev

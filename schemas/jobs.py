@@ -81,3 +81,12 @@ class Job(JobProgress):
         description="The plan request the job was created with (the viewer draws its "
         "workcell); only with ?request=true.",
     )
+
+
+class JobList(BaseModel):
+    """A page of the caller's jobs, newest first."""
+
+    jobs: list[JobProgress] = Field(description="The jobs on this page, newest first.")
+    next_cursor: str | None = Field(
+        description="Give it as `cursor` for the next page; null on the last page."
+    )

@@ -10,11 +10,19 @@ PROBLEM_KINDS: dict[str, tuple[int, str]] = {
     "bad-request": (400, "The HTTP request itself is malformed (its request line or headers)."),
     "unauthenticated": (401, "The service needs `Authorization: Bearer <key>`; none was sent."),
     "forbidden": (403, "The bearer token is not one of the service's keys."),
-    "not-found": (404, "No such path, or no such job (never created, or past its retention)."),
+    "not-found": (
+        404,
+        "No such path, or no such job (never created, past its retention, or another key's).",
+    ),
     "method-not-allowed": (405, "The path takes other methods: the `Allow` header lists them."),
     "request-timeout": (408, "The request's headers or body did not arrive in time."),
     "body-too-large": (413, "The request body is over the service's byte limit."),
     "unsupported-media-type": (415, "The body must be `application/json`."),
+    "quota": (
+        429,
+        "The caller's key holds its quota (queued and running jobs, stored bytes, or open "
+        "event streams: `detail` says which); retry after `Retry-After` seconds.",
+    ),
     "invalid-input": (
         422,
         "The body is not a valid request: `errors` names each offending field (`loc`) and "

@@ -15,6 +15,7 @@ from fastapi.openapi.utils import get_openapi
 from sqlalchemy.exc import SQLAlchemyError
 
 from .forkserver import stop_fork_server
+from .jobs.database import store_url
 from .jobs.runner import JobRunner, Jobs
 from .jobs.store import JobStore
 from .middleware import (
@@ -66,8 +67,9 @@ SWITCH_INTERVAL = 0.0005
 
 
 def _work_pools(settings: Settings) -> tuple[WorkPool, ...]:
-    """Planning, kinematics, the checks before the planning queue (service.runner), and the
-    stored jobs' planning when they are on."""
+    """Planning (short plans, then long ones: two lanes by the admission's estimate),
+    kinematics, the checks before the planning queue (service.runner), and the stored jobs'
+    planning when they are on."""
     level = settings.log_level
     job_pool = (
         (WorkPool(settings.job_workers, 0, settings.job_deadline, "jobs", "plan", level),)
@@ -82,6 +84,14 @@ def _work_pools(settings: Settings) -> tuple[WorkPool, ...]:
             settings.kinematics_threads, 16, settings.deadline, "kinematics", "kinematics", level
         ),
         WorkPool(settings.parse_threads, 16, settings.deadline, "check", "check", level),
+        WorkPool(
+            settings.long_plan_threads,
+            settings.long_queue_size,
+            settings.deadline,
+            "long plans",
+            "plan",
+            level,
+        ),
         *job_pool,
     )
 
@@ -89,11 +99,13 @@ def _work_pools(settings: Settings) -> tuple[WorkPool, ...]:
 def open_job_store(settings: Settings) -> JobStore:
     """The jobs' store (TANDEM_JOBS_DB); RuntimeError naming the setting if it cannot open."""
     try:
-        return JobStore(settings.jobs_db, settings.jobs_max, settings.jobs_max_age)
+        return JobStore(settings.jobs_db, settings.store_limits())
     except (OSError, SQLAlchemyError) as error:
+        shown = store_url(settings.jobs_db).render_as_string(hide_password=True)
+        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise RuntimeError(
-            f"TANDEM_JOBS_DB={settings.jobs_db}: cannot open the jobs' store ({error}); give a "
-            "writable file, or ':memory:'"
+            f"TANDEM_JOBS_DB={shown}: cannot open the jobs' store ({reason}); give a "
+            "writable file, ':memory:', or a PostgreSQL URL that the service can reach"
         ) from None
 
 
@@ -109,8 +121,8 @@ async def _lifespan(app: FastAPI):
     settings = app.state.settings
     store = open_job_store(settings) if settings.job_workers else None  # before any worker
     pools = _work_pools(settings)
-    app.state.runner, app.state.kinematics, app.state.checker = pools[:3]
-    app.state.jobs = _jobs(settings, store, pools[3]) if store else None
+    app.state.runner, app.state.kinematics, app.state.checker, app.state.long_runner = pools[:4]
+    app.state.jobs = _jobs(settings, store, pools[4]) if store else None
     coming_up = asyncio.create_task(_come_up(app, pools))  # serving (503 not-ready) meanwhile
     yield
     app.state.ready = False
@@ -120,6 +132,7 @@ async def _lifespan(app: FastAPI):
     elif app.state.jobs:
         await app.state.jobs.runner.stop()
     if app.state.jobs:
+        app.state.jobs.stop_listening()
         app.state.jobs.store.close()
     for pool in pools:
         pool.shutdown()
@@ -141,6 +154,7 @@ async def _come_up(app: FastAPI, pools: tuple[WorkPool, ...]) -> None:
         return
     if app.state.jobs:
         app.state.jobs.runner.start()
+        app.state.jobs.listen()
     # What start-up built lives as long as the process: keep it out of every collection.
     gc.collect()
     gc.freeze()
@@ -167,7 +181,9 @@ def _add_middleware(app: FastAPI, settings: Settings) -> None:
     app.add_middleware(ServerErrors)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     app.add_middleware(BodyTimeout, seconds=settings.body_timeout)
-    app.add_middleware(BearerAuth, digests=settings.api_key_digests)
+    app.add_middleware(
+        BearerAuth, digests=settings.api_key_digests, admin=settings.admin_key_digests
+    )
     if settings.cors_origins:  # closed by default: no CORS headers, browsers keep to same-origin
         app.add_middleware(
             ProblemCORS,

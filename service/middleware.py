@@ -180,10 +180,17 @@ class ServerErrors:
                 )
 
 
+def key_id(digest: bytes) -> str:
+    """A key's id, what a job records as its owner: the first 16 hex digits of the key's
+    SHA-256 (never the key)."""
+    return digest[:8].hex()
+
+
 class BearerAuth:
     """`Authorization: Bearer <key>` on every route but the open ones, when keys are set:
     401 without a token, 403 with a wrong one. Keys are held as SHA-256 digests and compared
-    in constant time."""
+    in constant time. An accepted key's id (`key_id`) and whether it is an admin key go to
+    the request's state (`request.state.key_id`, `.admin`): the jobs' owner."""
 
     OPEN_PATHS = frozenset({"/healthz", "/readyz"})
 
@@ -192,16 +199,18 @@ class BearerAuth:
         """The probes, and /viewer with its static assets (the page asks for the key)."""
         return path in cls.OPEN_PATHS or path == "/viewer" or path.startswith("/viewer/")
 
-    def __init__(self, app, digests: tuple[bytes, ...]):
+    def __init__(self, app, digests: tuple[bytes, ...], admin: frozenset[bytes] = frozenset()):
         self.app = app
         self.digests = digests
+        self.admin = admin
 
-    def _known(self, token: bytes) -> bool:
+    def _known(self, token: bytes) -> bytes | None:
+        """The token's digest if it is a key's."""
         digest = hashlib.sha256(token).digest()
         matched = False
         for known in self.digests:  # every digest compared: the time does not tell which matched
             matched |= hmac.compare_digest(digest, known)
-        return matched
+        return digest if matched else None
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http" or not self.digests or self.is_open(scope["path"]):
@@ -215,7 +224,7 @@ class BearerAuth:
                 "this service needs `Authorization: Bearer <key>`",
                 headers={"WWW-Authenticate": 'Bearer realm="tandem"'},
             )
-        elif not self._known(token.strip()):
+        elif (digest := self._known(token.strip())) is None:
             REJECTIONS.labels("forbidden").inc()
             response = problem_response(
                 403,
@@ -223,6 +232,8 @@ class BearerAuth:
                 headers={"WWW-Authenticate": 'Bearer realm="tandem", error="invalid_token"'},
             )
         else:
+            state = scope.setdefault("state", {})
+            state["key_id"], state["admin"] = key_id(digest), digest in self.admin
             return await self.app(scope, receive, send)
         await response(scope, receive, send)
 

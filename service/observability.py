@@ -46,6 +46,12 @@ WORK_IN_FLIGHT = Gauge(
     ["pool"],
     multiprocess_mode="livesum",
 )
+JOB_STREAMS = Gauge("tandem_job_streams", "Job event streams open", multiprocess_mode="livesum")
+JOB_POLLERS = Gauge(
+    "tandem_job_pollers",
+    "Jobs whose state a process reads for its event streams (one poller per job)",
+    multiprocess_mode="livesum",
+)
 
 
 KNOWN_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"})

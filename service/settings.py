@@ -13,6 +13,9 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 from solver.request_limits import PlanLimits
 from solver.urdf import URDFLimits
 
+from .jobs.database import store_url
+from .jobs.store import StoreLimits
+
 
 def _state_home() -> str:
     """$XDG_STATE_HOME, else ~/.local/state."""
@@ -30,6 +33,18 @@ class Settings(BaseSettings):
     workers: int = Field(default=1, ge=1, description="uvicorn worker processes")
     plan_threads: int = Field(
         default=1, ge=1, description="planning worker processes per server process"
+    )
+    long_plan_steps: int = Field(
+        default=8000,
+        ge=1,
+        description="integration steps (the admission's estimate) above which a plan is long: "
+        "it goes to the long plans' workers, never ahead of or behind the short ones",
+    )
+    long_plan_threads: int = Field(
+        default=1, ge=1, description="worker processes for long plans per server process"
+    )
+    long_queue_size: int = Field(
+        default=2, ge=0, description="long plan requests waiting for a long plans' worker"
     )
     queue_size: int = Field(
         default=8, ge=0, description="plan requests waiting for a planning thread"
@@ -78,7 +93,9 @@ class Settings(BaseSettings):
     )
     jobs_db: str = Field(
         default_factory=lambda: _state_home() + "/tandem/jobs.sqlite",
-        description="SQLite file of the stored jobs (':memory:': kept in the process only)",
+        description="the stored jobs' store: a SQLite file (':memory:': kept in the process "
+        "only), or a SQLAlchemy URL, sqlite:///<file> or postgresql+psycopg://<user>:"
+        "<password>@<host>/<database> (shared by replicas)",
     )
     job_workers: int = Field(
         default=1, ge=0, description="worker processes that plan stored jobs (0: no jobs)"
@@ -89,6 +106,23 @@ class Settings(BaseSettings):
     )
     jobs_max_age: float = Field(
         default=7 * 24 * 3600.0, gt=0, description="s a finished job is kept"
+    )
+    jobs_max_bytes: int = Field(
+        default=1 << 30,
+        ge=1,
+        description="bytes the stored jobs hold at most, compressed requests and results "
+        "(the oldest finished ones go first)",
+    )
+    jobs_per_key: int = Field(
+        default=100, ge=1, description="jobs one key may have queued or running at once"
+    )
+    jobs_bytes_per_key: int = Field(
+        default=256 << 20,
+        ge=1,
+        description="bytes one key's stored jobs hold at most (its oldest finished ones go first)",
+    )
+    streams_per_key: int = Field(
+        default=8, ge=1, description="job event streams one key may hold open per process"
     )
     test_step_pause: float = Field(
         default=0.0,
@@ -102,6 +136,10 @@ class Settings(BaseSettings):
         default=(),
         description="sha256:<hex of a key's SHA-256>, comma-separated; empty: no authentication",
     )
+    admin_keys: Annotated[tuple[str, ...], NoDecode] = Field(
+        default=(),
+        description="keys (as api_keys writes them) that also see and cancel every key's jobs",
+    )
     cors_origins: Annotated[tuple[str, ...], NoDecode] = Field(
         default=(),
         description="origins allowed to call from a browser, comma-separated; empty: none",
@@ -112,14 +150,14 @@ class Settings(BaseSettings):
     def _lower_case(cls, value):
         return value.lower() if isinstance(value, str) else value
 
-    @field_validator("api_keys", "cors_origins", mode="before")
+    @field_validator("api_keys", "admin_keys", "cors_origins", mode="before")
     @classmethod
     def _comma_separated(cls, value):
         if isinstance(value, str):
             return tuple(item.strip() for item in value.split(",") if item.strip())
         return value
 
-    @field_validator("api_keys")
+    @field_validator("api_keys", "admin_keys")
     @classmethod
     def _key_hashes(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         for item in value:
@@ -130,9 +168,30 @@ class Settings(BaseSettings):
                 )
         return tuple(item.lower() for item in value)
 
+    @field_validator("jobs_db")
+    @classmethod
+    def _store(cls, value: str) -> str:
+        store_url(value)  # ValueError: what the store can be
+        return value
+
     @property
     def api_key_digests(self) -> tuple[bytes, ...]:
-        return tuple(bytes.fromhex(item.removeprefix("sha256:")) for item in self.api_keys)
+        """Every key's digest, the admin keys' too (they are keys as well)."""
+        keys = dict.fromkeys((*self.api_keys, *self.admin_keys))
+        return tuple(bytes.fromhex(item.removeprefix("sha256:")) for item in keys)
+
+    @property
+    def admin_key_digests(self) -> frozenset[bytes]:
+        return frozenset(bytes.fromhex(item.removeprefix("sha256:")) for item in self.admin_keys)
+
+    def store_limits(self) -> StoreLimits:
+        return StoreLimits(
+            max_jobs=self.jobs_max,
+            max_age=self.jobs_max_age,
+            max_bytes=self.jobs_max_bytes,
+            key_jobs=self.jobs_per_key,
+            key_bytes=self.jobs_bytes_per_key,
+        )
 
     def urdf_limits(self) -> URDFLimits:
         return URDFLimits(
@@ -162,7 +221,8 @@ class Settings(BaseSettings):
             lines = []
             for e in error.errors(include_url=False):
                 name = "_".join(map(str, e["loc"])).upper()
-                shown = name != "API_KEYS" and isinstance(e.get("input"), str)  # never echo a key
+                secret = name in ("API_KEYS", "ADMIN_KEYS", "JOBS_DB")  # keys, a URL's password
+                shown = not secret and isinstance(e.get("input"), str)
                 lines.append(
                     f"TANDEM_{name}: {e['msg']}" + (f" (got {e['input']!r})" if shown else "")
                 )

@@ -26,7 +26,7 @@ from schemas import (
     TrajectoryPoint,
 )
 from schemas.scene import SceneRequest
-from solver.admission import PlanLimits, prepare
+from solver.admission import PlanLimits, admit
 from solver.errors import Deadline
 from solver.kinematics import evaluate_kinematics
 from solver.urdf import URDFLimits
@@ -102,11 +102,12 @@ def _record(trajectory: Trajectory) -> PlanRecord:
     )
 
 
-def check_plan(deadline: Deadline, raw: bytes, limits: PlanLimits) -> None:
+def check_plan(deadline: Deadline, raw: bytes, limits: PlanLimits) -> float:
     """The refusals that need no planning (422 naming the field), answered before the
-    planning queue."""
-    prepare(validate_body(PlanRequest, raw), limits)
+    planning queue; else the integration steps the plan should take (its lane)."""
+    _, _, steps = admit(validate_body(PlanRequest, raw), limits)
     deadline.check()
+    return steps
 
 
 def plan(deadline: Deadline, raw: bytes, limits: PlanLimits) -> tuple[bytes, list[PlanRecord]]:

@@ -81,8 +81,9 @@ def _task_seconds(request: schemas.PlanRequest, start: KinematicState, limits: P
 
 def _check_size(
     request: schemas.PlanRequest, workcell: Workcell, q0: np.ndarray, limits: PlanLimits
-) -> None:
-    """Refuse (422, naming the field) what would run past the limits, before running it."""
+) -> float:
+    """Refuse (422, naming the field) what would run past the limits, before running it;
+    else the integration steps it should take (the service's lanes go by them)."""
     step, dof = request.timing.sample_period, workcell.dof
     seconds = _recovery_seconds(request, workcell, q0, limits) if request.mode == "hqp" else 0.0
     seconds += _task_seconds(request, KinematicState(workcell, q0), limits)
@@ -99,11 +100,18 @@ def _check_size(
             f"the tasks need about {steps:.3g} integration steps of {dof} joints; "
             f"the limit is {limits.max_step_joints} steps x joints",
         )
+    return steps
 
 
 def prepare(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell, np.ndarray]:
     """The refusals that need no planning (InvalidInput, 422 naming the field): the workcell
     builds, `start` fits it, `timing.limits` name its joints, and the tasks fit the limits."""
+    workcell, q0, _ = admit(request, limits)
+    return workcell, q0
+
+
+def admit(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell, np.ndarray, float]:
+    """prepare()'s workcell and start, and the integration steps the tasks should take."""
     try:
         workcell = workcell_from_schema(request.workcell, limits.urdf)
     except InvalidInput as error:
@@ -112,8 +120,8 @@ def prepare(request: schemas.PlanRequest, limits: PlanLimits) -> tuple[Workcell,
     _apply_jerk_limits(workcell, request.timing.jerk_limits)
     _apply_limit_overrides(workcell, request.timing.limits)
     check_joint_names(request.timing, workcell)
-    _check_size(request, workcell, q0, limits)
-    return workcell, q0
+    steps = _check_size(request, workcell, q0, limits)
+    return workcell, q0, steps
 
 
 def _apply_jerk_limits(workcell: Workcell, jerk: float | list[float] | None) -> None:

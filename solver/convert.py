@@ -19,6 +19,7 @@ from .geometry import (
     FlatMesh,
     LinkGeometry,
     MissingMesh,
+    check_meshes,
     collision_geometry,
     mesh_from_file,
     rotation_z_to,
@@ -136,6 +137,18 @@ def parts_from_tool(tool: schemas.Tool, chain: Chain) -> tuple[LinkGeometry, ...
     return tuple(parts)
 
 
+def _check_sent_meshes(urdf: schemas.URDFChain) -> None:
+    """The meshes a URDF description sent, read where no collision model reads them."""
+    meshes = {
+        uri: _decoded(text, ("description", "urdf", "meshes", uri))
+        for uri, text in urdf.meshes.items()
+    }
+    try:
+        check_meshes(meshes)
+    except InvalidInput as error:
+        raise error.under("description", "urdf") from None
+
+
 def geometry_from_robot(
     robot: schemas.Robot, urdf_limits: URDFLimits = URDFLimits()
 ) -> tuple[tuple[LinkGeometry, ...], str | None]:
@@ -145,6 +158,8 @@ def geometry_from_robot(
     description = robot.description
     geometry: tuple[LinkGeometry, ...] = ()
     if robot.collision == "capsules":
+        if isinstance(description, schemas.URDFDescription):
+            _check_sent_meshes(description.urdf)
         return geometry, None
     if isinstance(description, schemas.CatalogDescription) and description.catalog in CATALOG:
         geometry = catalog_geometry(description.catalog)
@@ -163,6 +178,7 @@ def geometry_from_robot(
         except MissingMesh as missing:
             if robot.collision == "urdf":
                 raise missing.under("description", "urdf") from None
+            _check_sent_meshes(urdf)
             return (), f"{missing.msg}: link capsules (link_radius) stand in for its geometry"
         except InvalidInput as error:
             raise error.under("description", "urdf") from None

@@ -13,7 +13,7 @@ frame, the frames the workcell's joints share with the URDF's.
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path, PurePosixPath
@@ -190,7 +190,38 @@ def collision_geometry(
             sent = written.get(g.meshPath)
             loc = ("meshes", sent) if sent else ("meshes",)
             raise InvalidInput(loc, f"mesh '{sent or g.meshPath}': {flat}") from None
+    check_meshes(meshes, set(written.values()), limits)
     return shapes
+
+
+def check_meshes(
+    meshes: Mapping[str, bytes],
+    read: Collection[str] = (),
+    limits: GeometryLimits = GeometryLimits(),
+) -> None:
+    """Every mesh sent and not in `read` (the collision model's): a <visual>'s, or all of
+    them when capsules stand in, read by coal too, within the triangle limit. What the
+    service stores (a job's request) and the viewer draws is then a mesh, never any bytes.
+    Errors (InvalidInput) name the field: meshes with the URI."""
+    triangles = 0
+    for uri, data in meshes.items():
+        if uri in read:
+            continue
+        suffix = PurePosixPath(uri).suffix.lower()
+        if suffix not in MESH_SUFFIXES:
+            raise InvalidInput(
+                ("meshes", uri), f"mesh '{uri}': the formats read are STL, OBJ and DAE"
+            )
+        try:
+            triangles += mesh_from_file(data, suffix, limits).num_tris
+        except InvalidInput as error:
+            raise InvalidInput(("meshes", uri), f"mesh '{uri}': {error.msg}") from None
+        if triangles > limits.max_triangles:
+            raise InvalidInput(
+                ("meshes", uri),
+                f"the meshes not in the collision model hold {triangles} triangles or more; "
+                f"the limit is {limits.max_triangles}",
+            )
 
 
 def _place_meshes(document, meshes: Mapping[str, bytes], catalog: bool, folder: Path):

@@ -29,7 +29,8 @@ OPERATION_IDS = {
     ("post", "/v1/kinematics"): "kinematics", ("post", "/v1/plan"): "plan",
     ("post", "/v1/compare"): "compare", ("post", "/v1/jobs"): "createJob",
     ("get", "/v1/jobs/{job_id}"): "getJob", ("delete", "/v1/jobs/{job_id}"): "cancelJob",
-    ("get", "/v1/jobs/{job_id}/events"): "jobEvents", ("post", "/v1/scene"): "scene",
+    ("get", "/v1/jobs/{job_id}/events"): "jobEvents", ("get", "/v1/jobs"): "listJobs",
+    ("post", "/v1/scene"): "scene",
     ("get", "/viewer"): "viewer",
 }
 BODY_MODELS = {"/v1/kinematics": schemas.KinematicsRequest, "/v1/plan": schemas.PlanRequest,

@@ -18,7 +18,7 @@ import pytest
 import schemas
 from live import LiveServer
 from planning import SLOW, example, long_plan
-from service.jobs.store import JobStore, JobStoreFull, Report
+from service.jobs.store import JobStore, JobStoreFull, Report, StoreLimits
 from solver.plan import plan
 
 FINISHED = ("succeeded", "failed", "cancelled")
@@ -212,7 +212,7 @@ def test_bad_requests_are_refused_at_creation_and_bad_ids_named(server):
 
 
 def test_retention_by_count_and_age(tmp_path):
-    store = JobStore(str(tmp_path / "jobs.sqlite"), max_jobs=3, max_age=3600.0)
+    store = JobStore(str(tmp_path / "jobs.sqlite"), StoreLimits(max_jobs=3, max_age=3600.0))
     ids = [store.create(b"{}") for _ in range(3)]
     with pytest.raises(JobStoreFull):  # all three queued: nothing may go
         store.create(b"{}")
@@ -222,7 +222,7 @@ def test_retention_by_count_and_age(tmp_path):
     newest = store.create(b"{}")  # the oldest finished one made room
     assert store.state(ids[0]) is None and store.state(ids[1]) is not None
     assert store.state(newest).status == "queued"
-    old = JobStore(str(tmp_path / "jobs.sqlite"), max_jobs=3, max_age=1e-3)
+    old = JobStore(str(tmp_path / "jobs.sqlite"), StoreLimits(max_jobs=3, max_age=1e-3))
     time.sleep(0.01)
     old.prune()
     assert old.state(ids[1]) is None and old.state(ids[2]) is None  # finished and too old
@@ -234,7 +234,7 @@ def _changes(store: JobStore, job_id: str, after: int = 0) -> list[tuple[str, st
 
 
 def test_the_store_records_each_task_end_once_and_in_order(tmp_path):
-    store = JobStore(str(tmp_path / "jobs.sqlite"), max_jobs=10, max_age=3600.0)
+    store = JobStore(str(tmp_path / "jobs.sqlite"), StoreLimits(max_jobs=10, max_age=3600.0))
     job_id, other = store.create(b"{}"), store.create(b"{}")
     assert store.events(job_id, 0) == []  # queued: nothing changed yet
     assert store.claim().id == job_id
@@ -262,7 +262,7 @@ def test_the_store_records_each_task_end_once_and_in_order(tmp_path):
 
 def test_the_store_records_cancels_and_requeues_and_prunes_events_with_their_job(tmp_path):
     database = str(tmp_path / "jobs.sqlite")
-    store = JobStore(database, max_jobs=10, max_age=3600.0)
+    store = JobStore(database, StoreLimits(max_jobs=10, max_age=3600.0))
     queued, running = store.create(b"{}"), store.create(b"{}")
     store.cancel(queued)
     assert _changes(store, queued) == [("cancelled", "done", 0)]
@@ -279,7 +279,7 @@ def test_the_store_records_cancels_and_requeues_and_prunes_events_with_their_job
     assert _changes(store, running)[-1] == ("running", "planning", 0)
     store.requeue()  # flagged for cancelling: cancelled instead
     assert _changes(store, running)[-1] == ("cancelled", "done", 0)
-    old = JobStore(database, max_jobs=10, max_age=1e-3)
+    old = JobStore(database, StoreLimits(max_jobs=10, max_age=1e-3))
     time.sleep(0.01)
     old.prune()
     assert old.state(queued) is None and old.events(queued, 0) == [] and old.events(running, 0) == []
@@ -287,7 +287,8 @@ def test_the_store_records_cancels_and_requeues_and_prunes_events_with_their_job
 
 def test_running_jobs_of_a_stopped_process_are_requeued(tmp_path):
     database = str(tmp_path / "jobs.sqlite")
-    dead, alive = JobStore(database, 10, 3600.0), JobStore(database, 10, 3600.0)
+    limits = StoreLimits(max_jobs=10, max_age=3600.0)
+    dead, alive = JobStore(database, limits), JobStore(database, limits)
     job_id = dead.create(b"{}")
     assert dead.claim().id == job_id and alive.claim() is None  # claimed once only
     assert alive.requeue(stale_after=60.0) == 0  # its heartbeat is fresh

@@ -1,5 +1,6 @@
-# Tandem: one container per pod; replicas behind the Service share the load
-# (each pod plans on its own; see README "Access" and "Docker").
+# Tandem: one container per pod; replicas behind the Service share the load (each pod plans on
+# its own; see README "Access" and "Docker"). The jobs' store is one PostgreSQL for all of them
+# (TANDEM_JOBS_DB, from the Secret tandem-jobs-db: jobs-db.yaml), so any pod answers for any job.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -34,6 +35,9 @@ spec:
             - name: TANDEM_API_KEYS                    # sha256:<hex>[,sha256:<hex>]
               valueFrom:
                 secretKeyRef: {name: tandem-api-keys, key: api-keys, optional: true}
+            - name: TANDEM_JOBS_DB                     # postgresql+psycopg://user:password@host/db
+              valueFrom:
+                secretKeyRef: {name: tandem-jobs-db, key: url}
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
@@ -59,11 +63,6 @@ spec:
             failureThreshold: 3
           volumeMounts:
             - {name: tmp, mountPath: /tmp}
-            - {name: jobs, mountPath: /var/lib/tandem}
       volumes:
         - name: tmp
           emptyDir: {medium: Memory, sizeLimit: 64Mi}
-        # Each pod's stored jobs (TANDEM_JOBS_DB): they outlive the container, not the pod. The
-        # Service keeps a client on one pod (sessionAffinity) so it finds the jobs it made.
-        - name: jobs
-          emptyDir: {sizeLimit: 2Gi}

@@ -4,7 +4,6 @@ metadata:
   name: tandem
   labels: {app.kubernetes.io/name: tandem}
 spec:
-  selector: {app.kubernetes.io/name: tandem}
-  sessionAffinity: ClientIP  # stored jobs live in the pod that took them
+  selector: {app.kubernetes.io/name: tandem}  # no affinity: every pod reads the one job store
   ports:
     - {name: http, port: 80, targetPort: http}

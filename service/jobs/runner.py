@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from collections import Counter
 from collections.abc import Callable
 
 from sqlalchemy.exc import SQLAlchemyError
@@ -21,6 +22,7 @@ from solver.request_limits import PlanLimits
 
 from ..runner import Cancelled, WorkPool
 from .store import JobStore, Report
+from .watch import JobWatch
 
 POLL = 1.0  # s between two looks at the queue when nobody says a job was queued
 BACKOFF = (0.1, 5.0)  # s before the first retry of a failed store operation, and at most
@@ -136,8 +138,28 @@ class JobRunner:
 
 
 class Jobs:
-    """What the jobs' routes use: the store, the runner, and the count of open event
-    streams (this process's)."""
+    """What the jobs' routes use: the store, the runner, the jobs' pollers, and the count of
+    open event streams (this process's, in all and per key)."""
 
     def __init__(self, store: JobStore, runner: JobRunner):
         self.store, self.runner, self.streams = store, runner, 0
+        self.key_streams: Counter[str | None] = Counter()
+        self.watch = JobWatch(store)
+        self._stop_listening: Callable[[], None] | None = None
+
+    def listen(self) -> None:
+        """The store's announcements (PostgreSQL) wake the runner and the jobs' pollers, from
+        the listening thread onto this event loop."""
+        loop = asyncio.get_running_loop()
+
+        def on_job(job_id: str) -> None:
+            loop.call_soon_threadsafe(self.watch.changed, job_id)
+
+        def on_queued() -> None:
+            loop.call_soon_threadsafe(self.runner.queued)
+
+        self._stop_listening = self.store.listen(on_job, on_queued)
+
+    def stop_listening(self) -> None:
+        if self._stop_listening is not None:
+            self._stop_listening()

@@ -1,0 +1,1 @@
+"""Alembic migrations of the job store (service.jobs.database runs them at start-up)."""
