@@ -243,17 +243,25 @@ def test_bad_settings_stop_start_up_with_a_message():
         assert "my-plain-key" not in stderr  # a key put there by mistake is not echoed
 
 
-def test_a_jobs_store_that_cannot_open_stops_start_up_before_any_worker(tmp_path):
+@pytest.mark.parametrize("store, message", [
+    ("{blocked}/jobs.sqlite", "cannot open"),  # a file where a folder should be
+    ("postgresql+psycopg://tandem:s3cret-pw@127.0.0.1:1/jobs", "cannot open"),  # nobody listens
+    ("postgresql://tandem:s3cret-pw@127.0.0.1:1/jobs", "cannot open"),  # psycopg is the driver
+    ("mysql://tandem:s3cret-pw@127.0.0.1/jobs", "invalid settings"),  # no such store
+])
+def test_a_jobs_store_that_cannot_open_stops_start_up_before_any_worker(tmp_path, store, message):
     """A message naming TANDEM_JOBS_DB and exit status 1, before the pools start: no worker's
-    line in the output, and no traceback."""
+    line in the output, no traceback, no password echoed, and a URL is never taken for a file
+    name (nothing is written where the service runs)."""
     blocker = tmp_path / "a-file"
     blocker.write_text("")
-    env = {**os.environ, "TANDEM_PORT": "1", "TANDEM_JOBS_DB": str(blocker / "jobs.sqlite")}
-    run = subprocess.run([sys.executable, "-m", "service"], cwd=ROOT, capture_output=True, text=True, env=env,
+    env = {**os.environ, "TANDEM_PORT": "1", "TANDEM_JOBS_DB": store.format(blocked=blocker)}
+    run = subprocess.run([sys.executable, "-m", "service"], cwd=tmp_path, capture_output=True, text=True, env=env,
                          timeout=60)
     assert run.returncode == 1, run.stderr
-    assert "TANDEM_JOBS_DB" in run.stderr and "cannot open" in run.stderr, run.stderr
+    assert "TANDEM_JOBS_DB" in run.stderr and message in run.stderr, run.stderr
     assert "Traceback" not in run.stderr and "Started server process" not in run.stderr, run.stderr
+    assert "s3cret-pw" not in run.stderr and sorted(os.listdir(tmp_path)) == ["a-file"]
 
 
 CRASHING_APP = """
