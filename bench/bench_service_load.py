@@ -18,16 +18,18 @@ LiveServer), four figures against their targets, each PASS or FAIL, then a one-l
    most are refused 503 (queue full). Figure: the server's own duration of its 503 answers
    (its access log's duration_ms, read once at the end), median / p99 / max, target max
    <= 5 ms; the clients' median latency of the 503s is printed too.
-4. Goodput under overload: in the same run, the succeeded answers per second against one
+4. Goodput under overload: the succeeded answers per second of 30 clients, against one
    client posting squares one after another with nothing else running (measured first, same
-   window), target >= 0.90.
+   window), target >= 0.90: clients that wait a 503's Retry-After before their next request
+   (as the API asks), and the flood of figure 3 (clients that never wait: on a 2-core machine
+   the clients and the server's event loop then take a core and more from the planner).
 
 Figure 1 runs on its own server (TANDEM_MAX_POINTS and TANDEM_JOB_DEADLINE raised), 2-4 on
 one server with the default settings (TANDEM_LOG_LEVEL=info for the access log); each server
 has a fresh SQLite jobs file. A benchmark, not a test: it exits 0 whatever the figures.
 
 Run: python bench/bench_service_load.py [--window SECONDS] [--only 1,2,3,4] [--result-turns N]
-(--window: every measuring window, 45 s by default, a full run ~5-8 minutes; a smoke run:
+(--window: every measuring window, 60 s by default, a full run ~5-8 minutes; a smoke run:
 --window 8 --only 2,3,4)."""
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import socket
 import statistics
 import sys
@@ -113,6 +116,7 @@ class Tally:
 
     def __init__(self) -> None:
         self.answers: list[tuple[int | str, bool, float, bool]] = []
+        self.cpu = 0.0
 
     def add(self, status: int | str, ok: bool, seconds: float, in_window: bool) -> None:
         self.answers.append((status, ok, seconds, in_window))
@@ -143,9 +147,10 @@ def _poster(
     tally: Tally,
     prefix: str | None,
     start: threading.Event,
+    polite: bool = False,
 ) -> None:
     """POST /v1/plan back to back from the start event until window[0], a monotonic time
-    (the last answer may end after it)."""
+    (the last answer may end after it); polite: after a 503, wait its Retry-After first."""
     headers = {"content-type": "application/json"}
     with httpx.Client(base_url=url, timeout=PLAN_TIMEOUT) as client:
         start.wait()
@@ -162,17 +167,36 @@ def _poster(
                 status, ok = type(error).__name__, False
             ended = time.monotonic()
             tally.add(status, ok, ended - started, ended <= stop_at)
+            if polite and status == 503:
+                pause = float(answer.headers.get("retry-after", "1"))
+                time.sleep(max(0.0, min(pause, stop_at - time.monotonic())))
             if isinstance(status, str):
                 time.sleep(0.05)  # not a tight loop of connection errors
 
 
-def clients(url: str, body: bytes, count: int, window: float, prefix: str | None = None) -> Tally:
-    """count clients posting body back to back for window s, started together; joined."""
+def clients(
+    url: str,
+    body: bytes,
+    count: int,
+    window: float,
+    prefix: str | None = None,
+    polite: bool = False,
+) -> Tally:
+    """count clients posting body back to back for window s, started together; joined.
+    tally.cpu: the seconds of CPU this process (the clients) used meanwhile."""
     tally, start, stop_at = Tally(), threading.Event(), [0.0]
     threads = [
         threading.Thread(
             target=_poster,
-            args=(url, body, stop_at, tally, None if prefix is None else f"{prefix}{i}", start),
+            args=(
+                url,
+                body,
+                stop_at,
+                tally,
+                None if prefix is None else f"{prefix}{i}",
+                start,
+                polite,
+            ),
             daemon=True,
         )
         for i in range(count)
@@ -181,9 +205,11 @@ def clients(url: str, body: bytes, count: int, window: float, prefix: str | None
         thread.start()
     time.sleep(0.2)  # every client built
     stop_at[0] = time.monotonic() + window  # read by each client after the start event
+    cpu = time.process_time()
     start.set()
     for thread in threads:
         thread.join(window + PLAN_TIMEOUT + 10)
+    tally.cpu = time.process_time() - cpu
     return tally
 
 
@@ -195,7 +221,13 @@ def plan_once(url: str, body: bytes) -> tuple[int, bool, float, str]:
         timeout=PLAN_TIMEOUT,
         headers={"content-type": "application/json"},
     )
-    return answer.status_code, succeeded(answer), time.monotonic() - started, answer.text[:300]
+    return answer.status_code, succeeded(answer), time.monotonic() - started, answer.text[:600]
+
+
+def reason(head: str) -> str:
+    """A failed trajectory's reason, from the head of its JSON."""
+    found = re.search(r'"reason":\s*"((?:[^"\\]|\\.)*)', head)
+    return found.group(1)[:200] if found else "(no reason in its head)"
 
 
 # ---------------------------------------------------------------------------------------
@@ -352,6 +384,8 @@ def figure_screws(live: LiveServer, window: float) -> list[tuple[str, str, bool]
         )
         if status == 200:
             screw, turns = screw_body(tried), tried
+            if not ok:  # still a long plan for the long lane, just not a succeeded one
+                print(f"   NOTE: it is a 200 with status failed: {reason(text)}")
             break
         if status != 504:
             raise RuntimeError(f"the {tried:g}-turn screw was refused: {status} {text}")
@@ -449,9 +483,17 @@ def figure_overload(live: LiveServer, window: float, only: set[int]) -> list[tup
     prefix = f"overload{int(time.time())}-"
     crowd = clients(live.url, square, OVERLOAD_CLIENTS, window, prefix=prefix)
     print(
-        f"   {OVERLOAD_CLIENTS} clients as fast as they can ({window:g} s): "
-        f"{crowd.goodput(window):.2f}/s succeeded ({crowd.shown()})"
+        f"   {OVERLOAD_CLIENTS} clients as fast as they can, ignoring Retry-After ({window:g} "
+        f"s): {crowd.goodput(window):.2f}/s succeeded ({crowd.shown()}); the clients used "
+        f"{crowd.cpu / window:.2f} of a core"
     )
+    polite = clients(live.url, square, OVERLOAD_CLIENTS, window, polite=True) if 4 in only else None
+    if polite is not None:
+        print(
+            f"   {OVERLOAD_CLIENTS} clients waiting Retry-After after a 503 ({window:g} s): "
+            f"{polite.goodput(window):.2f}/s succeeded ({polite.shown()}); the clients used "
+            f"{polite.cpu / window:.2f} of a core"
+        )
     results = []
     if 3 in only:
         answered = sum(1 for status, *_ in crowd.answers if isinstance(status, int))
@@ -477,8 +519,10 @@ def figure_overload(live: LiveServer, window: float, only: set[int]) -> list[tup
             print(
                 f"   the server's 503s: {len(refusals)} in its log (of {len(lines)} lines, "
                 f"{answered} answers; the others {dict(others)}); the clients' median "
-                f"503 latency {statistics.median(client_503) * 1e3:.1f} ms"
+                f"503 latency {statistics.median(client_503 or [math.nan]) * 1e3:.1f} ms"
             )
+            over = sum(1 for duration in refusals if duration > REFUSAL_MS)
+            print(f"   {over} of the {len(refusals)} 503s took the server over {REFUSAL_MS:g} ms")
             ok = worst <= REFUSAL_MS
             note = ""
             if not ok and p99 <= REFUSAL_MS:
@@ -488,23 +532,24 @@ def figure_overload(live: LiveServer, window: float, only: set[int]) -> list[tup
                 f"max {worst:.2f} ms (target max <= {REFUSAL_MS:g} ms): {verdict(ok)}{note}"
             )
             results.append(("3 503 latency", line, ok))
-    if single is not None:
+    if single is not None and polite is not None:
         base = single.goodput(window)
-        ratio = crowd.goodput(window) / base if base else 0.0
-        ok = ratio >= OVERLOAD_GOODPUT
-        line = (
-            f"4. goodput under overload / back to back: {crowd.goodput(window):.2f} / "
-            f"{base:.2f} per s = {ratio:.2f} (target >= {OVERLOAD_GOODPUT:.2f}): "
-            f"{verdict(ok)}"
-        )
-        results.append(("4 overload goodput", line, ok))
+        for name, crowd_of in (("waiting Retry-After", polite), ("a flood", crowd)):
+            ratio = crowd_of.goodput(window) / base if base else 0.0
+            ok = ratio >= OVERLOAD_GOODPUT
+            line = (
+                f"4. goodput under overload ({OVERLOAD_CLIENTS} clients, {name}) / back to "
+                f"back: {crowd_of.goodput(window):.2f} / {base:.2f} per s = {ratio:.2f} "
+                f"(target >= {OVERLOAD_GOODPUT:.2f}): {verdict(ok)}"
+            )
+            results.append((f"4 overload goodput, {name}", line, ok))
     return results
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
-        "--window", type=float, default=45.0, help="s of every measuring window (default 45)"
+        "--window", type=float, default=60.0, help="s of every measuring window (default 60)"
     )
     parser.add_argument(
         "--only",

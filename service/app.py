@@ -22,6 +22,7 @@ from .middleware import (
     BearerAuth,
     BodyLimit,
     BodyTimeout,
+    PlanAdmission,
     ProblemCORS,
     RequestContext,
     ServerErrors,
@@ -34,7 +35,7 @@ from .problems import (
     use_problem_media_type,
 )
 from .routers import docs, health, jobs, kinematics, plan, robots, viewer
-from .runner import WorkPool
+from .runner import NotReady, Place, WorkPool
 from .settings import Settings
 
 
@@ -69,28 +70,28 @@ SWITCH_INTERVAL = 0.0005
 def _work_pools(settings: Settings) -> tuple[WorkPool, ...]:
     """Planning (short plans, then long ones: two lanes by the admission's estimate),
     kinematics, the checks before the planning queue (service.runner), and the stored jobs'
-    planning when they are on."""
-    level = settings.log_level
+    planning when they are on. The short plans' and the checks' workers start with the
+    service (every plan needs them); the others at their first request."""
+    level, deadline = settings.log_level, settings.deadline
     job_pool = (
-        (WorkPool(settings.job_workers, 0, settings.job_deadline, "jobs", "plan", level),)
+        (WorkPool(settings.job_workers, 0, settings.job_deadline, "jobs", "plan", level, False),)
         if settings.job_workers
         else ()
     )
     return (
+        WorkPool(settings.plan_threads, settings.queue_size, deadline, "plan", "plan", level),
         WorkPool(
-            settings.plan_threads, settings.queue_size, settings.deadline, "plan", "plan", level
+            settings.kinematics_threads, 16, deadline, "kinematics", "kinematics", level, False
         ),
-        WorkPool(
-            settings.kinematics_threads, 16, settings.deadline, "kinematics", "kinematics", level
-        ),
-        WorkPool(settings.parse_threads, 16, settings.deadline, "check", "check", level),
+        WorkPool(settings.parse_threads, 16, deadline, "check", "check", level),
         WorkPool(
             settings.long_plan_threads,
             settings.long_queue_size,
-            settings.deadline,
+            deadline,
             "long plans",
             "plan",
             level,
+            False,
         ),
         *job_pool,
     )
@@ -176,11 +177,20 @@ def _use_own_openapi(app: FastAPI, settings: Settings) -> None:
     app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way
 
 
+def _plan_place(app: FastAPI) -> Place:
+    """A place in the short plans' lane (service.middleware.PlanAdmission)."""
+    runner = getattr(app.state, "runner", None)
+    if runner is None:  # before the lifespan built the pools
+        raise NotReady("the planning workers are not started yet")
+    return runner.take_place()
+
+
 def _add_middleware(app: FastAPI, settings: Settings) -> None:
     # add_middleware puts each outside the ones before it: listed innermost first.
     app.add_middleware(ServerErrors)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     app.add_middleware(BodyTimeout, seconds=settings.body_timeout)
+    app.add_middleware(PlanAdmission, take_place=lambda: _plan_place(app))
     app.add_middleware(
         BearerAuth, digests=settings.api_key_digests, admin=settings.admin_key_digests
     )

@@ -9,6 +9,7 @@ import hmac
 import logging
 import time
 import uuid
+from collections.abc import Callable
 
 from starlette.datastructures import Headers
 from starlette.middleware.cors import CORSMiddleware
@@ -16,7 +17,8 @@ from starlette.responses import Response
 
 from .body import BodyTimedOut
 from .observability import LATENCY, REJECTIONS, REQUESTS, metric_labels, request_id
-from .problems import problem_response
+from .problems import problem_response, refusal_response
+from .runner import NotReady, Place, QueueFull
 
 log = logging.getLogger("tandem.access")
 errors_log = logging.getLogger("tandem.errors")
@@ -236,6 +238,34 @@ class BearerAuth:
             state["key_id"], state["admin"] = key_id(digest), digest in self.admin
             return await self.app(scope, receive, send)
         await response(scope, receive, send)
+
+
+class PlanAdmission:
+    """POST /v1/plan and /v1/compare take their place in the planner's queue first, before
+    anything reads their body: refused (503 queue-full or not-ready, `Retry-After: 1`) at
+    once when there is none, so a flood costs what its requests' headers cost, and never more
+    requests than places get to the body's check. The place goes to the route
+    (`request.scope["state"]["plan_place"]`), which plans in it; it is given back when the
+    plan ends, or when the request does without planning."""
+
+    PATHS = frozenset({"/v1/plan", "/v1/compare"})
+
+    def __init__(self, app, take_place: Callable[[], Place]):
+        self.app = app
+        self.take_place = take_place
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] != "POST" or scope["path"] not in self.PATHS:
+            return await self.app(scope, receive, send)
+        try:
+            place = self.take_place()
+        except (QueueFull, NotReady) as refused:
+            return await refusal_response(refused)(scope, receive, send)
+        scope.setdefault("state", {})["plan_place"] = place
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            place.abandon()
 
 
 class ProblemCORS(CORSMiddleware):

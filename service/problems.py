@@ -130,7 +130,13 @@ async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResp
     return problem_response(exc.status_code, detail, headers=headers)
 
 
-async def _queue_full(request: Request, exc: QueueFull) -> JSONResponse:
+def refusal_response(exc: QueueFull | NotReady) -> JSONResponse:
+    """The 503 of a full pool (queue-full) or of one still starting (not-ready)."""
+    if isinstance(exc, NotReady):
+        REJECTIONS.labels("not_ready").inc()
+        return problem_response(
+            503, f"{exc}; retry shortly", headers={"Retry-After": "1"}, kind="not-ready"
+        )
     REJECTIONS.labels("queue_full").inc()
     return problem_response(
         503,
@@ -140,19 +146,16 @@ async def _queue_full(request: Request, exc: QueueFull) -> JSONResponse:
     )
 
 
+async def _refused(request: Request, exc: QueueFull | NotReady) -> JSONResponse:
+    return refusal_response(exc)
+
+
 async def _store_error(request: Request, exc: SQLAlchemyError) -> JSONResponse:
     """The jobs' store failing (locked past its busy timeout, full, corrupt): 503, retry."""
     REJECTIONS.labels("store").inc()
     reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
     return problem_response(
         503, f"the jobs' store is unavailable ({reason}); retry later", headers={"Retry-After": "5"}
-    )
-
-
-async def _not_ready(request: Request, exc: NotReady) -> JSONResponse:
-    REJECTIONS.labels("not_ready").inc()
-    return problem_response(
-        503, f"{exc}; retry shortly", headers={"Retry-After": "1"}, kind="not-ready"
     )
 
 
@@ -208,8 +211,8 @@ def install_problem_handlers(app: FastAPI) -> None:
         InvalidBody: _validation_error,  # a worker's (service.validation)
         InvalidInput: _invalid_input,
         StarletteHTTPException: _http_error,
-        QueueFull: _queue_full,
-        NotReady: _not_ready,
+        QueueFull: _refused,
+        NotReady: _refused,
         SQLAlchemyError: _store_error,
         DeadlineExceeded: _deadline,
         UnsupportedMediaType: _unsupported_media_type,

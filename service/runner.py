@@ -160,6 +160,24 @@ class Worker:
             self.process.kill()
 
 
+class Place:
+    """A place taken in a pool (WorkPool.take_place), given back once: by the work's end once
+    handed over to run(), else by abandon()."""
+
+    def __init__(self, pool: WorkPool):
+        self.pool, self.held, self.handed_over = pool, True, False
+
+    def release(self) -> None:
+        if self.held:
+            self.held = False
+            self.pool._give_back()
+
+    def abandon(self) -> None:
+        """The request ended without running its work (refused, failed its check)."""
+        if not self.handed_over:
+            self.release()
+
+
 class WorkPool:
     def __init__(
         self,
@@ -169,12 +187,15 @@ class WorkPool:
         name: str,
         warm: str,
         log_level: str = "info",
+        eager: bool = True,
     ):
+        """eager: every worker starts now (the service is ready once they are warm); else
+        each starts at its pool's first request (forked warm: well under a second), and the
+        pool holds no process until then."""
         self.name = name
         self.deadline = deadline
         self.places = processes + queue_size  # requests running or queued at most
-        self.capacity = threading.BoundedSemaphore(self.places)
-        self._in_flight = 0
+        self._taken = 0  # places taken: by requests running or queued, or about to be
         self._in_flight_gauge = WORK_IN_FLIGHT.labels(name)
         self._lock = threading.Lock()
         self._local = threading.local()
@@ -201,9 +222,9 @@ class WorkPool:
         self._started = started = threading.Barrier(processes)
         self._ready = [
             self.pool.submit(lambda: (started.wait(), self._local.worker.wait_ready(None)))
-            for _ in range(processes)
+            for _ in range(processes if eager else 0)
         ]
-        self._warm = False
+        self._warm = not eager  # a lazy pool's first request waits for its worker itself
 
     def wait_ready(self) -> None:
         """Return once every worker has warmed up, however long it takes (or raise what
@@ -214,38 +235,55 @@ class WorkPool:
 
     @property
     def in_flight(self) -> int:
-        """Requests running or queued."""
-        return self._in_flight
+        """Places taken: requests running or queued, or about to be."""
+        return self._taken
 
     def refuse_if_full(self) -> None:
-        """NotReady or QueueFull now, where run() would raise it: a route refuses overload
-        before it validates anything."""
+        """NotReady or QueueFull now, where run() would raise it."""
         if not self._warm:
             raise NotReady(f"the {self.name} workers are still starting")
-        if self._in_flight >= self.places:
-            raise QueueFull(f"{self._in_flight} {self.name} requests already running or queued")
+        if self._taken >= self.places:
+            raise QueueFull(f"{self._taken} {self.name} requests already running or queued")
 
-    async def run(self, job: str, *arguments, on_message: MessageCallback | None = None) -> Any:
-        """service.work's <job>(deadline, *arguments) in a worker; NotReady before its workers
-        have started, QueueFull when the pool is full, DeadlineExceeded when the budget
-        (queueing included) runs out."""
-        self.refuse_if_full()
-        if not self.capacity.acquire(blocking=False):
-            raise QueueFull(f"{self._in_flight} {self.name} requests already running or queued")
+    def take_place(self) -> Place:
+        """A place for a request whose work comes later (its body still unread): NotReady or
+        QueueFull now if there is none. A request refused then costs nothing more, and no
+        more requests than places ever get past this."""
         with self._lock:
-            self._in_flight += 1
+            self.refuse_if_full()
+            self._taken += 1
+        return Place(self)
+
+    def _give_back(self) -> None:
+        with self._lock:
+            self._taken -= 1
+
+    async def run(
+        self,
+        job: str,
+        *arguments,
+        on_message: MessageCallback | None = None,
+        place: Place | None = None,
+    ) -> Any:
+        """service.work's <job>(deadline, *arguments) in a worker, in the place given or a
+        new one (NotReady before the workers have started, QueueFull when the pool is full);
+        DeadlineExceeded when the budget (queueing included) runs out."""
+        place = place or self.take_place()
+        place.handed_over = True  # released when the work ends, not when its request does
         self._in_flight_gauge.inc()
         expires = None if self.deadline is None else time.monotonic() + self.deadline
 
         def done(_future) -> None:
-            with self._lock:
-                self._in_flight -= 1
             self._in_flight_gauge.dec()
-            self.capacity.release()
+            place.release()
 
-        future = self.pool.submit(
-            lambda: self._local.worker.call(job, expires, self.deadline, arguments, on_message)
-        )
+        try:
+            future = self.pool.submit(
+                lambda: self._local.worker.call(job, expires, self.deadline, arguments, on_message)
+            )
+        except BaseException:
+            done(None)
+            raise
         future.add_done_callback(done)
         return await asyncio.wrap_future(future)
 

@@ -127,9 +127,11 @@ def test_big_bodies_are_validated_off_the_event_loop(server, tmp_path):
     raw = big_plan_body(3.0)
     assert len(raw) > 3_000_000
     (tmp_path / "big.json").write_bytes(raw)
-    # curl sends the bodies: senders in this process would take its GIL from the probe.
+    # curl sends the bodies: senders in this process would take its GIL from the probe. To
+    # /v1/jobs, checked by the same workers as /v1/plan: plans beyond this server's one
+    # planning place are refused before their body is read (PlanAdmission).
     send = ["curl", "-s", "-o", "/dev/null", "-w", "%{http_code}", "--max-time", "60", "-H", "content-type: application/json",
-            "--data-binary", f"@{tmp_path / 'big.json'}", server.url + "/v1/plan"]
+            "--data-binary", f"@{tmp_path / 'big.json'}", server.url + "/v1/jobs"]
     with httpx.Client(base_url=server.url, timeout=5) as probe:
         probe.get("/healthz")
         latencies: list[float] = []

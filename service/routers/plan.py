@@ -27,16 +27,24 @@ def plan_limits(request: Request) -> PlanLimits:
 
 
 async def _planned(job: str, body: RawBody, request: Request) -> Response:
-    """The body checked, then planned in its lane: a plan the admission expects to take
-    more than TANDEM_LONG_PLAN_STEPS integration steps (both modes' for compare) goes to the
-    long plans' workers, so that a short plan never waits behind a long one."""
+    """The body checked, then planned in its lane. Its place in the short plans' lane was
+    taken before the body was read (service.middleware.PlanAdmission); a plan the admission
+    expects to take more than TANDEM_LONG_PLAN_STEPS integration steps (both modes' for
+    compare) gives it back and goes to the long plans' workers, so that a short plan never
+    waits behind a long one."""
     state, limits = request.app.state, plan_limits(request)
-    state.runner.refuse_if_full()  # overload: a 503 before the body is validated
-    steps = await state.checker.run("check_plan", body, limits)  # never behind plans
-    if job == "compare":
-        steps *= 2
-    lane = state.long_runner if steps > state.settings.long_plan_steps else state.runner
-    payload, records = await lane.run(job, body, limits)
+    place = request.scope.get("state", {}).get("plan_place") or state.runner.take_place()
+    try:
+        steps = await state.checker.run("check_plan", body, limits)  # never behind plans
+        if job == "compare":
+            steps *= 2
+        if steps > state.settings.long_plan_steps:
+            place.abandon()
+            payload, records = await state.long_runner.run(job, body, limits)
+        else:
+            payload, records = await state.runner.run(job, body, limits, place=place)
+    finally:
+        place.abandon()
     for record in records:
         record_plan(record)
     return Response(payload, media_type="application/json")
