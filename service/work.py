@@ -7,6 +7,7 @@ trajectory is ~75 MB of JSON and a quarter of a second to write."""
 from __future__ import annotations
 
 import gc
+import math
 import pickle
 import time
 import traceback
@@ -17,7 +18,9 @@ from typing import TYPE_CHECKING, Any
 from pydantic import TypeAdapter
 
 from schemas import (
+    CatalogEntry,
     Comparison,
+    JointLimits,
     KinematicsRequest,
     PlanRequest,
     Ros2JointTrajectory,
@@ -182,6 +185,41 @@ def kinematics(deadline: Deadline, raw: bytes, urdf_limits: URDFLimits) -> bytes
     return answer.model_dump_json().encode()
 
 
+def robots(deadline: Deadline) -> bytes:
+    """GET /v1/robots's answer: the catalog's entries with their chains' joints and limits."""
+    from solver.catalog import CATALOG, catalog_chain
+
+    def finite_or_none(value: float) -> float | None:
+        return value if math.isfinite(value) else None
+
+    entries = []
+    for name, model in CATALOG.items():
+        chain = catalog_chain(name)
+        limits = [
+            JointLimits(
+                lower=finite_or_none(j.lower),
+                upper=finite_or_none(j.upper),
+                velocity=j.velocity,
+                acceleration=j.acceleration,
+                jerk=finite_or_none(j.jerk),
+            )
+            for j in chain.joints
+        ]
+        entries.append(
+            CatalogEntry(
+                name=name,
+                description=model.description,
+                joint_count=chain.dof,
+                joint_names=[j.name for j in chain.joints],
+                limits=limits,
+            )
+        )
+    return _CATALOG.dump_json(entries)
+
+
+_CATALOG = TypeAdapter(list[CatalogEntry])
+
+
 def scene(deadline: Deadline, raw: bytes, limits: PlanLimits) -> bytes:
     from solver.scene import build_scene
 
@@ -195,6 +233,7 @@ JOBS: dict[str, Callable] = {
     "plan": plan,
     "compare": compare,
     "kinematics": kinematics,
+    "robots": robots,
     "scene": scene,
 }
 # Jobs that send messages on the way: they get the send function as their last argument.

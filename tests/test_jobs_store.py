@@ -54,6 +54,17 @@ def test_the_migrations_build_the_tables_the_store_reads(database):
     engine.dispose()
 
 
+def test_the_head_revision_the_store_knows_is_the_migrations_newest():
+    from alembic.config import Config
+    from alembic.script import ScriptDirectory
+
+    from service.jobs.database import HEAD_REVISION, MIGRATIONS
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS))
+    assert ScriptDirectory.from_config(config).get_current_head() == HEAD_REVISION
+
+
 def test_a_store_from_before_the_migrations_is_upgraded_with_its_jobs(tmp_path):
     path = tmp_path / "jobs.sqlite"
     with sqlite3.connect(path) as old:

@@ -38,15 +38,16 @@ def test_nothing_at_run_time_imports_toppra():
 
 
 def test_the_server_and_its_checking_workers_import_no_planner():
-    """Start-up (issue 13: the first plan within 3 s): the server process imports neither the
-    kinematics nor numba (only the catalog, for /v1/robots); the kinematics and check workers (service.work, warmed by
-    warm_kinematics) not the planner, its timing (scipy.interpolate) or the QP solvers."""
+    """Start-up (the first plan within 3 s): the server process imports no solver model at all
+    (neither pinocchio, coal, numpy nor numba: /v1/robots is a kinematics worker's); the
+    kinematics and check workers (service.work, warmed by warm_kinematics) not the planner,
+    its timing (scipy.interpolate) or the QP solvers."""
     import subprocess
     import sys
 
     heavy = ("solver.plan", "solver.timing", "solver.planner", "scipy.interpolate", "qpsolvers")
     code = ("import sys, service.__main__, service.app\n"
-            "print(sorted(m for m in sys.modules if m in ('solver.jacobians', 'numba')))\n"
+            "print(sorted(m for m in sys.modules if m in ('solver.jacobians', 'numba', 'pinocchio', 'coal', 'numpy')))\n"
             "import service.work\n"
             "from service.warmup import warm_kinematics\n"
             "warm_kinematics()\n"

@@ -4,7 +4,6 @@ served; and docs/api.md's table of kinds is the service's own."""
 
 from __future__ import annotations
 
-import asyncio
 import hashlib
 import json
 import re
@@ -15,8 +14,8 @@ import httpx
 from live import ROOT, LiveServer
 from planning import example
 from schemas.problem import PROBLEM_KINDS
-from service.problems import _queue_full, problem_of
-from service.runner import QueueFull
+from service.problems import problem_of, refusal_response
+from service.runner import NotReady, QueueFull
 from solver.errors import DeadlineExceeded
 
 KEY = "problem types"
@@ -72,8 +71,9 @@ def test_each_error_names_its_kind_and_each_kind_has_its_page():
 def test_the_workers_problems_name_theirs():
     assert problem_of(DeadlineExceeded("the 30 s deadline was exceeded")).type == "/problems/deadline"
     assert problem_of(RuntimeError("a worker died")).type == "/problems/server-error"
-    answer = asyncio.run(_queue_full(None, QueueFull("8 requests queued")))
+    answer = refusal_response(QueueFull("8 requests queued"))
     assert json.loads(answer.body)["type"] == "/problems/queue-full" and answer.status_code == 503
+    assert json.loads(refusal_response(NotReady("starting")).body)["type"] == "/problems/not-ready"
 
 
 def test_the_docs_table_of_kinds_is_the_services():

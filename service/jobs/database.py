@@ -18,6 +18,7 @@ from sqlalchemy.pool import StaticPool
 
 MIGRATIONS = Path(__file__).with_name("migrations")
 FIRST_REVISION = "0001"  # the tables as stores made before the migrations kept them
+HEAD_REVISION = "0002"  # the newest migration's (tests/test_jobs_store.py checks it is)
 MIGRATION_LOCK = 7_301_947  # PostgreSQL advisory lock held while migrating
 BUSY_TIMEOUT_MS = 5000  # SQLite: how long a writer waits for another process's
 
@@ -91,9 +92,20 @@ def _migration_lock(engine: Engine, connection: Connection):
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
+def _revision(engine: Engine) -> str | None:
+    """The store's revision, as Alembic recorded it (None: none recorded)."""
+    with engine.connect() as connection:
+        if not inspect(connection).has_table("alembic_version"):
+            return None
+        return connection.execute(text("SELECT version_num FROM alembic_version")).scalar()
+
+
 def migrate(engine: Engine) -> None:
     """The tables at the newest revision: created in a new store, migrated in an older one
-    (a store from before the migrations is taken as their first revision)."""
+    (a store from before the migrations is taken as their first revision). A store already
+    at the newest costs one query (Alembic is imported only to migrate)."""
+    if _revision(engine) == HEAD_REVISION:
+        return
     from alembic import command
     from alembic.config import Config
 
