@@ -74,6 +74,7 @@ bench: $(BIN)/.dev
 	$(BIN)/python bench/bench_geometry.py
 	$(BIN)/python bench/bench_carry.py
 	$(BIN)/python bench/bench_jobs.py
+	$(BIN)/python bench/bench_service_load.py
 	$(BIN)/python bench/bench_sweep.py
 	$(BIN)/python bench/bench_cells.py
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import socket
 import statistics
@@ -52,7 +53,7 @@ import httpx
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
-from live import LiveServer, rss_kib, work_in_flight  # noqa: E402
+from live import LiveServer, descendants, rss_kib, work_in_flight  # noqa: E402
 
 EXAMPLES = ROOT / "examples"
 READERS = 30  # figure 1's stalled readers
@@ -472,27 +473,51 @@ def _access_lines(live: LiveServer, prefix: str, expected: int) -> list[dict]:
         time.sleep(0.2)
 
 
+def cpu_seconds(pid: int) -> float:
+    """The process's user + system CPU time so far (/proc/<pid>/stat), 0 once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def server_cpu(live: LiveServer) -> dict[str, float]:
+    """CPU seconds so far of the server process and of its worker processes (all of them)."""
+    pid = live.process.pid
+    return {"server": cpu_seconds(pid), "workers": sum(cpu_seconds(c) for c in descendants(pid))}
+
+
+def shares(before: dict[str, float], after: dict[str, float], window: float) -> str:
+    return ", ".join(f"the {k} {(after[k] - before[k]) / window:.2f}" for k in before)
+
+
 def figure_overload(live: LiveServer, window: float, only: set[int]) -> list[tuple[str, str, bool]]:
     square = square_body()
+    used = server_cpu(live)
     single = clients(live.url, square, 1, window) if 4 in only else None
     if single is not None:
         print(
             f"   one client back to back ({window:g} s): {single.goodput(window):.2f}/s "
-            f"succeeded ({single.shown()})"
+            f"succeeded ({single.shown()}); cores used: the client {single.cpu / window:.2f}, "
+            f"{shares(used, server_cpu(live), window)}"
         )
     prefix = f"overload{int(time.time())}-"
+    used = server_cpu(live)
     crowd = clients(live.url, square, OVERLOAD_CLIENTS, window, prefix=prefix)
     print(
         f"   {OVERLOAD_CLIENTS} clients as fast as they can, ignoring Retry-After ({window:g} "
-        f"s): {crowd.goodput(window):.2f}/s succeeded ({crowd.shown()}); the clients used "
-        f"{crowd.cpu / window:.2f} of a core"
+        f"s): {crowd.goodput(window):.2f}/s succeeded ({crowd.shown()}); cores used: the "
+        f"clients {crowd.cpu / window:.2f}, {shares(used, server_cpu(live), window)}"
     )
-    polite = clients(live.url, square, OVERLOAD_CLIENTS, window, polite=True) if 4 in only else None
-    if polite is not None:
+    polite = None
+    if 4 in only:
+        used = server_cpu(live)
+        polite = clients(live.url, square, OVERLOAD_CLIENTS, window, polite=True)
         print(
             f"   {OVERLOAD_CLIENTS} clients waiting Retry-After after a 503 ({window:g} s): "
-            f"{polite.goodput(window):.2f}/s succeeded ({polite.shown()}); the clients used "
-            f"{polite.cpu / window:.2f} of a core"
+            f"{polite.goodput(window):.2f}/s succeeded ({polite.shown()}); cores used: the "
+            f"clients {polite.cpu / window:.2f}, {shares(used, server_cpu(live), window)}"
         )
     results = []
     if 3 in only:

@@ -121,6 +121,12 @@ class Settings(BaseSettings):
         ge=1,
         description="bytes one key's stored jobs hold at most (its oldest finished ones go first)",
     )
+    result_readers: int = Field(
+        default=64,
+        ge=1,
+        description="job results streamed at once per server process (about 1 MB each); "
+        "beyond, 503",
+    )
     streams_per_key: int = Field(
         default=8, ge=1, description="job event streams one key may hold open per process"
     )

@@ -352,7 +352,7 @@ def test_readers_of_a_large_result_that_never_read_hold_slices_not_copies(tmp_pa
     from live import rss_kib
 
     readers = 20
-    with LiveServer(TANDEM_JOBS_DB=str(tmp_path / "jobs.sqlite")) as live:
+    with LiveServer(TANDEM_JOBS_DB=str(tmp_path / "jobs.sqlite"), TANDEM_RESULT_READERS=str(readers)) as live:
         body = {**example("screw_nut_bolt"), "timing": {"sample_period": 0.001}}
         job = _wait(live.url, _create(live.url, body), timeout=240)
         assert job["status"] == "succeeded", job
@@ -368,6 +368,14 @@ def test_readers_of_a_large_result_that_never_read_hold_slices_not_copies(tmp_pa
                 assert connection.recv(16).startswith(b"HTTP/1.1 200"), "no answer"
                 connections.append(connection)
             growth = (rss_kib(live.process.pid) - before) * 1024
+            # One reader more than TANDEM_RESULT_READERS: 503, once the server counts all 20.
+            deadline = time.monotonic() + 30
+            while True:
+                with httpx.stream("GET", f"{live.url}/v1/jobs/{job['id']}", timeout=10) as more:
+                    if more.status_code == 503 or time.monotonic() > deadline:
+                        break
+                time.sleep(0.05)
+            assert more.status_code == 503 and more.headers["retry-after"], more.status_code
         finally:
             for connection in connections:
                 connection.close()

@@ -143,6 +143,7 @@ class Jobs:
 
     def __init__(self, store: JobStore, runner: JobRunner):
         self.store, self.runner, self.streams = store, runner, 0
+        self.result_readers = 0  # results being streamed (GET /v1/jobs/{id})
         self.key_streams: Counter[str | None] = Counter()
         self.watch = JobWatch(store)
         self._stop_listening: Callable[[], None] | None = None

@@ -21,6 +21,7 @@ from schemas import PlanRequest
 from schemas.jobs import Job, JobCreated, JobList, JobProgress
 
 from ..body import OffLoopRoute, RawBody, raw
+from ..jobs.runner import Jobs
 from ..jobs.store import (
     CURSOR,
     FINISHED,
@@ -28,7 +29,6 @@ from ..jobs.store import (
     Caller,
     JobEvent,
     JobState,
-    JobStore,
     JobStoreFull,
     QuotaExceeded,
     read_cursor,
@@ -174,25 +174,36 @@ async def get_job(
     )
     if not size:
         return Response(head + b"null" + tail, media_type="application/json")
+    jobs = _jobs(request)
+    if jobs.result_readers >= request.app.state.settings.result_readers:
+        raise HTTPException(
+            503,
+            f"{jobs.result_readers} results being read; retry later",
+            headers={"Retry-After": "5"},
+        )
     return StreamingResponse(
-        _streamed(store, job_id, size, head, tail), media_type="application/json"
+        _streamed(jobs, job_id, size, head, tail), media_type="application/json"
     )
 
 
 async def _streamed(
-    store: JobStore, job_id: str, size: int, head: bytes, tail: bytes
+    jobs: Jobs, job_id: str, size: int, head: bytes, tail: bytes
 ) -> AsyncIterator[bytes]:
     """The job's JSON with its result inflated on the way, slice by slice, as the client
     reads (the server's send waits on the connection): a reader holds RESULT_SLICE stored
-    bytes and what they inflate to, never the whole result."""
-    yield head
-    inflater = zlib.decompressobj()
-    for start in range(0, size, RESULT_SLICE):
-        piece = await asyncio.to_thread(store.result_slice, job_id, start, RESULT_SLICE)
-        while piece:
-            yield inflater.decompress(piece, RESULT_SLICE * 4)
-            piece = inflater.unconsumed_tail
-    yield inflater.flush() + tail
+    bytes and what they inflate to, never the whole result (TANDEM_RESULT_READERS at once)."""
+    jobs.result_readers += 1
+    try:
+        yield head
+        inflater = zlib.decompressobj()
+        for start in range(0, size, RESULT_SLICE):
+            piece = await asyncio.to_thread(jobs.store.result_slice, job_id, start, RESULT_SLICE)
+            while piece:
+                yield inflater.decompress(piece, RESULT_SLICE * 4)
+                piece = inflater.unconsumed_tail
+        yield inflater.flush() + tail
+    finally:
+        jobs.result_readers -= 1
 
 
 @router.delete(
