@@ -277,10 +277,17 @@ class WorkPool:
             self._in_flight_gauge.dec()
             place.release()
 
+        def work() -> Any:
+            worker, budget_ends = self._local.worker, expires
+            if not worker.ready:  # starting (a lazy pool's first, or a replacement): the
+                waited = time.monotonic()  # service's time, not the request's
+                worker.wait_ready(START_TIMEOUT)
+                if budget_ends is not None:
+                    budget_ends += time.monotonic() - waited
+            return worker.call(job, budget_ends, self.deadline, arguments, on_message)
+
         try:
-            future = self.pool.submit(
-                lambda: self._local.worker.call(job, expires, self.deadline, arguments, on_message)
-            )
+            future = self.pool.submit(work)
         except BaseException:
             done(None)
             raise
