@@ -338,12 +338,6 @@ class JobStore:
             blob = db.execute(query).scalar()
         return None if blob is None else zlib.decompress(blob)
 
-    def result(self, job_id: str) -> bytes | None:
-        """The stored trajectory JSON, decompressed."""
-        with self._lock, self.engine.connect() as db:
-            blob = db.execute(select(jobs.c.result).where(jobs.c.id == job_id)).scalar()
-        return None if blob is None else zlib.decompress(blob)
-
     def result_size(self, job_id: str) -> int | None:
         """The stored (compressed) result's length in bytes; None without one."""
         with self._lock, self.engine.connect() as db:
