@@ -103,19 +103,27 @@ def test_a_job_is_its_keys_and_an_admin_sees_every_one(keyed):
         assert httpx.get(f"{url}/v1/jobs/{first}", headers=_as("a"), timeout=10).json()["status"] != "cancelled"
         assert httpx.get(f"{url}/v1/jobs/{other}", headers=_as("admin"), timeout=10).status_code == 200
 
-        # A key's listing: its own jobs, newest first, a page at a time.
-        page = httpx.get(f"{url}/v1/jobs?limit=1", headers=_as("a"), timeout=10).json()
-        assert [job["id"] for job in page["jobs"]] == [second] and page["next_cursor"]
-        rest = httpx.get(f"{url}/v1/jobs", params={"limit": 1, "cursor": page["next_cursor"]}, headers=_as("a"), timeout=10).json()
-        assert [job["id"] for job in rest["jobs"]] == [first] and rest["next_cursor"] is None
-        assert [job["id"] for job in httpx.get(f"{url}/v1/jobs", headers=_as("b"), timeout=10).json()["jobs"]] == [other]
+        # A key's listing: its own jobs, newest first, a page at a time (this module's other
+        # tests may have made older ones: the pages are followed to the end).
+        pages, cursor = [], None
+        while True:
+            page = httpx.get(f"{url}/v1/jobs", params={"limit": 1, **({"cursor": cursor} if cursor else {})},
+                             headers=_as("a"), timeout=10).json()
+            pages.append([job["id"] for job in page["jobs"]])
+            if (cursor := page["next_cursor"]) is None:
+                break
+        assert all(len(page) == 1 for page in pages) and [page[0] for page in pages[:2]] == [second, first]
+        whole = httpx.get(f"{url}/v1/jobs", headers=_as("a"), timeout=10).json()["jobs"]
+        assert [job["id"] for job in whole] == [page[0] for page in pages]
+        of_b = [job["id"] for job in httpx.get(f"{url}/v1/jobs", headers=_as("b"), timeout=10).json()["jobs"]]
+        assert of_b[0] == other and not {first, second} & set(of_b)
         everyone = httpx.get(f"{url}/v1/jobs", headers=_as("admin"), timeout=10).json()["jobs"]
         assert {first, second, other} <= {job["id"] for job in everyone}
         bad = _problem(httpx.get(f"{url}/v1/jobs?cursor=nonsense", headers=_as("a"), timeout=10), 422, "invalid-input")
         assert bad["errors"][0]["loc"] == ["query", "cursor"], bad
         # A cursor names a place in the order, whether or not its job is still stored.
         late = httpx.get(f"{url}/v1/jobs", params={"cursor": f"{1e11}_{'f' * 32}"}, headers=_as("a"), timeout=10)
-        assert [job["id"] for job in late.json()["jobs"]] == [second, first]
+        assert [job["id"] for job in late.json()["jobs"]] == [job["id"] for job in whole]
         assert bad["errors"][0]["loc"] == ["query", "cursor"], bad
 
         # Its quota: two queued or running; the other key's are its own.
