@@ -24,6 +24,7 @@ from sqlalchemy import create_engine, inspect
 
 from live import READY_WITHIN, LiveServer
 from planning import example, long_plan
+from test_jobs import _wait
 from postgres import postgres_server_fixture  # noqa: F401
 from service.jobs.store import ANYONE, Caller, JobStore, QuotaExceeded, Report, StoreLimits
 from service.jobs.tables import metadata
@@ -157,16 +158,6 @@ def test_the_store_announces_changes_on_postgresql(postgres_server):
         store.close()
 
 
-def _wait(url: str, job_id: str, statuses: tuple[str, ...], timeout: float = 300) -> dict:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        job = httpx.get(f"{url}/v1/jobs/{job_id}", timeout=10).json()
-        if job["status"] in statuses:
-            return job
-        time.sleep(0.1)
-    raise AssertionError(f"job {job_id} still {job['status']}")
-
-
 def test_two_service_processes_on_one_postgresql_share_jobs(postgres_server):
     """One: created on A, run by A. Two: created on A while A's one job slot is busy, run and
     read on B. Then A is killed (SIGKILL) while it runs the first: B requeues it (its
@@ -175,15 +166,15 @@ def test_two_service_processes_on_one_postgresql_share_jobs(postgres_server):
            "TANDEM_JOB_DEADLINE": "600"}
     with LiveServer(**env) as a:
         first = httpx.post(a.url + "/v1/jobs", json=long_plan(), timeout=60).json()["id"]
-        _wait(a.url, first, ("running",))  # A is the only process: A runs it
+        _wait(a.url, first, ("running",), timeout=300)  # A is the only process: A runs it
         with LiveServer(**env) as b:
             second = httpx.post(a.url + "/v1/jobs", json=example("square_two_ur5"), timeout=60).json()["id"]
-            done = _wait(b.url, second, ("succeeded", "failed", "cancelled"))
+            done = _wait(b.url, second, timeout=300)
             assert done["status"] == "succeeded" and done["result"]["points"]
-            assert _wait(b.url, first, ("running",))["status"] == "running"  # still on A
+            assert _wait(b.url, first, ("running",), timeout=300)["status"] == "running"  # still on A
             a.process.send_signal(signal.SIGKILL)
             a.process.wait(timeout=30)
-            finished = _wait(b.url, first, ("succeeded", "failed", "cancelled"))
+            finished = _wait(b.url, first, timeout=300)
             assert finished["status"] == "succeeded", json.dumps(finished)[:400]
             events = [e for e in _stream_statuses(b.url, first)]
             assert events.count(("queued", "queued")) == 1 and events[-1] == ("succeeded", "done")

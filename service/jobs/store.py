@@ -65,9 +65,12 @@ class Caller:
         """The jobs this caller may see."""
         if self.admin:
             return true()
-        if self.key_id is None:
-            return jobs.c.key_id.is_(None)
-        return jobs.c.key_id == self.key_id
+        return of_key(self.key_id)
+
+
+def of_key(key_id: str | None) -> ColumnElement[bool]:
+    """The jobs made with this key (None: without keys)."""
+    return jobs.c.key_id.is_(None) if key_id is None else jobs.c.key_id == key_id
 
 
 ANYONE = Caller(admin=True)  # the service's own reads (the runner, tests)
@@ -213,9 +216,7 @@ class JobStore:
     def _make_room(self, db, caller: Caller, size: int) -> None:
         """Retention (self._prune), then room for one more job of `size` bytes: in the
         caller's quota (its own finished jobs go first) and in the store's budget."""
-        limits, own = self.limits, jobs.c.key_id == caller.key_id
-        if caller.key_id is None:
-            own = jobs.c.key_id.is_(None)
+        limits, own = self.limits, of_key(caller.key_id)
         self._prune(db, room_for=1, room_bytes=size)
         self._prune_bytes(db, limits.key_bytes, size, own)
         held = db.execute(
@@ -443,8 +444,7 @@ class JobStore:
                 _record(db, jobs.c.id == job_id)
                 self._notify(db, JOBS_CHANNEL, job_id)
                 others = jobs.c.id != job_id  # the job just finished stays, whatever its size
-                key_id = finished.key_id
-                own = jobs.c.key_id.is_(None) if key_id is None else jobs.c.key_id == key_id
+                own = of_key(finished.key_id)
                 self._prune_bytes(db, self.limits.key_bytes, 0, own, others)
                 self._prune_bytes(db, self.limits.max_bytes, 0, others)
 

@@ -56,10 +56,6 @@ class JobWatch:
         if poller is not None:
             poller.wake.set()
 
-    @property
-    def pollers(self) -> int:
-        return len(self._pollers)
-
     @asynccontextmanager
     async def follow(self, job_id: str, after: int) -> AsyncIterator[tuple[asyncio.Queue, int]]:
         """A queue of the job's Looks from its poller (started for the first follower,
