@@ -80,6 +80,9 @@ def test_depth_cap_holds_when_the_joint_caps_allow_4000(server_with_joint_caps_r
 def test_5000_joints_off_the_chain_cost_next_to_nothing(server_with_joint_caps_raised):
     server = server_with_joint_caps_raised
     xml = arm_urdf(off_chain_joints=5000)
+    # The kinematics workers start at their pool's first request: started first (whatever ran
+    # before in this module), so that a new process's pages are not counted as the request's.
+    assert httpx.post(server.url + "/v1/kinematics", json=kinematics_body(ur5("right")), timeout=30).status_code == 200
     before = server.status_kb("VmHWM")
     started = time.perf_counter()
     response = httpx.post(server.url + "/v1/kinematics", json=kinematics_body(urdf_robot(xml)), timeout=30)
